@@ -1,0 +1,35 @@
+# The README's two commands: `make demo` and `make test`. Both start with an idempotent `make setup`.
+SHELL := /bin/bash
+.DEFAULT_GOAL := demo
+ROOT := $(abspath .)
+VENV := $(ROOT)/.venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.requirements.stamp
+SCENARIO ?= field3
+# DDS never leaves loopback: every process started from here inherits this.
+export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
+export PATH := $(VENV)/bin:$(PATH)
+
+.PHONY: setup venv build demo test experiment clean
+
+setup: venv build
+
+venv: $(STAMP)
+
+$(STAMP): requirements.txt
+	@test -x $(PY) || python3 -m venv $(VENV)
+	$(PY) -m pip install --disable-pip-version-check -q -r requirements.txt 2>&1 | { grep -v "^WARNING: Location" || true; }
+	@touch $(STAMP)
+
+build: $(STAMP)
+	cd ros_ws && VIRTUAL_ENV=$(VENV) colcon --log-base log build --symlink-install --event-handlers console_cohesion- summary+ >/dev/null
+	$(PY) tools/venv_wrappers.py --workspace ros_ws --venv $(VENV)
+
+demo: setup
+	$(PY) tools/with_domain.py -- $(VENV)/bin/subgoal-experiment --scenario paper3 --trials 100 --seed 1 --json runs/experiment_paper3.json --plot runs/series_paper3.png
+
+test: setup
+	$(PY) tools/with_domain.py -- $(PY) -m pytest
+
+clean:
+	rm -rf ros_ws/build ros_ws/install ros_ws/log

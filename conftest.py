@@ -1,0 +1,18 @@
+"""Repository-wide pytest setup: loopback-only DDS, and the shared test support on sys.path."""
+from __future__ import annotations
+
+import os
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent
+sys.path.insert(0, str(ROOT / "tests" / "support"))
+sys.path.insert(0, str(ROOT / "tools"))
+for pkg in ("subgoal_planner", "omni_robot_sim", "qr_perception"):
+    sys.path.insert(0, str(ROOT / "ros_ws" / "src" / pkg))
+
+# Nothing a test starts may talk DDS beyond loopback.
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+os.environ.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", str(ROOT / "config" / "fastdds_localhost.xml"))
+
+pytest_plugins = ["rosfixtures"]

@@ -1,0 +1,27 @@
+"""ament_python package omni_robot_sim."""
+from setuptools import find_packages, setup
+
+PACKAGE = "omni_robot_sim"
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=find_packages(exclude=["test"]),
+    package_data={PACKAGE: ["py.typed"]},
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=False,
+    maintainer="Subgoal team",
+    maintainer_email="dev@example.com",
+    description="omni_robot_sim",
+    license="Apache-2.0",
+    entry_points={
+        "console_scripts": [
+            "sim = omni_robot_sim.sim_node:main",
+            "driver = omni_robot_sim.driver_node:main",
+        ],
+    },
+)

@@ -1,0 +1,26 @@
+"""ament_python package qr_perception."""
+from setuptools import find_packages, setup
+
+PACKAGE = "qr_perception"
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=find_packages(exclude=["test"]),
+    package_data={PACKAGE: ["py.typed"]},
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=False,
+    maintainer="Subgoal team",
+    maintainer_email="dev@example.com",
+    description="qr_perception",
+    license="Apache-2.0",
+    entry_points={
+        "console_scripts": [
+            "perception = qr_perception.perception_node:main",
+        ],
+    },
+)

@@ -1,0 +1,3 @@
+def main(args=None) -> int:
+    print("hello")
+    return 0
