@@ -22,7 +22,7 @@ $(STAMP): requirements.txt
 	@touch $(STAMP)
 
 build: $(STAMP)
-	cd ros_ws && VIRTUAL_ENV=$(VENV) colcon --log-base log build --symlink-install --event-handlers console_cohesion- summary+ >/dev/null
+	cd ros_ws && VIRTUAL_ENV=$(VENV) flock .build.lock colcon --log-base log build --symlink-install --event-handlers console_cohesion- summary+ >/dev/null
 	$(PY) tools/venv_wrappers.py --workspace ros_ws --venv $(VENV)
 
 demo: setup

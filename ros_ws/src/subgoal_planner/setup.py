@@ -25,6 +25,8 @@ setup(
     entry_points={
         "console_scripts": [
             "subgoal-experiment = subgoal_planner.cli.experiment:main",
+            "subgoal-library = subgoal_planner.cli.library:main",
+            "subgoal-bag = subgoal_planner.bag.cli:main",
         ],
     },
 )
