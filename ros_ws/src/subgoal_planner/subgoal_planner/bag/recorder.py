@@ -1,0 +1,235 @@
+"""The recorder: an rclpy node that subscribes to topics as raw CDR and hands them to the writer thread.
+
+- Topics: an explicit list (subscribed as soon as a publisher appears) or ``--all`` (every topic
+  with a publisher, minus ``--exclude`` and hidden topics); the graph is re-scanned every
+  ``rescan_s``, so late topics and publishers are picked up.
+- QoS: per topic, compatible with every publisher present when subscribing (reliable only if all
+  are, transient local only if all are, so latched messages arrive); when a later publisher
+  would be incompatible, the subscription is re-created with the weaker request.
+- The bag stores each topic's type, its publishers' offered QoS profiles and the type hash.
+- Stamps: the receive time on the node clock: system time, or with ``use_sim_time`` the /clock
+  time (messages arriving before the first /clock are stamped with the first clock value).
+- Callbacks do no work beyond stamping and enqueueing the bytes (``raw=True``: no deserialization);
+  ``writer.ThreadedBagWriter`` writes and bounds what a hard kill can lose (``max_cache_s``).
+"""
+from __future__ import annotations
+
+import re
+import threading
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from .errors import BagError
+from .msgtypes import UnknownMessageTypeError, import_message_type, normalize_type_name
+from .qos import describe, is_weaker_request, qos_from_rclpy, subscription_qos
+from .runtime import ros_node, stop_on_signals
+from .writer import BagWriter, ThreadedBagWriter
+
+
+@dataclass(frozen=True)
+class TopicSelection:
+    """Which topics to record."""
+
+    topics: tuple[str, ...] = ()
+    all_topics: bool = False
+    exclude: str | None = None
+    include_hidden: bool = False
+
+    def wants(self, topic: str) -> bool:
+        """True if ``topic`` is to be recorded."""
+        if self.exclude and re.search(self.exclude, topic):
+            return False
+        if topic in self.topics:
+            return True
+        if not self.all_topics:
+            return False
+        return self.include_hidden or not is_hidden(topic)
+
+
+def is_hidden(topic: str) -> bool:
+    """Hidden topics have a name token starting with '_' (e.g. action topics ``/x/_action/status``)."""
+    return any(token.startswith("_") for token in topic.split("/") if token)
+
+
+def fully_qualified(topic: str) -> str:
+    """``scan`` -> ``/scan``; the recorder has no namespace, so relative names are from the root."""
+    topic = topic.strip()
+    return topic if topic.startswith("/") else "/" + topic
+
+
+@dataclass
+class _Subscribed:
+    key: int
+    msgtype: str
+    subscription: Any
+    request: Any
+
+
+@dataclass
+class Recorder:
+    """Subscriptions of one recorder node; call ``rescan()`` periodically (a node timer does)."""
+
+    node: Any
+    sink: ThreadedBagWriter
+    selection: TopicSelection
+    depth: int = 100
+    log: Callable[[str], None] = print
+    warn: Callable[[str], None] = print
+    _subscribed: dict[str, _Subscribed] = field(default_factory=dict)
+    _skipped: set[str] = field(default_factory=set)
+
+    @property
+    def topics(self) -> list[str]:
+        """Topics subscribed so far."""
+        return sorted(self._subscribed)
+
+    def rescan(self) -> None:
+        """Subscribe to newly seen wanted topics; weaken subscriptions new publishers cannot serve."""
+        for topic, types in self.node.get_topic_names_and_types():
+            if not self.selection.wants(topic) or topic in self._skipped:
+                continue
+            if topic in self._subscribed:
+                self._check_compatible(topic)
+                continue
+            self._subscribe(topic, types)
+
+    def _offers(self, topic: str, msgtype: str) -> tuple[list[Any], str | None]:
+        infos = [i for i in self.node.get_publishers_info_by_topic(topic)
+                 if _normalized(i.topic_type) == msgtype]
+        rihs01 = next((str(i.topic_type_hash) for i in infos
+                       if str(i.topic_type_hash).startswith("RIHS01_")), None)
+        return [qos_from_rclpy(i.qos_profile) for i in infos], rihs01
+
+    def _subscribe(self, topic: str, types: Sequence[str]) -> None:
+        names = [_normalized(t) for t in types]
+        if len(set(names)) > 1:
+            self.warn(f"{topic} has several types {names}; recording {names[0]} only")
+        msgtype = names[0]
+        offers, rihs01 = self._offers(topic, msgtype)
+        if not offers:
+            return  # only subscribers so far: wait for a publisher to learn its QoS
+        try:
+            cls = import_message_type(msgtype)
+        except UnknownMessageTypeError as exc:
+            self._skipped.add(topic)
+            self.warn(f"not recording {topic}: {exc}")
+            return
+        key = len(self._subscribed) + len(self._skipped) + 1
+        self.sink.add_topic(key, topic, msgtype, offers, rihs01)
+        request = subscription_qos(offers, self.depth)
+        sub = self._create(cls, topic, key, request)
+        self._subscribed[topic] = _Subscribed(key, msgtype, sub, request)
+        self.log(f"recording {topic} [{msgtype}] offered {describe(offers)}, "
+                 f"subscribed {request.reliability.name.lower()}/{request.durability.name.lower()}")
+
+    def _create(self, cls: Any, topic: str, key: int, request: Any) -> Any:
+        from rclpy.event_handler import SubscriptionEventCallbacks
+
+        clock = self.node.get_clock()
+        put = self.sink.put
+
+        def on_message(data: bytes) -> None:
+            put(key, clock.now().nanoseconds, data)
+
+        def on_incompatible(event: Any) -> None:
+            self.warn(f"{topic}: a publisher offers a QoS incompatible with the recorder "
+                      f"(policy {event.last_policy_kind}); re-checking")
+
+        return self.node.create_subscription(
+            cls, topic, on_message, request, raw=True,
+            event_callbacks=SubscriptionEventCallbacks(incompatible_qos=on_incompatible),
+        )
+
+    def _check_compatible(self, topic: str) -> None:
+        entry = self._subscribed[topic]
+        offers, _ = self._offers(topic, entry.msgtype)
+        if not offers:
+            return
+        request = subscription_qos(offers, self.depth)
+        if is_weaker_request(request, entry.request):
+            self.node.destroy_subscription(entry.subscription)
+            entry.subscription = self._create(import_message_type(entry.msgtype), topic, entry.key, request)
+            entry.request = request
+            self.warn(f"{topic}: publishers now offer {describe(offers)}; re-subscribed "
+                      f"{request.reliability.name.lower()}/{request.durability.name.lower()}")
+
+    def stop(self) -> None:
+        """Destroy all subscriptions (no more messages reach the sink)."""
+        for entry in self._subscribed.values():
+            self.node.destroy_subscription(entry.subscription)
+        self._subscribed.clear()
+
+
+def _normalized(name: str) -> str:
+    try:
+        return normalize_type_name(name)
+    except ValueError:
+        return name
+
+
+@dataclass(frozen=True)
+class RecordOptions:
+    """``subgoal-bag record`` options."""
+
+    output: Path
+    selection: TopicSelection
+    max_cache_s: float = 1.0
+    qos_depth: int = 100
+    rescan_s: float = 1.0
+    use_sim_time: bool = False
+    max_queue_mb: float = 1024.0
+    node_name: str = "subgoal_bag_recorder"
+    ros_args: tuple[str, ...] = ()
+
+
+def record(opts: RecordOptions) -> int:
+    """Record until SIGINT/SIGTERM, then close the bag. Returns the exit code (0, or 1 on write errors)."""
+    from rclpy.executors import SingleThreadedExecutor
+
+    if opts.output.exists():
+        raise BagError(f"{opts.output}: output already exists, not overwriting")
+    stop = threading.Event()
+    with stop_on_signals(stop), ros_node(opts.node_name, opts.ros_args, opts.use_sim_time) as node:
+        logger = node.get_logger()
+        sim = bool(node.get_parameter("use_sim_time").value)
+        writer = BagWriter(opts.output, custom_data={
+            "recorder": "subgoal-bag record",
+            "timestamps": "receive time, ROS time from /clock" if sim else "receive time, system clock",
+        })
+        sink = ThreadedBagWriter(writer, opts.max_cache_s, int(opts.max_queue_mb * 2**20),
+                                 hold_zero_stamps=sim)
+        rec = Recorder(node, sink, opts.selection, opts.qos_depth,
+                       log=logger.info, warn=logger.warning)
+        executor = SingleThreadedExecutor(context=node.context)
+        executor.add_node(node)
+        started = time.monotonic()
+        try:
+            logger.info(f"recording to {opts.output} (stamps: {'sim' if sim else 'system'} time, "
+                        f"flushed to disk at least every {opts.max_cache_s:g} s)")
+            rec.rescan()
+            node.create_timer(opts.rescan_s, rec.rescan)
+            while not stop.is_set() and sink.error is None:
+                executor.spin_once(timeout_sec=0.1)
+        finally:
+            rec.stop()
+            executor.shutdown(timeout_sec=1.0)
+            stats = sink.close()
+        elapsed = time.monotonic() - started
+        if sink.error is not None:
+            logger.error(f"{opts.output}: writing failed: {sink.error}")
+            return 1
+        total = sum(stats.written.values())
+        logger.info(
+            f"closed {opts.output}: {total} messages, {stats.bytes_written / 2**20:.1f} MiB "
+            f"in {elapsed:.1f} s; "
+            f"{stats.flushes} flushes, max {stats.max_flush_lag_s:.2f} s in memory, "
+            f"max queue {stats.max_queue_bytes / 2**20:.1f} MiB"
+        )
+        for topic in sorted(stats.written):
+            dropped = stats.dropped.get(topic, 0)
+            logger.info(f"  {topic}: {stats.written[topic]} written"
+                        + (f", {dropped} DROPPED" if dropped else ""))
+    return 0
