@@ -1,4 +1,5 @@
 """ament_python package qr_perception."""
+
 from setuptools import find_packages, setup
 
 PACKAGE = "qr_perception"

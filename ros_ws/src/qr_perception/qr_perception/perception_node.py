@@ -1,0 +1,438 @@
+"""The perception node: reflector candidates from /scan, objects from the QR codes on /camera.
+
+Subscribes /scan, /camera/image_raw, /camera/camera_info, /robot_pose, /map; publishes
+/perception/candidates, /objects, /perception/stats (docs/interfaces.md). All geometry and
+bookkeeping lives in the plain modules; this file wires messages to them, checks stamps and
+counts and throttles what it refuses. No input message can stop it: a callback that fails
+unexpectedly is counted (bad_inputs/internal_<callback>) and logged, and the node goes on.
+"""
+
+from __future__ import annotations
+
+import bisect
+import math
+import sys
+import time
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import rclpy
+from geometry_msgs.msg import PoseArray, PoseStamped
+from nav_msgs.msg import OccupancyGrid
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import (
+    DurabilityPolicy,
+    HistoryPolicy,
+    QoSProfile,
+    ReliabilityPolicy,
+    qos_profile_sensor_data,
+)
+from sensor_msgs.msg import CameraInfo, Image, LaserScan
+from std_msgs.msg import String
+from visualization_msgs.msg import MarkerArray
+
+from qr_perception import conversions as conv
+from qr_perception.geometry import Pose2D, face_width, interpolate_pose, object_from_face
+from qr_perception.params import SPECS, Config, ConfigError, validate
+from qr_perception.payload import FieldBounds, Payload, PayloadError, parse_payload
+from qr_perception.qr import QrReader, estimate_face_pose, fuse_with_scan
+from qr_perception.reflectors import (
+    Cluster,
+    ReflectorParams,
+    ScanError,
+    find_reflectors,
+    scan_points,
+    validate_scan,
+)
+from qr_perception.stats import Stats
+from qr_perception.tracker import CandidateParams, CandidateTracker, ObjectTracker, TrackerParams
+
+LATCHED = QoSProfile(
+    depth=1,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+    history=HistoryPolicy.KEEP_LAST,
+)
+RELIABLE = QoSProfile(
+    depth=10,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+    history=HistoryPolicy.KEEP_LAST,
+)
+# depth 1: the middleware keeps only the newest frame, so a slow frame never builds a queue
+LATEST_IMAGE = QoSProfile(
+    depth=1,
+    reliability=ReliabilityPolicy.BEST_EFFORT,
+    durability=DurabilityPolicy.VOLATILE,
+    history=HistoryPolicy.KEEP_LAST,
+)
+ALLOWED_EXTRA_PARAMS = ("use_sim_time", "start_type_description_service")
+
+
+@dataclass(frozen=True)
+class ScanRecord:
+    stamp: float
+    robot: Pose2D
+    points_map: np.ndarray
+    clusters_map: list[Cluster]
+
+
+class PoseHistory:
+    """Robot poses by stamp; `at(t)` interpolates between the two around t, else the nearest."""
+
+    def __init__(self, keep_s: float, max_dt: float) -> None:
+        self.keep_s, self.max_dt = keep_s, max_dt
+        self.stamps: list[float] = []
+        self.poses: list[Pose2D] = []
+
+    def add(self, t: float, pose: Pose2D) -> None:
+        if self.stamps and t == self.stamps[-1]:
+            self.poses[-1] = pose
+            return
+        self.stamps.append(t)
+        self.poses.append(pose)
+        cut = bisect.bisect_left(self.stamps, t - self.keep_s)
+        if cut > 0:
+            del self.stamps[:cut]
+            del self.poses[:cut]
+
+    def clear(self) -> None:
+        self.stamps.clear()
+        self.poses.clear()
+
+    def at(self, t: float) -> Pose2D | None:
+        if not self.stamps:
+            return None
+        i = bisect.bisect_left(self.stamps, t)
+        if i < len(self.stamps) and self.stamps[i] == t:
+            return self.poses[i]
+        if 0 < i < len(self.stamps):
+            t0, t1 = self.stamps[i - 1], self.stamps[i]
+            if t1 - t0 <= 2.0 * self.max_dt:
+                return interpolate_pose(self.poses[i - 1], self.poses[i], (t - t0) / (t1 - t0))
+        best = min(
+            (j for j in (i - 1, i) if 0 <= j < len(self.stamps)), key=lambda j: abs(self.stamps[j] - t)
+        )
+        return self.poses[best] if abs(self.stamps[best] - t) <= self.max_dt else None
+
+
+class PerceptionNode(Node):
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__("perception", **kwargs)
+        self.cfg: Config = self._load_parameters()
+        c = self.cfg
+        self.stats = Stats(c.warn_throttle_s)
+        self.reader = QrReader(c.qr_backend)
+        self.reflector_params = ReflectorParams(
+            sensing_radius=c.sensing_radius,
+            intensity_threshold=c.intensity_threshold,
+            cluster_gap=c.cluster_gap,
+            min_points=c.min_cluster_points,
+            max_width=2.0 * c.reflector_width,
+            max_nan_fraction=c.max_nan_fraction,
+        )
+        self.objects = ObjectTracker(
+            TrackerParams(
+                moved_dist=c.moved_dist, moved_angle=math.radians(c.moved_angle_deg), max_weight=c.max_weight
+            )
+        )
+        self.candidates = CandidateTracker(
+            CandidateParams(
+                merge_dist=c.candidate_merge_dist,
+                min_hits=c.candidate_min_hits,
+                miss_limit=c.candidate_miss_limit,
+                associate_dist=c.associate_dist,
+            )
+        )
+        self.poses = PoseHistory(c.pose_history_s, c.pose_max_dt)
+        self.scans: deque[ScanRecord] = deque(maxlen=50)
+        self.camera: conv.CameraModel | None = None
+        self.bounds: FieldBounds | None = None
+        self.last_stamp: dict[str, float] = {}
+        self.last_frame_stamp: float | None = None
+        self.frame_ms: deque[float] = deque(maxlen=500)
+        self._last_now = self._now()
+        self._published = (-1, -1)
+
+        self.pub_candidates = self.create_publisher(PoseArray, "/perception/candidates", RELIABLE)
+        self.pub_objects = self.create_publisher(MarkerArray, "/objects", LATCHED)
+        self.pub_stats = self.create_publisher(String, "/perception/stats", LATCHED)
+        self.create_subscription(
+            LaserScan, "/scan", self._guard("scan", self.on_scan), qos_profile_sensor_data
+        )
+        self.create_subscription(
+            Image, "/camera/image_raw", self._guard("image", self.on_image), LATEST_IMAGE
+        )
+        self.create_subscription(
+            CameraInfo,
+            "/camera/camera_info",
+            self._guard("camera_info", self.on_camera_info),
+            qos_profile_sensor_data,
+        )
+        self.create_subscription(
+            PoseStamped, "/robot_pose", self._guard("robot_pose", self.on_pose), RELIABLE
+        )
+        self.create_subscription(OccupancyGrid, "/map", self._guard("map", self.on_map), LATCHED)
+        self.create_timer(1.0 / c.publish_rate_hz, self._guard("timer", self.on_timer))
+        self._publish(force=True)
+        self.get_logger().info(
+            f"perception up: backend {c.qr_backend}, sensing radius {c.sensing_radius} m, "
+            f"code {c.code_size} m"
+        )
+
+    # ------------------------------------------------------------ setup
+
+    def _load_parameters(self) -> Config:
+        values: dict[str, object] = {}
+        for name, spec in SPECS.items():
+            desc = ParameterDescriptor(description=spec.doc, read_only=True, dynamic_typing=True)
+            values[name] = self.declare_parameter(name, spec.default, desc).value
+        overrides = getattr(self, "_parameter_overrides", {}) or {}
+        unknown = sorted(
+            n
+            for n in overrides
+            if n not in SPECS and n not in ALLOWED_EXTRA_PARAMS and not n.startswith("qos_overrides.")
+        )
+        if unknown:
+            self.get_logger().warning(f"ignoring unknown parameter(s): {', '.join(unknown)}")
+        return validate(values)
+
+    def _guard(self, name: str, fn: Callable[..., None]) -> Callable[..., None]:
+        """Wrap a callback so that nothing it raises reaches the executor."""
+
+        def run(*args: Any) -> None:
+            try:
+                fn(*args)
+            except Exception as exc:
+                self._warn(
+                    "bad_inputs", f"internal_{name}", f"{type(exc).__name__}: {str(exc)[:200]}", error=True
+                )
+
+        return run
+
+    def _warn(self, category: str, reason: str, detail: str, error: bool = False) -> None:
+        line = self.stats.warn(category, reason, detail)
+        if line is not None:
+            (self.get_logger().error if error else self.get_logger().warning)(line)
+
+    def _now(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _check_stamp(self, topic: str, stamp: float) -> bool:
+        """False (counted) when a message is older than the last accepted one on its topic.
+
+        The node's clock going backwards (a restarted simulation) clears every history first."""
+        now = self._now()
+        if now + 1.0 < self._last_now:
+            self.get_logger().warning("clock jumped backwards: clearing stamp and pose histories")
+            self.last_stamp.clear()
+            self.poses.clear()
+            self.scans.clear()
+            self.last_frame_stamp = None
+        self._last_now = now
+        if not math.isfinite(stamp):
+            self._warn("bad_stamps", topic, "non-finite stamp")
+            return False
+        last = self.last_stamp.get(topic)
+        if last is not None and stamp < last:
+            self._warn("bad_stamps", topic, f"stamp {stamp:.3f} older than the last one {last:.3f}")
+            return False
+        self.last_stamp[topic] = stamp
+        return True
+
+    # ------------------------------------------------------------ inputs
+
+    def on_map(self, msg: OccupancyGrid) -> None:
+        try:
+            self.bounds = conv.bounds_from_map(msg)
+        except conv.InputError as exc:
+            self._warn("bad_inputs", exc.reason, str(exc))
+
+    def on_camera_info(self, msg: CameraInfo) -> None:
+        try:
+            self.camera = conv.camera_from_msg(msg)
+        except conv.InputError as exc:
+            self._warn("bad_inputs", exc.reason, str(exc))
+
+    def on_pose(self, msg: PoseStamped) -> None:
+        frame = msg.header.frame_id
+        if frame and frame.lstrip("/") != self.cfg.map_frame:
+            self._warn(
+                "bad_poses", "frame", f"robot pose in frame {frame[:32]!r}, expected {self.cfg.map_frame!r}"
+            )
+            return
+        try:
+            pose = conv.pose_from_msg(msg)
+        except conv.InputError as exc:
+            self._warn("bad_poses", exc.reason, str(exc))
+            return
+        t = conv.stamp_to_sec(msg.header.stamp)
+        if self._check_stamp("robot_pose", t):
+            self.poses.add(t, pose)
+
+    def on_scan(self, msg: LaserScan) -> None:
+        t = conv.stamp_to_sec(msg.header.stamp)
+        if not self._check_stamp("scan", t):
+            return
+        try:
+            scan = conv.scan_from_msg(msg)
+            validate_scan(scan, self.cfg.max_nan_fraction)
+        except (conv.InputError, ScanError) as exc:
+            self._warn("bad_scans", exc.reason, str(exc))
+            return
+        robot = self.poses.at(t)
+        if robot is None:
+            self._warn(
+                "dropped", "scan_no_pose", f"no robot pose within {self.cfg.pose_max_dt} s of scan {t:.3f}"
+            )
+            return
+        pts = scan_points(scan)
+        clusters = [c.transformed(robot) for c in find_reflectors(scan, self.reflector_params, pts)]
+        self.scans.append(ScanRecord(t, robot, robot.transform_array(pts[0]), clusters))
+        fov = (min(scan.angle_min, scan.angle_max), max(scan.angle_min, scan.angle_max))
+        self.candidates.update(clusters, self.objects, robot, self.cfg.sensing_radius, fov, t)
+        self.stats.bump("scans")
+
+    def on_image(self, msg: Image) -> None:
+        t = conv.stamp_to_sec(msg.header.stamp)
+        if not self._check_stamp("image", t):
+            return
+        if self.last_frame_stamp is not None and t - self.last_frame_stamp < 1.0 / self.cfg.image_rate_hz:
+            self.stats.count("dropped", "rate_limited")
+            return
+        if self.camera is None:
+            self._warn("dropped", "no_camera_info", "no valid /camera/camera_info yet")
+            return
+        t0 = time.perf_counter()
+        try:
+            gray = conv.image_to_gray(msg, (self.camera.width, self.camera.height))
+        except conv.InputError as exc:
+            self._warn("bad_images", exc.reason, str(exc))
+            return
+        self.last_frame_stamp = t
+        self.process_frame(gray, t)
+        self.frame_ms.append(1000.0 * (time.perf_counter() - t0))
+        self.stats.bump("frames")
+
+    # ------------------------------------------------------------ the work
+
+    def process_frame(self, gray: np.ndarray, t: float) -> None:
+        detections = self.reader.read(gray)
+        for _ in range(detections.errors):
+            self._warn("rejected", "unreadable", "a QR symbol was found but could not be decoded")
+        if not detections.codes:
+            return
+        robot = self.poses.at(t)
+        if robot is None:
+            self._warn(
+                "dropped", "image_no_pose", f"no robot pose within {self.cfg.pose_max_dt} s of frame {t:.3f}"
+            )
+            return
+        if self.bounds is None:
+            self._warn("dropped", "no_map", "no valid /map yet: cannot check payload targets")
+            return
+        assert self.camera is not None
+        for det in detections.codes:
+            try:
+                payload = parse_payload(det.data, self.bounds)
+            except PayloadError as exc:
+                self._warn("rejected", exc.reason, f"{exc} in {det.data[:48]!r}")
+                continue
+            self.stats.bump("decoded")
+            self._observe(payload, det.corners, robot, t)
+
+    def _observe(self, payload: Payload, corners: np.ndarray, robot: Pose2D, t: float) -> None:
+        c = self.cfg
+        assert self.camera is not None
+        est = estimate_face_pose(
+            corners, self.camera.k, self.camera.dist, c.code_size, c.code_height, c.camera_height
+        )
+        if est is None or est.distance > c.max_code_distance or est.reproj_px > c.max_reproj_px:
+            why = "no solution" if est is None else f"{est.distance:.2f} m, {est.reproj_px:.1f} px"
+            self._warn("dropped", "code_pose", f"unusable pose for {payload.id} face {payload.face}: {why}")
+            return
+        face_map = robot.compose(est.pose)
+        scan = min(self.scans, key=lambda s: abs(s.stamp - t), default=None)
+        fused_laser = False
+        if scan is not None and abs(scan.stamp - t) <= c.scan_image_max_dt:
+            fused = fuse_with_scan(
+                face_map,
+                face_width(payload.face, payload.size),
+                scan.points_map,
+                [(cl.x, cl.y) for cl in scan.clusters_map],
+                (scan.robot.x, scan.robot.y),
+                c.fuse_max_dist,
+                math.radians(c.fuse_max_angle_deg),
+            )
+            face_map, fused_laser = fused.pose, fused.laser
+        pose = object_from_face(face_map, payload.face, payload.size)
+        status = self.objects.observe(payload, pose, 1.0 if fused_laser else c.camera_weight, t)
+        self.stats.bump("sightings_laser" if fused_laser else "sightings_camera")
+        if status in ("conflict", "invalid"):
+            self._warn(
+                "rejected", status, f"code for {payload.id} face {payload.face} contradicts the known object"
+            )
+            return
+        if status in ("new", "moved"):
+            obj = self.objects.objects[payload.id]
+            verb = "recognized" if status == "new" else "moved"
+            where = f"({obj.pose.x:.3f}, {obj.pose.y:.3f}, {math.degrees(obj.pose.yaw):.1f} deg)"
+            how = "" if fused_laser else " [camera only]"
+            self.get_logger().info(f"{verb} object {payload.id} (face {payload.face}) at {where}{how}")
+        self.candidates.drop_known(self.objects)
+
+    # ------------------------------------------------------------ outputs
+
+    def on_timer(self) -> None:
+        self._publish()
+
+    def _publish(self, force: bool = False) -> None:
+        stamp = self.get_clock().now().to_msg()
+        frame = self.cfg.map_frame
+        self.pub_candidates.publish(conv.candidates_to_pose_array(self.candidates.published(), frame, stamp))
+        if force or self._published[0] != self.objects.version:
+            self.pub_objects.publish(
+                conv.objects_to_markers(self.objects.objects.values(), frame, stamp, self.cfg.object_height)
+            )
+        if force or self._published[1] != self.stats.version:
+            ms = np.array(self.frame_ms) if self.frame_ms else np.zeros(1)
+            text = self.stats.to_json(
+                objects=len(self.objects.objects),
+                candidates=len(self.candidates.published()),
+                frame_ms={
+                    "p50": round(float(np.percentile(ms, 50)), 2),
+                    "p99": round(float(np.percentile(ms, 99)), 2),
+                    "n": len(self.frame_ms),
+                },
+            )
+            self.pub_stats.publish(conv.stats_to_msg(text))
+        self._published = (self.objects.version, self.stats.version)
+
+
+def main(args: list[str] | None = None) -> None:
+    rclpy.init(args=args)
+    node: PerceptionNode | None = None
+    code = 0
+    try:
+        node = PerceptionNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ConfigError as exc:
+        print(f"perception: error: {exc}", file=sys.stderr)
+        code = 2
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    if code:
+        sys.exit(code)
+
+
+if __name__ == "__main__":
+    main()
