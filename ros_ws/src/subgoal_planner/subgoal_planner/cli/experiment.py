@@ -1,3 +1,100 @@
-def main(args=None) -> int:
-    print("hello")
+"""`subgoal-experiment`: the paper's Table II on a scenario (and the library condition)."""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+from ..core.experiment import (
+    CONDITIONS,
+    ExperimentConfig,
+    condition_stats,
+    run_experiment,
+    run_trial,
+    summary,
+)
+from ..core.scenario import ScenarioError, load_scenario
+from ..core.world import World
+from .common import CliError, positive_int, run_cli
+
+DESCRIPTIONS = {
+    "no_ig": "trial and error, no intermediate goals",
+    "ig": "series used, no reduction",
+    "ig_reduced": "series used, completed tasks reduced",
+    "ig_planned": "series used, planned transitions (beyond)",
+    "library": "library, from fresh initial states",
+}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="subgoal-experiment", description=__doc__)
+    p.add_argument("--scenario", required=True, help="built-in scenario name or path to a YAML file")
+    p.add_argument("--trials", type=positive_int, default=100)
+    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--workers", type=int, default=0, help="worker processes (default: one per core)")
+    p.add_argument("--max-steps", type=positive_int, default=20_000, help="step cap per run")
+    p.add_argument("--json", type=Path, help="write the results as JSON here")
+    p.add_argument("--plot", type=Path, help="draw the series of trial 0 as a PNG, like Fig. 4")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    return p
+
+
+def format_table(doc: dict[str, object], conditions: tuple[str, ...]) -> str:
+    """Table II-like text: one row per condition."""
+    stats = doc["conditions"]
+    assert isinstance(stats, dict)
+    head = (f"{'condition':<12} {'mean m':>9} {'std m':>9} {'min m':>8} {'max m':>9} {'success':>8} "
+            f"{'steps':>8}  meaning")
+    lines = [head, "-" * len(head)]
+    for name in conditions:
+        s = stats[name]
+        lines.append(f"{name:<12} {s['mean_distance_m']:9.1f} {s['std_distance_m']:9.1f} {s['min_distance_m']:8.1f} "
+                     f"{s['max_distance_m']:9.1f} {100 * s['success_rate']:7.0f}% {s['mean_steps']:8.0f}  "
+                     f"{DESCRIPTIONS.get(name, '')}")
+    return "\n".join(lines)
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_cli(_main, args)
+
+
+def _main(argv: list[str] | None) -> int:
+    ns = build_parser().parse_args(argv)
+    try:
+        scen = load_scenario(ns.scenario)
+        World.from_scenario(scen)  # fails early with a clear line on unusable holding poses
+    except ScenarioError as exc:
+        raise CliError(str(exc)) from None
+    cfg = ExperimentConfig(trials=ns.trials, seed=ns.seed, max_steps=ns.max_steps, workers=ns.workers)
+    t0 = time.perf_counter()
+    from tqdm import tqdm
+
+    with tqdm(total=cfg.trials, desc=f"{scen.name} trials", unit="trial", disable=ns.no_progress,
+              file=sys.stderr) as bar:
+        results = run_experiment(scen, cfg, progress=bar.update)
+    elapsed = time.perf_counter() - t0
+    doc = summary(scen, cfg, results)
+    doc["wall_time_s"] = round(elapsed, 2)
+    print(f"{scen.name}: {cfg.trials} trials, seed {cfg.seed}, {elapsed:.1f} s "
+          f"(mean series length {doc['mean_series_length']:.1f} intermediate goals)")
+    print(format_table(doc, CONDITIONS))
+    r = doc["ratios"]
+    print(f"no_ig / ig_reduced = {r['no_ig_over_ig_reduced']:.2f} (paper: 15)   "
+          f"ig_reduced / ig = {r['ig_reduced_over_ig']:.2f} (paper: 0.67)   "
+          f"no_ig / ig_planned = {r['no_ig_over_ig_planned']:.2f}")
+    if ns.json:
+        ns.json.parent.mkdir(parents=True, exist_ok=True)
+        ns.json.write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
+    if ns.plot:
+        from ..core.plotting import plot_series
+
+        world = World.from_scenario(scen)
+        _, series = run_trial(scen, world, cfg.seed, 0, cfg.max_steps)
+        if series is not None:
+            plot_series(scen, scen.start_state(), series, ns.plot)
+    failed = [c for c in CONDITIONS if condition_stats(results, c).success_rate < 1.0]
+    if failed:
+        print(f"warning: not every run succeeded in: {', '.join(failed)}", file=sys.stderr)
     return 0

@@ -61,7 +61,7 @@ def rect_corners(pose: ArrayLike, size: ArrayLike) -> FloatArray:
 def _project(corners: FloatArray, axes: FloatArray) -> tuple[FloatArray, FloatArray]:
     """Min and max of the corners' projections on each axis: (..., n_axes)."""
     proj = np.einsum("...ck,...ak->...ac", corners, axes)
-    return proj.min(axis=-1), proj.max(axis=-1)
+    return np.asarray(proj.min(axis=-1), dtype=np.float64), np.asarray(proj.max(axis=-1), dtype=np.float64)
 
 
 def _edge_normals(corners: FloatArray) -> FloatArray:

@@ -172,7 +172,8 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         return parse_scenario(text, source=text_name)
     if text_name not in builtin_names():
         raise ScenarioError(
-            text_name, "<name>", text_name, f"no built-in scenario of that name (built-ins: {', '.join(builtin_names())})"
+            text_name, "<name>", text_name,
+            f"no built-in scenario of that name (built-ins: {', '.join(builtin_names())})"
         )
     res = resources.files("subgoal_planner") / "scenarios" / f"{text_name}.yaml"
     return parse_scenario(res.read_text(encoding="utf-8"), source=f"builtin:{text_name}")
@@ -206,7 +207,9 @@ def scenario_from_mapping(data: object, source: str = "<memory>") -> Scenario:
         raise ScenarioError(source, "field", [width, height], "field larger than 100 m is not supported")
     cell = v.positive(data["cell"], "cell")
     if cell > min(width, height) / 4.0:
-        raise ScenarioError(source, "cell", cell, f"cell must be at most a quarter of the field's smaller side ({min(width, height) / 4:g} m)")
+        raise ScenarioError(source, "cell", cell,
+                            f"cell must be at most a quarter of the field's smaller side "
+                            f"({min(width, height) / 4:g} m)")
     if (width / cell) * (height / cell) > 250_000:
         raise ScenarioError(source, "cell", cell, "grid has more than 250000 cells; use a larger cell")
     robot = data["robot"]
@@ -303,7 +306,8 @@ class _Validator:
 def _inside_field(corners: FloatArray, scen: Scenario) -> bool:
     x, y = corners[..., 0], corners[..., 1]
     eps = 1e-9
-    return bool((x >= -eps).all() and (x <= scen.width + eps).all() and (y >= -eps).all() and (y <= scen.height + eps).all())
+    return bool((x >= -eps).all() and (x <= scen.width + eps).all()
+                and (y >= -eps).all() and (y <= scen.height + eps).all())
 
 
 def _static_corners(scen: Scenario) -> FloatArray:
@@ -334,7 +338,8 @@ def _check_geometry(scen: Scenario, source: str) -> None:
     stat = _static_corners(scen)
     for k, box in enumerate(scen.obstacles):
         if not _inside_field(stat[k], scen):
-            raise ScenarioError(source, f"obstacles[{k}]", [box.x, box.y, box.width, box.height], "obstacle outside the field")
+            raise ScenarioError(source, f"obstacles[{k}]", [box.x, box.y, box.width, box.height],
+                                "obstacle outside the field")
     sizes = scen.sizes()
     for which in ("start", "goal"):
         state = scen.start_state() if which == "start" else scen.goal_state()
@@ -342,9 +347,11 @@ def _check_geometry(scen: Scenario, source: str) -> None:
         for i, obj in enumerate(scen.objects):
             value = list(getattr(obj, which))
             if not _inside_field(corners[i], scen):
-                raise ScenarioError(source, f"objects[{i}].{which}", value, f"object {obj.id} is (partly) outside the field")
+                raise ScenarioError(source, f"objects[{i}].{which}", value,
+                                    f"object {obj.id} is (partly) outside the field")
             if len(stat) and rects_overlap(corners[i][None], stat).any():
-                raise ScenarioError(source, f"objects[{i}].{which}", value, f"object {obj.id} overlaps a static obstacle")
+                raise ScenarioError(source, f"objects[{i}].{which}", value,
+                                    f"object {obj.id} overlaps a static obstacle")
             for j in range(i):
                 if rects_overlap(corners[i], corners[j]):
                     raise ScenarioError(source, f"objects[{i}].{which}", value,

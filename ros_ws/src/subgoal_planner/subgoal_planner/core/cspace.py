@@ -1,0 +1,217 @@
+"""Cell decomposition of the configuration space of the robot, empty or carrying an object.
+
+The robot is a disk; carrying object i adds the object's rectangle, rigidly attached at the
+inverse of its holding pose. Configurations are (heading layer k, row r, column q): cell
+centres ((q + 0.5) * cell, (r + 0.5) * cell) and headings 2*pi*k/K. A configuration is free
+when the footprint keeps at least `clearance` from every obstacle; with
+clearance >= cell * sqrt(2) / 2 every straight move between neighbouring free cell centres,
+and the short hop from an exact pose to an adjacent free centre, is collision free.
+`rot_free[k]` holds where the whole sweep from heading k to k+1 is free (sampled so that no
+point of the footprint moves more than `sweep_step` between samples), so orientation changes
+never pass through walls.
+
+Static obstacles (walls outside the field, boxes) come from an occupancy grid and are
+dilated by a per-layer footprint kernel once; movable objects are exact rectangles whose
+C-obstacle templates are computed with the separating-axis test and cached by the pose's
+sub-cell offset and angle, so composing a state's masks is a few array ORs.
+"""
+from __future__ import annotations
+
+import math
+from collections import OrderedDict
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.signal import fftconvolve
+
+from .geometry import BoolArray, FloatArray, point_rect_distance, rect_corners
+
+TEMPLATE_CACHE_SIZE = 4096
+
+
+@dataclass(frozen=True)
+class GridSpec:
+    """The field [0, width] x [0, height] cut into square cells."""
+
+    width: float
+    height: float
+    cell: float
+
+    @property
+    def nx(self) -> int:
+        return math.ceil(self.width / self.cell - 1e-9)
+
+    @property
+    def ny(self) -> int:
+        return math.ceil(self.height / self.cell - 1e-9)
+
+    def centres(self) -> tuple[FloatArray, FloatArray]:
+        """x (W,) and y (H,) coordinates of the cell centres."""
+        xs = (np.arange(self.nx, dtype=np.float64) + 0.5) * self.cell
+        ys = (np.arange(self.ny, dtype=np.float64) + 0.5) * self.cell
+        return xs, ys
+
+
+@dataclass(frozen=True)
+class Footprint:
+    """Robot disk plus an optional attached rectangle (pose in the robot frame, size)."""
+
+    radius: float
+    rect_pose: tuple[float, float, float] | None = None
+    rect_size: tuple[float, float] | None = None
+
+    @property
+    def reach(self) -> float:
+        """Largest distance of any footprint point from the robot centre."""
+        if self.rect_pose is None or self.rect_size is None:
+            return self.radius
+        corners = rect_corners(np.array(self.rect_pose), np.array(self.rect_size))
+        return max(self.radius, float(np.linalg.norm(corners, axis=-1).max()))
+
+    def rect_corners_at(self, heading: float) -> FloatArray:
+        """Attached rectangle's corners (4, 2) relative to the robot centre at this heading."""
+        assert self.rect_pose is not None and self.rect_size is not None
+        x, y, th = self.rect_pose
+        c, s = math.cos(heading), math.sin(heading)
+        pose = np.array([c * x - s * y, s * x + c * y, heading + th])
+        return rect_corners(pose, np.array(self.rect_size))
+
+
+def _normals(corners: FloatArray) -> FloatArray:
+    """The two unit edge normals (2, 2) of a rectangle."""
+    e = np.stack([corners[1] - corners[0], corners[3] - corners[0]])
+    return e / np.linalg.norm(e, axis=-1, keepdims=True)
+
+
+def footprint_hits_rect(
+    points: FloatArray, fp: Footprint, headings: FloatArray, obstacle: FloatArray, clearance: float
+) -> BoolArray:
+    """(M,) whether the footprint at robot positions `points` (M, 2), at ANY of `headings`, comes
+    closer than `clearance` to the rectangle with corners `obstacle` (4, 2).
+
+    The attached rectangle uses the separating-axis test of the Minkowski difference,
+    inflated by `clearance` along the axes (square corners: slightly conservative).
+    """
+    hit = point_rect_distance(points, obstacle[None, :, :]) < fp.radius + clearance
+    if fp.rect_pose is None:
+        return np.asarray(hit)
+    b_normals = _normals(obstacle)
+    for heading in headings:
+        f = fp.rect_corners_at(float(heading))
+        normals = np.concatenate([b_normals, _normals(f)])
+        normals = np.concatenate([normals, -normals])  # (8, 2)
+        # p collides iff for every axis n: n.p < max_b n.b - min_f n.f + clearance
+        h = (obstacle @ normals.T).max(axis=0) - (f @ normals.T).min(axis=0) + clearance
+        hit |= ((points @ normals.T) < h).all(axis=1)
+    return np.asarray(hit)
+
+
+class CSpace:
+    """Free-configuration masks of one footprint on one static map, for any object placement."""
+
+    def __init__(
+        self,
+        grid: GridSpec,
+        occupied: BoolArray,
+        footprint: Footprint,
+        n_layers: int,
+        clearance: float,
+        sweep_step: float,
+    ) -> None:
+        if occupied.shape != (grid.ny, grid.nx):
+            raise ValueError(f"occupancy shape {occupied.shape} != grid {(grid.ny, grid.nx)}")
+        self.grid = grid
+        self.footprint = footprint
+        self.n_layers = 1 if footprint.rect_pose is None else n_layers
+        self.clearance = clearance
+        self.headings = 2.0 * math.pi * np.arange(self.n_layers) / self.n_layers
+        reach = footprint.reach
+        # headings sampled along each rotation sweep k -> k+1
+        dtheta = 2.0 * math.pi / self.n_layers
+        n_sweep = max(2, math.ceil(reach * dtheta / sweep_step) + 1)
+        self._sweeps = [np.linspace(h, h + dtheta, n_sweep) for h in self.headings]
+        self._pad = math.ceil((reach + clearance) / grid.cell) + 1
+        blocked_free, blocked_rot = self._static(occupied)
+        self.static_blocked = np.stack([blocked_free, blocked_rot])  # (2, K, H, W)
+        self._templates: OrderedDict[tuple[float, ...], tuple[int, int, BoolArray]] = OrderedDict()
+
+    # --- static part -------------------------------------------------------------------------
+    def _kernels(self) -> tuple[BoolArray, BoolArray]:
+        """Per layer, the cell offsets whose (full) square the footprint at a cell centre hits."""
+        p = self._pad
+        c = self.grid.cell
+        off = np.arange(-p, p + 1)
+        dq, dr = np.meshgrid(off, off)
+        half = 0.5 * c
+        square = np.array([[-half, -half], [half, -half], [half, half], [-half, half]])
+        k_free = np.zeros((self.n_layers, 2 * p + 1, 2 * p + 1), dtype=bool)
+        k_rot = np.zeros_like(k_free)
+        # Translate the robot instead of the square: robot at -offset relative to a square at 0.
+        pts = -np.stack([dq.ravel() * c, dr.ravel() * c], axis=1)
+        for k in range(self.n_layers):
+            k_free[k] = footprint_hits_rect(pts, self.footprint, self.headings[k : k + 1], square,
+                                            self.clearance).reshape(dq.shape)
+            k_rot[k] = footprint_hits_rect(pts, self.footprint, self._sweeps[k], square,
+                                           self.clearance).reshape(dq.shape)
+        return k_free, k_rot
+
+    def _static(self, occupied: BoolArray) -> tuple[BoolArray, BoolArray]:
+        p = self._pad
+        H, W = occupied.shape
+        padded = np.ones((H + 2 * p, W + 2 * p), dtype=np.float32)  # outside the field is wall
+        padded[p : p + H, p : p + W] = occupied
+        k_free, k_rot = self._kernels()
+        out = []
+        for kern in (k_free, k_rot):
+            # blocked[r, q] = any_d occupied[(r, q) + d] * kern[d]: correlate = convolve with flipped kernel
+            # (mode "full": output index i holds field cell i - 2p of the padded input's field cells)
+            conv = fftconvolve(padded[None], kern[:, ::-1, ::-1].astype(np.float32), mode="full", axes=(1, 2))
+            out.append(np.ascontiguousarray(conv[:, 2 * p : 2 * p + H, 2 * p : 2 * p + W] > 0.5))
+        return out[0], out[1]
+
+    # --- movable objects ----------------------------------------------------------------------
+    def _template(self, pose: FloatArray, size: FloatArray) -> tuple[int, int, BoolArray]:
+        """(row0, col0, blocked (2, K, h, w)) of a rectangle at pose, placed on the grid."""
+        c = self.grid.cell
+        fx, fy = pose[0] / c, pose[1] / c
+        bq, br = math.floor(fx), math.floor(fy)
+        key = (round(fx - bq, 9), round(fy - br, 9), round(float(pose[2]) % (2 * math.pi), 9),
+               round(float(size[0]), 9), round(float(size[1]), 9))
+        hit = self._templates.get(key)
+        if hit is not None:
+            self._templates.move_to_end(key)
+            r0, q0, blocked = hit
+            return br + r0, bq + q0, blocked
+        extent = 0.5 * math.hypot(float(size[0]), float(size[1]))
+        p = math.ceil((self.footprint.reach + extent + self.clearance) / c) + 1
+        off = np.arange(-p, p + 1)
+        dq, dr = np.meshgrid(off, off)
+        # local frame: base cell's lower-left corner at the origin
+        pts = np.stack([(dq.ravel() + 0.5) * c, (dr.ravel() + 0.5) * c], axis=1)
+        local_pose = np.array([(fx - bq) * c, (fy - br) * c, pose[2]])
+        corners = rect_corners(local_pose, size)
+        blocked = np.zeros((2, self.n_layers, 2 * p + 1, 2 * p + 1), dtype=bool)
+        for k in range(self.n_layers):
+            blocked[0, k] = footprint_hits_rect(pts, self.footprint, self.headings[k : k + 1], corners,
+                                                self.clearance).reshape(dq.shape)
+            blocked[1, k] = footprint_hits_rect(pts, self.footprint, self._sweeps[k], corners,
+                                                self.clearance).reshape(dq.shape)
+        self._templates[key] = (-p, -p, blocked)
+        if len(self._templates) > TEMPLATE_CACHE_SIZE:
+            self._templates.popitem(last=False)
+        return br - p, bq - p, blocked
+
+    def masks(self, poses: FloatArray, sizes: FloatArray) -> tuple[BoolArray, BoolArray]:
+        """Free masks (K, H, W) for translation and for rotation sweeps, with these objects placed."""
+        blocked = self.static_blocked.copy()
+        H, W = self.grid.ny, self.grid.nx
+        for pose, size in zip(poses, sizes, strict=True):
+            r0, q0, tmpl = self._template(pose, size)
+            h, w = tmpl.shape[2], tmpl.shape[3]
+            ra, qa = max(r0, 0), max(q0, 0)
+            rb, qb = min(r0 + h, H), min(q0 + w, W)
+            if ra >= rb or qa >= qb:
+                continue
+            blocked[:, :, ra:rb, qa:qb] |= tmpl[:, :, ra - r0 : rb - r0, qa - q0 : qb - q0]
+        free = ~blocked
+        return free[0], free[1]

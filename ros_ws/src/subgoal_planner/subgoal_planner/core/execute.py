@@ -1,0 +1,143 @@
+"""Use of a series of intermediate goals (Fig. 3): reach them one by one by random search, with or
+without completed-task reduction (eq. 7)."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .acquire import Series
+from .geometry import FloatArray
+from .trial import SearchStatus, random_search
+from .world import World
+
+
+@dataclass(frozen=True)
+class Execution:
+    """Outcome of following a series."""
+
+    status: SearchStatus
+    state: FloatArray
+    robot: FloatArray
+    distance: float
+    steps: int
+    transfers: int
+    reached: int  # intermediate goals reached (of len(series) - start)
+
+
+def follow_series(
+    world: World,
+    state: FloatArray,
+    robot: FloatArray,
+    series: Series,
+    rng: np.random.Generator,
+    reduce: bool = True,
+    start: int = 0,
+    max_steps: int = 20_000,
+) -> Execution:
+    """Reach series.states[start], [start+1], ..., [-1] in turn from `state`.
+
+    Between two intermediate goals the agent selects a task at random among the tasks not
+    reduced (all tasks when `reduce` is False) and one of its actions at random.
+    """
+    distance = 0.0
+    steps = 0
+    transfers = 0
+    reached = 0
+    all_tasks = np.arange(len(state))
+    for m in range(start, len(series)):
+        allowed = series.allowed_tasks(m) if reduce else all_tasks
+        res = random_search(world, state, robot, series.states[m], rng, allowed, max_steps - steps, escape=reduce)
+        distance += res.distance
+        steps += res.steps
+        transfers += res.transfers
+        state, robot = res.state, res.robot
+        if not res.reached:
+            return Execution(SearchStatus.STEP_CAP, state, robot, distance, steps, transfers, reached)
+        reached += 1
+    return Execution(SearchStatus.REACHED, state, robot, distance, steps, transfers, reached)
+
+
+def plan_transition(
+    world: World,
+    state: FloatArray,
+    robot: FloatArray,
+    target: FloatArray,
+    movable: np.ndarray,
+) -> list[int] | None:
+    """Cheapest order in which to carry the objects that differ from `target` straight to their
+    target configurations (every permutation is tried, each transfer planned on the grid).
+    Returns the order, or None when no order works without temporary moves."""
+    from itertools import permutations
+
+    from .world import TransferStatus, same_configs
+
+    diff = [int(i) for i in np.nonzero(~same_configs(state, target))[0]]
+    if any(i not in set(movable.tolist()) for i in diff):
+        return None
+    best: tuple[float, list[int]] | None = None
+    for order in permutations(diff):
+        s, r, total = state, robot, 0.0
+        for i in order:
+            res = world.transfer(s, r, i, target[i])
+            if res.status is not TransferStatus.DONE:
+                break
+            s, r, total = res.state, res.robot, total + res.distance
+        else:
+            if best is None or total < best[0]:
+                best = (total, list(order))
+    return None if best is None else best[1]
+
+
+def follow_series_planned(
+    world: World,
+    state: FloatArray,
+    robot: FloatArray,
+    series: Series,
+    rng: np.random.Generator,
+    start: int = 0,
+    max_steps: int = 20_000,
+) -> Execution:
+    """Beyond the paper (its future work 1: plan the actions between intermediate goals).
+
+    From the current state, carry the objects that differ straight to the farthest intermediate
+    goal that a single planned transition reaches (every object moved at most once, the cheapest
+    feasible order), skipping the goals in between; the series supplies what planning alone lacks,
+    the temporary configurations that resolve the order restrictions. Where no direct transition
+    reaches even the next goal, the paper's random search with reduction reaches it.
+    """
+    all_tasks = np.arange(len(state))
+    distance = 0.0
+    steps = 0
+    transfers = 0
+    reached = 0
+    m = start
+    while m < len(series):
+        order = plan_transition(world, state, robot, series.states[m], all_tasks)
+        if order is None:
+            sr = random_search(world, state, robot, series.states[m], rng, series.allowed_tasks(m),
+                               max_steps - steps, escape=True)
+            distance += sr.distance
+            steps += sr.steps
+            transfers += sr.transfers
+            state, robot = sr.state, sr.robot
+            if not sr.reached:
+                return Execution(SearchStatus.STEP_CAP, state, robot, distance, steps, transfers, reached)
+            reached += 1
+            m += 1
+            continue
+        b = m
+        while b + 1 < len(series):
+            nxt = plan_transition(world, state, robot, series.states[b + 1], all_tasks)
+            if nxt is None:
+                break
+            b, order = b + 1, nxt
+        for i in order:
+            res = world.transfer(state, robot, i, series.states[b][i])
+            state, robot = res.state, res.robot
+            distance += res.distance
+            steps += 1
+            transfers += 1
+        reached += b - m + 1
+        m = b + 1
+    return Execution(SearchStatus.REACHED, state, robot, distance, steps, transfers, reached)

@@ -1,0 +1,182 @@
+"""The paper's Table II experiment: per trial a fresh trial-and-error run (`no_ig`), acquisition of
+its series, then the series used without (`ig`) and with (`ig_reduced`) completed-task reduction.
+
+Each trial draws from its own `SeedSequence([seed, trial])`, so results do not depend on how
+trials are spread over worker processes.
+"""
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass, field
+from functools import lru_cache
+from typing import Any
+
+import numpy as np
+
+from .acquire import Series, acquire
+from .execute import follow_series, follow_series_planned
+from .scenario import Scenario, scenario_from_mapping
+from .trial import random_search
+from .world import PlannerConfig, World
+
+CONDITIONS = ("no_ig", "ig", "ig_reduced", "ig_planned")
+
+
+@dataclass(frozen=True)
+class RunOutcome:
+    """One condition of one trial."""
+
+    success: bool
+    distance: float  # m, robot travel (empty and loaded)
+    steps: int  # actions selected
+    transfers: int  # actions that moved an object
+
+
+@dataclass(frozen=True)
+class TrialResult:
+    """All conditions of one trial; `series_length` = number of acquired intermediate goals."""
+
+    trial: int
+    runs: dict[str, RunOutcome]
+    series_length: int
+    groups: int
+
+
+@dataclass(frozen=True)
+class ConditionStats:
+    """Table II row of one condition. Distances are over successful runs."""
+
+    mean_distance_m: float
+    std_distance_m: float
+    min_distance_m: float
+    max_distance_m: float
+    success_rate: float
+    mean_steps: float
+    mean_transfers: float
+
+
+@dataclass(frozen=True)
+class ExperimentConfig:
+    """What to run."""
+
+    trials: int
+    seed: int
+    max_steps: int = 20_000
+    workers: int = 0  # 0: one per core
+    planner: PlannerConfig = field(default_factory=PlannerConfig)
+
+
+@lru_cache(maxsize=4)
+def _world(scenario_key: str, scenario_json: str, planner: PlannerConfig) -> tuple[Scenario, World]:
+    """One World per scenario and process (building it precomputes the static C-spaces)."""
+    import json
+
+    del scenario_key
+    scen = scenario_from_mapping(json.loads(scenario_json), source="<experiment>")
+    return scen, World.from_scenario(scen, planner)
+
+
+def trial_rngs(seed: int, trial: int, n: int = 3) -> list[np.random.Generator]:
+    """Independent generators for the conditions of one trial."""
+    return [np.random.default_rng(s) for s in np.random.SeedSequence([seed, trial]).spawn(n)]
+
+
+def run_trial(scen: Scenario, world: World, seed: int, trial: int, max_steps: int) -> tuple[TrialResult, Series | None]:
+    """no_ig, acquisition, ig and ig_reduced for one trial."""
+    rng_t, rng_ig, rng_red, rng_plan = trial_rngs(seed, trial, 4)
+    start = scen.start_state()
+    robot = np.array(scen.robot_start)
+    goal = scen.goal_state()
+    base = random_search(world, start, robot, goal, rng_t, max_steps=max_steps, record=True)
+    runs = {"no_ig": RunOutcome(base.reached, base.distance, base.steps, base.transfers)}
+    if not base.reached:
+        failed = RunOutcome(False, 0.0, 0, 0)
+        return TrialResult(trial, {**runs, "ig": failed, "ig_reduced": failed, "ig_planned": failed}, 0, 0), None
+    assert base.states is not None
+    series = acquire(base.states, goal)
+    for name, rng, reduce in (("ig", rng_ig, False), ("ig_reduced", rng_red, True)):
+        ex = follow_series(world, start, robot, series, rng, reduce=reduce, max_steps=max_steps)
+        runs[name] = RunOutcome(ex.status.value == "reached", ex.distance, ex.steps, ex.transfers)
+    ex = follow_series_planned(world, start, robot, series, rng_plan, max_steps=max_steps)
+    runs["ig_planned"] = RunOutcome(ex.status.value == "reached", ex.distance, ex.steps, ex.transfers)
+    return TrialResult(trial, runs, len(series), len(series.groups)), series
+
+
+def _run_chunk(args: tuple[str, PlannerConfig, int, Sequence[int], int]) -> list[TrialResult]:
+    scenario_json, planner, seed, trials, max_steps = args
+    scen, world = _world(str(hash(scenario_json)), scenario_json, planner)
+    return [run_trial(scen, world, seed, t, max_steps)[0] for t in trials]
+
+
+def run_experiment(
+    scen: Scenario,
+    cfg: ExperimentConfig,
+    progress: Callable[[int], None] | None = None,
+) -> list[TrialResult]:
+    """Run cfg.trials trials, in parallel over worker processes; results ordered by trial."""
+    import json
+
+    scenario_json = json.dumps(scen.to_dict(), sort_keys=True)
+    workers = cfg.workers or os.cpu_count() or 1
+    workers = max(1, min(workers, cfg.trials))
+    tasks = [(scenario_json, cfg.planner, cfg.seed, [t], cfg.max_steps) for t in range(cfg.trials)]
+    results: list[TrialResult] = []
+    if workers == 1:
+        for task in tasks:
+            results.extend(_run_chunk(task))
+            if progress:
+                progress(1)
+    else:
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            for chunk in pool.map(_run_chunk, tasks):
+                results.extend(chunk)
+                if progress:
+                    progress(len(chunk))
+    return sorted(results, key=lambda r: r.trial)
+
+
+def condition_stats(results: Sequence[TrialResult], name: str) -> ConditionStats:
+    """Aggregate one condition over trials."""
+    runs = [r.runs[name] for r in results if name in r.runs]
+    ok = [x for x in runs if x.success]
+    d = np.array([x.distance for x in ok]) if ok else np.array([math.nan])
+    return ConditionStats(
+        mean_distance_m=float(d.mean()),
+        std_distance_m=float(d.std()),
+        min_distance_m=float(d.min()),
+        max_distance_m=float(d.max()),
+        success_rate=len(ok) / max(1, len(runs)),
+        mean_steps=float(np.mean([x.steps for x in runs])) if runs else math.nan,
+        mean_transfers=float(np.mean([x.transfers for x in runs])) if runs else math.nan,
+    )
+
+
+def summary(scen: Scenario, cfg: ExperimentConfig, results: Sequence[TrialResult],
+            conditions: Sequence[str] = CONDITIONS) -> dict[str, Any]:
+    """The JSON document written by `subgoal-experiment --json`."""
+    stats = {name: asdict(condition_stats(results, name)) for name in conditions}
+    out: dict[str, Any] = {
+        "scenario": scen.name,
+        "scenario_hash": scen.content_hash(),
+        "trials": cfg.trials,
+        "seed": cfg.seed,
+        "conditions": stats,
+        "mean_series_length": float(np.mean([r.series_length for r in results])) if results else math.nan,
+    }
+    no_ig = stats.get("no_ig", {}).get("mean_distance_m", math.nan)
+    red = stats.get("ig_reduced", {}).get("mean_distance_m", math.nan)
+    ig = stats.get("ig", {}).get("mean_distance_m", math.nan)
+    planned = stats.get("ig_planned", {}).get("mean_distance_m", math.nan)
+    out["ratios"] = {"no_ig_over_ig_reduced": no_ig / red if red else math.nan,
+                     "ig_reduced_over_ig": red / ig if ig else math.nan,
+                     "no_ig_over_ig_planned": no_ig / planned if planned else math.nan}
+    return out
+
+
+def iter_chunks(n: int, size: int) -> Iterator[list[int]]:
+    """[0..size), [size..2*size), ... up to n."""
+    for a in range(0, n, size):
+        yield list(range(a, min(n, a + size)))

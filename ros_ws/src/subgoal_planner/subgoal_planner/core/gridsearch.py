@@ -1,0 +1,229 @@
+"""Shortest paths on a layered grid (heading layers x rows x columns), compiled with numba.
+
+A heap-based search cannot be vectorised with numpy, and a per-cell Python loop is far too
+slow for thousands of path queries per second, so the two kernels here are compiled once
+(and cached on disk) by numba. Moves: the 8 grid neighbours within a layer (cost = cell or
+cell*sqrt(2), i.e. the robot's travel), and in-place rotation to the next/previous heading
+layer (wrapping), allowed only where the swept footprint is free (`rot_free[k]` covers the
+sweep from layer k to layer k+1) and costing `rot_cost` (a small tie-breaker, not distance).
+"""
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+from numpy.typing import NDArray
+
+SQRT2 = math.sqrt(2.0)
+# status codes of bounded_flood
+FLOOD_DISCONNECTED = 0
+FLOOD_REACHED = 1
+FLOOD_BUDGET = 2
+
+_DR = np.array([-1, -1, -1, 0, 0, 1, 1, 1], dtype=np.int64)
+_DQ = np.array([-1, 0, 1, -1, 1, -1, 0, 1], dtype=np.int64)
+
+
+@nb.njit(cache=True, nogil=True)
+def _heap_push(hp: NDArray[np.float64], hn: NDArray[np.int64], size: int, prio: float, node: int) -> int:
+    i = size
+    hp[i] = prio
+    hn[i] = node
+    while i > 0:
+        parent = (i - 1) >> 1
+        if hp[parent] <= hp[i]:
+            break
+        hp[parent], hp[i] = hp[i], hp[parent]
+        hn[parent], hn[i] = hn[i], hn[parent]
+        i = parent
+    return size + 1
+
+
+@nb.njit(cache=True, nogil=True)
+def _heap_pop(hp: NDArray[np.float64], hn: NDArray[np.int64], size: int) -> int:
+    size -= 1
+    hp[0] = hp[size]
+    hn[0] = hn[size]
+    i = 0
+    while True:
+        left = 2 * i + 1
+        if left >= size:
+            break
+        child = left
+        if left + 1 < size and hp[left + 1] < hp[left]:
+            child = left + 1
+        if hp[i] <= hp[child]:
+            break
+        hp[child], hp[i] = hp[i], hp[child]
+        hn[child], hn[i] = hn[i], hn[child]
+        i = child
+    return size
+
+
+@nb.njit(cache=True, nogil=True)
+def astar(
+    free: NDArray[np.bool_],
+    rot_free: NDArray[np.bool_],
+    start: NDArray[np.int64],
+    goal: NDArray[np.int64],
+    cell: float,
+    rot_cost: float,
+) -> tuple[float, NDArray[np.int64]]:
+    """A* from start (k, r, q) to goal (k, r, q); returns (cost, path (M, 3)) or (inf, empty)."""
+    K, H, W = free.shape
+    n = K * H * W
+    g = np.full(n, np.inf)
+    parent = np.full(n, -1, dtype=np.int64)
+    closed = np.zeros(n, dtype=np.bool_)
+    cap = 1024
+    hp = np.empty(cap, dtype=np.float64)
+    hn = np.empty(cap, dtype=np.int64)
+    s = (start[0] * H + start[1]) * W + start[2]
+    t = (goal[0] * H + goal[1]) * W + goal[2]
+    gk, gr, gq = goal[0], goal[1], goal[2]
+    g[s] = 0.0
+    size = _heap_push(hp, hn, 0, 0.0, s)
+    found = False
+    while size > 0:
+        node = hn[0]
+        size = _heap_pop(hp, hn, size)
+        if closed[node]:
+            continue
+        closed[node] = True
+        if node == t:
+            found = True
+            break
+        q = node % W
+        r = (node // W) % H
+        k = node // (W * H)
+        base = g[node]
+        # neighbours: 8 translations in the layer, then 2 rotations
+        for m in range(10):
+            if m < 8:
+                nr = r + _DR[m]
+                nq = q + _DQ[m]
+                if nr < 0 or nr >= H or nq < 0 or nq >= W:
+                    continue
+                nk = k
+                if not free[nk, nr, nq]:
+                    continue
+                step = cell * SQRT2 if _DR[m] != 0 and _DQ[m] != 0 else cell
+            else:
+                if K == 1:
+                    break
+                nr = r
+                nq = q
+                if m == 8:
+                    if not rot_free[k, r, q]:
+                        continue
+                    nk = (k + 1) % K
+                else:
+                    km = (k - 1 + K) % K
+                    if not rot_free[km, r, q]:
+                        continue
+                    nk = km
+                step = rot_cost
+            nb_node = (nk * H + nr) * W + nq
+            if closed[nb_node]:
+                continue
+            cand = base + step
+            if cand < g[nb_node]:
+                g[nb_node] = cand
+                parent[nb_node] = node
+                dr = abs(nr - gr)
+                dq = abs(nq - gq)
+                dk = abs(nk - gk)
+                if K - dk < dk:
+                    dk = K - dk
+                h = cell * (max(dr, dq) + (SQRT2 - 1.0) * min(dr, dq)) + rot_cost * dk
+                if size >= cap:
+                    cap *= 2
+                    hp2 = np.empty(cap, dtype=np.float64)
+                    hn2 = np.empty(cap, dtype=np.int64)
+                    hp2[:size] = hp[:size]
+                    hn2[:size] = hn[:size]
+                    hp = hp2
+                    hn = hn2
+                size = _heap_push(hp, hn, size, cand + h, nb_node)
+    if not found:
+        return np.inf, np.empty((0, 3), dtype=np.int64)
+    count = 0
+    node = t
+    while node != -1:
+        count += 1
+        node = parent[node]
+    path = np.empty((count, 3), dtype=np.int64)
+    node = t
+    for i in range(count - 1, -1, -1):
+        path[i, 0] = node // (W * H)
+        path[i, 1] = (node // W) % H
+        path[i, 2] = node % W
+        node = parent[node]
+    return g[t], path
+
+
+@nb.njit(cache=True, nogil=True)
+def bounded_flood(
+    free: NDArray[np.bool_],
+    rot_free: NDArray[np.bool_],
+    source: NDArray[np.int64],
+    target: NDArray[np.int64],
+    budget: int,
+) -> int:
+    """Breadth-first flood from source: REACHED target, DISCONNECTED (exhausted), or BUDGET spent.
+
+    Moves are symmetric, so flooding from the goal first proves cheaply that a goal in a small
+    enclosed pocket is unreachable, before A* would exhaust the (large) start component.
+    """
+    K, H, W = free.shape
+    n = K * H * W
+    seen = np.zeros(n, dtype=np.bool_)
+    queue = np.empty(min(n, budget + 16), dtype=np.int64)
+    s = (source[0] * H + source[1]) * W + source[2]
+    t = (target[0] * H + target[1]) * W + target[2]
+    head = 0
+    tail = 0
+    queue[tail] = s
+    tail += 1
+    seen[s] = True
+    while head < tail:
+        node = queue[head]
+        head += 1
+        if node == t:
+            return FLOOD_REACHED
+        q = node % W
+        r = (node // W) % H
+        k = node // (W * H)
+        for m in range(10):
+            if m < 8:
+                nr = r + _DR[m]
+                nq = q + _DQ[m]
+                if nr < 0 or nr >= H or nq < 0 or nq >= W:
+                    continue
+                nk = k
+                if not free[nk, nr, nq]:
+                    continue
+            else:
+                if K == 1:
+                    break
+                nr = r
+                nq = q
+                if m == 8:
+                    if not rot_free[k, r, q]:
+                        continue
+                    nk = (k + 1) % K
+                else:
+                    km = (k - 1 + K) % K
+                    if not rot_free[km, r, q]:
+                        continue
+                    nk = km
+            nb_node = (nk * H + nr) * W + nq
+            if seen[nb_node]:
+                continue
+            if tail >= budget:
+                return FLOOD_BUDGET
+            seen[nb_node] = True
+            queue[tail] = nb_node
+            tail += 1
+    return FLOOD_DISCONNECTED

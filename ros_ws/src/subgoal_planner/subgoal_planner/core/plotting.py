@@ -1,0 +1,76 @@
+"""Pictures: a series of intermediate goals as a grid of snapshots, like the paper's Fig. 4."""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+from matplotlib.axes import Axes
+from matplotlib.patches import Polygon, Rectangle
+
+from .acquire import Series
+from .geometry import FloatArray, rect_corners
+from .scenario import Scenario
+
+COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown", "tab:pink",
+          "tab:olive", "tab:cyan", "tab:gray", "gold", "navy")
+
+
+def draw_field(ax: Axes, scen: Scenario, state: FloatArray, highlight: int | None = None,
+               goals: bool = True, ids: tuple[str, ...] | None = None) -> None:
+    """The field, static obstacles, goal outlines (dashed) and the objects of `state`."""
+    ids = ids or scen.object_ids
+    ax.add_patch(Rectangle((0, 0), scen.width, scen.height, fill=False, lw=1.5, color="black"))
+    for box in scen.obstacles:
+        ax.add_patch(Rectangle((box.x, box.y), box.width, box.height, color="dimgray"))
+    index = {o.id: k for k, o in enumerate(scen.objects)}
+    for n, oid in enumerate(ids):
+        k = index[oid]
+        obj = scen.objects[k]
+        color = COLORS[k % len(COLORS)]
+        if goals:
+            g = rect_corners(obj.goal, obj.size)
+            ax.add_patch(Polygon(g, closed=True, fill=False, ls="--", lw=1.0, color=color))
+        c = rect_corners(state[n], obj.size)
+        ax.add_patch(Polygon(c, closed=True, color=color, alpha=0.85,
+                             ec="black" if highlight == n else color, lw=2.5 if highlight == n else 0.5))
+        front = 0.5 * (c[1] + c[2])
+        ax.plot([state[n][0], front[0]], [state[n][1], front[1]], color="black", lw=0.8)
+        ax.text(state[n][0], state[n][1], oid, ha="center", va="center", fontsize=8, color="white", weight="bold")
+    ax.set_xlim(-0.05, scen.width + 0.05)
+    ax.set_ylim(-0.05, scen.height + 0.05)
+    ax.set_aspect("equal")
+    ax.set_xticks([])
+    ax.set_yticks([])
+
+
+def plot_series(scen: Scenario, start: FloatArray, series: Series, path: Path, title: str = "") -> None:
+    """Initial state, then every intermediate goal with its group, index and target task."""
+    panels = len(series) + 1
+    cols = min(5, panels)
+    rows = math.ceil(panels / cols)
+    aspect = scen.height / scen.width
+    fig, axes = plt.subplots(rows, cols, figsize=(3.0 * cols, 3.0 * rows * aspect + 0.6), squeeze=False)
+    for n, ax in enumerate(axes.ravel()):
+        if n >= panels:
+            ax.axis("off")
+            continue
+        letter = chr(ord("a") + n) if n < 26 else str(n)
+        if n == 0:
+            draw_field(ax, scen, start)
+            ax.set_title(f"({letter}) initial state", fontsize=9)
+            continue
+        m = n - 1
+        task = int(series.task[m])
+        draw_field(ax, scen, series.states[m], highlight=task)
+        kind = "goal" if m == len(series) - 1 else f"group {int(series.group[m]) + 1}, j={int(series.index[m])}"
+        ax.set_title(f"({letter}) {kind}: target {scen.objects[task].id}", fontsize=9)
+    fig.suptitle(title or f"{scen.name}: series of {len(series)} intermediate goals "
+                          f"({len(series.groups)} groups); dashed = goals", fontsize=11)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

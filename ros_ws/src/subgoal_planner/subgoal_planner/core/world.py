@@ -1,0 +1,344 @@
+"""The rearrangement world: static map, objects, shortest paths and the transfer action.
+
+A state is an (N, 3) array of object configurations (x, y, theta) in the map frame; the
+robot's pose is kept beside it. `World.transfer` is the one action of the paper's Table I:
+go (empty) to the object's holding pose, lift, carry it to the target configuration, lower.
+Its cost is the robot's travelled path length, empty and loaded.
+"""
+from __future__ import annotations
+
+import math
+from collections import OrderedDict
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from enum import Enum
+
+import numpy as np
+
+from .cspace import CSpace, Footprint, GridSpec
+from .geometry import BoolArray, FloatArray, compose, inverse, rect_corners, wrap_angle
+from .gridsearch import FLOOD_DISCONNECTED, astar, bounded_flood
+from .scenario import Scenario, ScenarioError
+
+POSE_TOL = 1e-6
+
+
+def same_config(a: FloatArray, b: FloatArray, tol: float = POSE_TOL) -> bool:
+    """Whether two configurations (x, y, theta) are equal (angles compared modulo 2*pi)."""
+    return bool(abs(a[0] - b[0]) <= tol and abs(a[1] - b[1]) <= tol and abs(float(wrap_angle(a[2] - b[2]))) <= tol)
+
+
+def same_configs(a: FloatArray, b: FloatArray, tol: float = POSE_TOL) -> BoolArray:
+    """Element-wise `same_config` over (..., 3) arrays."""
+    d = np.abs(a - b)
+    ang = np.abs(wrap_angle(a[..., 2] - b[..., 2]))
+    return np.asarray((d[..., 0] <= tol) & (d[..., 1] <= tol) & (ang <= tol))
+
+
+class PlanStatus(Enum):
+    """Outcome of a path query."""
+
+    OK = "ok"
+    START_BLOCKED = "start_blocked"
+    GOAL_BLOCKED = "goal_blocked"
+    NO_PATH = "no_path"
+
+
+@dataclass(frozen=True)
+class PathPlan:
+    """A collision-free path: poses (M, 3) from the exact start to the exact goal, length in m."""
+
+    status: PlanStatus
+    poses: FloatArray = field(default_factory=lambda: np.zeros((0, 3)))
+    length: float = 0.0
+
+    @property
+    def ok(self) -> bool:
+        return self.status is PlanStatus.OK
+
+
+class TransferStatus(Enum):
+    """Outcome of transferring one object (the paper's actions)."""
+
+    DONE = "done"
+    NOOP = "noop"  # the object already is at the target
+    UNREACHABLE = "unreachable"  # no empty path to the object's holding pose
+    BLOCKED = "blocked"  # no loaded path to the target, or the target is not free
+
+
+@dataclass(frozen=True)
+class Transfer:
+    """Result of `World.transfer`: new state and robot pose (unchanged unless DONE) and cost."""
+
+    status: TransferStatus
+    state: FloatArray
+    robot: FloatArray
+    distance: float = 0.0
+    empty: PathPlan | None = None
+    loaded: PathPlan | None = None
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """Cell decomposition parameters."""
+
+    n_layers: int = 16  # heading layers for the loaded robot (multiple of 4: temporary headings lie on layers)
+    clearance: float | None = None  # None: cell * sqrt(2) / 2, the least that makes grid moves exact
+    sweep_step: float = 0.01  # m, largest footprint displacement between sampled sweep headings
+    rot_cost: float = 1e-3  # tie-breaking cost of one heading-layer rotation (not travel)
+    flood_budget: int = 4000  # cells flooded from the goal before A* (cheap proof of enclosed goals)
+
+    def resolved_clearance(self, cell: float) -> float:
+        return cell * math.sqrt(2.0) / 2.0 + 1e-9 if self.clearance is None else self.clearance
+
+
+def occupancy_from_scenario(scen: Scenario) -> BoolArray:
+    """Cells (H, W) whose square overlaps a static box with positive area."""
+    grid = GridSpec(scen.width, scen.height, scen.cell)
+    occ = np.zeros((grid.ny, grid.nx), dtype=bool)
+    c = scen.cell
+    for box in scen.obstacles:
+        q0 = max(0, math.floor(box.x / c + 1e-9))
+        q1 = min(grid.nx, math.ceil((box.x + box.width) / c - 1e-9))
+        r0 = max(0, math.floor(box.y / c + 1e-9))
+        r1 = min(grid.ny, math.ceil((box.y + box.height) / c - 1e-9))
+        occ[r0:r1, q0:q1] = True
+    # cells straddling the field's border are partly wall
+    if grid.nx * c > scen.width + 1e-9:
+        occ[:, -1] = True
+    if grid.ny * c > scen.height + 1e-9:
+        occ[-1, :] = True
+    return occ
+
+
+class World:
+    """Static map + robot + the movable objects' shapes; answers path and transfer queries."""
+
+    def __init__(
+        self,
+        grid: GridSpec,
+        occupied: BoolArray,
+        robot_radius: float,
+        ids: Sequence[str],
+        sizes: FloatArray,
+        holdings: FloatArray,
+        config: PlannerConfig | None = None,
+        _shared: tuple[CSpace, list[CSpace]] | None = None,
+    ) -> None:
+        self.config = config or PlannerConfig()
+        self.grid = grid
+        self.occupied = occupied
+        self.robot_radius = robot_radius
+        self.ids = tuple(ids)
+        self.sizes = np.asarray(sizes, dtype=np.float64).reshape(-1, 2)
+        self.holdings = np.asarray(holdings, dtype=np.float64).reshape(-1, 3)
+        self.clearance = self.config.resolved_clearance(grid.cell)
+        if _shared is not None:
+            self.disk, self.carry = _shared
+        else:
+            self.disk = CSpace(grid, occupied, Footprint(robot_radius), 1, self.clearance, self.config.sweep_step)
+            self.carry = [
+                CSpace(grid, occupied, Footprint(robot_radius, _tuple3(inverse(h)), (float(s[0]), float(s[1]))),
+                       self.config.n_layers, self.clearance, self.config.sweep_step)
+                for h, s in zip(self.holdings, self.sizes, strict=True)
+            ]
+        self._mask_cache: OrderedDict[tuple[int, bytes], tuple[BoolArray, BoolArray]] = OrderedDict()
+        self._placeable: dict[tuple[int, int], FloatArray] = {}
+        self.queries = 0
+
+    @classmethod
+    def from_scenario(cls, scen: Scenario, config: PlannerConfig | None = None, check: bool = True) -> World:
+        """World of a scenario; with `check`, prove every holding pose and the robot start usable."""
+        world = cls(GridSpec(scen.width, scen.height, scen.cell), occupancy_from_scenario(scen), scen.robot_radius,
+                    scen.object_ids, scen.sizes(), scen.holdings(), config)
+        if check:
+            world.check_scenario(scen)
+        return world
+
+    def subset(self, indices: Sequence[int]) -> World:
+        """The same world with only these objects (sharing the precomputed C-spaces)."""
+        idx = list(indices)
+        return World(self.grid, self.occupied, self.robot_radius, [self.ids[i] for i in idx], self.sizes[idx],
+                     self.holdings[idx], self.config, _shared=(self.disk, [self.carry[i] for i in idx]))
+
+    @property
+    def n_objects(self) -> int:
+        return len(self.ids)
+
+    def check_scenario(self, scen: Scenario) -> None:
+        """Raise ScenarioError when a holding pose can never be reached or the robot start is stuck."""
+        empty = np.zeros((0, 3))
+        for i, obj in enumerate(scen.objects):
+            for which, pose in (("start", np.array(obj.start)), ("goal", np.array(obj.goal))):
+                hold = self.holding_pose(i, pose)
+                free, rot = self.disk.masks(pose[None], self.sizes[i : i + 1])
+                if self._connect(self.disk, free, rot, hold) is None:
+                    raise ScenarioError(scen.source, f"objects[{i}].holding", list(obj.holding),
+                                        f"holding pose of {obj.id} at its {which} is not reachable by the robot "
+                                        f"(needs {self.clearance:.3f} m clearance from walls, obstacles "
+                                        "and the object)")
+                free, rot = self.carry[i].masks(empty, np.zeros((0, 2)))
+                if self._connect(self.carry[i], free, rot, hold) is None:
+                    raise ScenarioError(scen.source, f"objects[{i}].{which}", list(pose),
+                                        f"robot carrying {obj.id} cannot stand at its holding pose at its {which} "
+                                        f"(needs {self.clearance:.3f} m clearance from walls and obstacles)")
+        free, rot = self.disk.masks(scen.start_state(), self.sizes)
+        if self._connect(self.disk, free, rot, np.array(scen.robot_start)) is None:
+            raise ScenarioError(scen.source, "robot.start", list(scen.robot_start),
+                                f"the robot start has less than {self.clearance:.3f} m clearance")
+
+    # --- poses ---------------------------------------------------------------------------------
+    def holding_pose(self, i: int, obj_pose: FloatArray) -> FloatArray:
+        """Robot pose that lifts object i standing at obj_pose."""
+        return compose(obj_pose, self.holdings[i])
+
+    # --- masks -----------------------------------------------------------------------------------
+    def _masks(self, which: int, state: FloatArray) -> tuple[BoolArray, BoolArray]:
+        """Masks for the disk (which = -1) or for carrying object `which`, among the other objects."""
+        key = (which, state.tobytes())
+        hit = self._mask_cache.get(key)
+        if hit is not None:
+            self._mask_cache.move_to_end(key)
+            return hit
+        if which < 0:
+            masks = self.disk.masks(state, self.sizes)
+        else:
+            keep = np.arange(len(state)) != which
+            masks = self.carry[which].masks(state[keep], self.sizes[keep])
+        self._mask_cache[key] = masks
+        if len(self._mask_cache) > 16:
+            self._mask_cache.popitem(last=False)
+        return masks
+
+    # --- path queries ------------------------------------------------------------------------------
+    def plan_empty(self, start: FloatArray, goal: FloatArray, state: FloatArray) -> PathPlan:
+        """Shortest path of the empty robot among all objects of `state`."""
+        free, rot = self._masks(-1, state)
+        return self._plan(self.disk, free, rot, start, goal)
+
+    def plan_carry(self, i: int, start: FloatArray, goal: FloatArray, state: FloatArray) -> PathPlan:
+        """Shortest path of the robot carrying object i among the other objects of `state`."""
+        free, rot = self._masks(i, state)
+        return self._plan(self.carry[i], free, rot, start, goal)
+
+    def _connect(self, cs: CSpace, free: BoolArray, rot: BoolArray, pose: FloatArray) -> tuple[int, int, int] | None:
+        """Grid configuration adjacent to an exact pose from which the hop to it is collision free."""
+        c = self.grid.cell
+        x, y = float(pose[0]), float(pose[1])
+        q0, r0 = math.floor(x / c - 0.5), math.floor(y / c - 0.5)
+        cands = []
+        for r in (r0, r0 + 1):
+            for q in (q0, q0 + 1):
+                if 0 <= r < self.grid.ny and 0 <= q < self.grid.nx:
+                    d = math.hypot((q + 0.5) * c - x, (r + 0.5) * c - y)
+                    if d <= self.clearance + 1e-9:
+                        cands.append((d, r, q))
+        cands.sort()
+        K = cs.n_layers
+        if K == 1:
+            for _, r, q in cands:
+                if free[0, r, q]:
+                    return (0, r, q)
+            return None
+        t = (float(pose[2]) % (2 * math.pi)) / (2 * math.pi / K)
+        k0 = math.floor(t) % K
+        frac = t - math.floor(t)
+        for _, r, q in cands:
+            if frac < 1e-7:
+                if free[k0, r, q]:
+                    return (k0, r, q)
+            elif frac > 1 - 1e-7:
+                if free[(k0 + 1) % K, r, q]:
+                    return ((k0 + 1) % K, r, q)
+            elif rot[k0, r, q]:
+                return (k0 if frac < 0.5 else (k0 + 1) % K, r, q)
+        return None
+
+    def _plan(self, cs: CSpace, free: BoolArray, rot: BoolArray, start: FloatArray, goal: FloatArray) -> PathPlan:
+        self.queries += 1
+        start = np.asarray(start, dtype=np.float64)
+        goal = np.asarray(goal, dtype=np.float64)
+        s = self._connect(cs, free, rot, start)
+        if s is None:
+            return PathPlan(PlanStatus.START_BLOCKED)
+        g = self._connect(cs, free, rot, goal)
+        if g is None:
+            return PathPlan(PlanStatus.GOAL_BLOCKED)
+        s_arr = np.array(s, dtype=np.int64)
+        g_arr = np.array(g, dtype=np.int64)
+        if s == g:
+            return PathPlan(PlanStatus.OK, np.stack([start, goal]), float(math.hypot(*(goal[:2] - start[:2]))))
+        if bounded_flood(free, rot, g_arr, s_arr, self.config.flood_budget) == FLOOD_DISCONNECTED:
+            return PathPlan(PlanStatus.NO_PATH)
+        cost, cells = astar(free, rot, s_arr, g_arr, self.grid.cell, self.config.rot_cost)
+        if not math.isfinite(cost):
+            return PathPlan(PlanStatus.NO_PATH)
+        c = self.grid.cell
+        xy = (cells[:, [2, 1]].astype(np.float64) + 0.5) * c
+        if cs.n_layers == 1:
+            th = np.full(len(cells), float(start[2]))
+        else:
+            th = wrap_angle(cells[:, 0] * (2 * math.pi / cs.n_layers))
+        mid = np.column_stack([xy, th])
+        poses = np.vstack([start[None], mid, goal[None]])
+        length = float(np.hypot(*np.diff(poses[:, :2], axis=0).T).sum())
+        return PathPlan(PlanStatus.OK, poses, length)
+
+    # --- the action ------------------------------------------------------------------------------
+    def transfer(self, state: FloatArray, robot: FloatArray, i: int, target: FloatArray) -> Transfer:
+        """Carry object i to target: empty path to its holding pose, loaded path to the target."""
+        if same_config(state[i], target):
+            return Transfer(TransferStatus.NOOP, state, robot)
+        hold = self.holding_pose(i, state[i])
+        empty = self.plan_empty(robot, hold, state)
+        if not empty.ok:
+            return Transfer(TransferStatus.UNREACHABLE, state, robot, empty=empty)
+        dest = self.holding_pose(i, target)
+        loaded = self.plan_carry(i, hold, dest, state)
+        if not loaded.ok:
+            return Transfer(TransferStatus.BLOCKED, state, robot, empty=empty, loaded=loaded)
+        new_state = state.copy()
+        new_state[i] = target
+        return Transfer(TransferStatus.DONE, new_state, dest, empty.length + loaded.length, empty, loaded)
+
+    def placeable(self, i: int, heading_index: int) -> FloatArray:
+        """Cell centres (M, 2) where object i at heading heading_index * pi/2 lies inside the field
+        clear of static obstacles: the free space random temporary configurations are drawn from."""
+        key = (i, heading_index % 4)
+        hit = self._placeable.get(key)
+        if hit is None:
+            xs, ys = self.grid.centres()
+            gx, gy = np.meshgrid(xs, ys)
+            pts = np.column_stack([gx.ravel(), gy.ravel()])
+            poses = np.column_stack([pts, np.full(len(pts), heading_index * math.pi / 2)])
+            corners = rect_corners(poses, self.sizes[i])
+            W, H = self.grid.width, self.grid.height
+            inside = ((corners[..., 0] >= -1e-9) & (corners[..., 0] <= W + 1e-9)
+                      & (corners[..., 1] >= -1e-9) & (corners[..., 1] <= H + 1e-9)).all(axis=1)
+            c = self.grid.cell
+            # no occupied cell under the object: count them with a summed-area table
+            lo = np.clip(np.floor((corners.min(axis=1) + 1e-9) / c).astype(np.int64), 0, None)
+            hi = np.ceil((corners.max(axis=1) - 1e-9) / c).astype(np.int64)
+            hi[:, 0] = np.minimum(hi[:, 0], self.grid.nx)
+            hi[:, 1] = np.minimum(hi[:, 1], self.grid.ny)
+            sat = np.zeros((self.grid.ny + 1, self.grid.nx + 1), dtype=np.int64)
+            sat[1:, 1:] = self.occupied.cumsum(0).cumsum(1)
+            r0, r1, q0, q1 = lo[:, 1], hi[:, 1], lo[:, 0], hi[:, 0]
+            count = sat[r1, q1] - sat[r0, q1] - sat[r1, q0] + sat[r0, q0]
+            ok = inside & (count == 0)
+            hit = pts[ok]
+            self._placeable[key] = hit
+        return hit
+
+    def random_temporary(self, i: int, rng: np.random.Generator) -> FloatArray:
+        """A random temporary configuration of object i: a free cell centre, heading in {0, pi/2, pi, 3pi/2}."""
+        k = int(rng.integers(4))
+        cands = self.placeable(i, k)
+        if len(cands) == 0:
+            raise ValueError(f"object {self.ids[i]} fits nowhere in the field at heading {k * 90} deg")
+        xy = cands[int(rng.integers(len(cands)))]
+        return np.array([xy[0], xy[1], float(wrap_angle(k * math.pi / 2))])
+
+
+def _tuple3(a: FloatArray) -> tuple[float, float, float]:
+    return (float(a[0]), float(a[1]), float(a[2]))
