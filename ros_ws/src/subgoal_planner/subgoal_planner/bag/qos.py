@@ -73,8 +73,8 @@ def qos_from_rclpy(profile: Any) -> Qos:
 def qos_to_rclpy(qos: Qos, *, default_depth: int = DEFAULT_PLAYBACK_DEPTH) -> Any:
     """A valid rclpy ``QoSProfile`` for creating an endpoint from a recorded ``Qos``.
 
-    Policies an endpoint cannot request (``unknown``, or history without a depth) are replaced by
-    the ROS defaults: keep_last(``default_depth``), reliable, volatile, automatic liveliness.
+    Policies an endpoint cannot use (``unknown``, ``best_available``, history without a depth) are
+    replaced by the ROS defaults: keep_last(``default_depth``), reliable, volatile, automatic.
     """
     from rclpy.duration import Duration
     from rclpy.qos import (
@@ -92,18 +92,19 @@ def qos_to_rclpy(qos: Qos, *, default_depth: int = DEFAULT_PLAYBACK_DEPTH) -> An
     else:
         history, depth = HistoryPolicy.KEEP_LAST, default_depth
     reliability = {
+        QosReliability.SYSTEM_DEFAULT: ReliabilityPolicy.SYSTEM_DEFAULT,
         QosReliability.RELIABLE: ReliabilityPolicy.RELIABLE,
         QosReliability.BEST_EFFORT: ReliabilityPolicy.BEST_EFFORT,
     }.get(qos.reliability, ReliabilityPolicy.RELIABLE)
     durability = {
+        QosDurability.SYSTEM_DEFAULT: DurabilityPolicy.SYSTEM_DEFAULT,
         QosDurability.TRANSIENT_LOCAL: DurabilityPolicy.TRANSIENT_LOCAL,
         QosDurability.VOLATILE: DurabilityPolicy.VOLATILE,
     }.get(qos.durability, DurabilityPolicy.VOLATILE)
-    liveliness = (
-        LivelinessPolicy.MANUAL_BY_TOPIC
-        if qos.liveliness == QosLiveliness.MANUAL_BY_TOPIC
-        else LivelinessPolicy.AUTOMATIC
-    )
+    liveliness = {
+        QosLiveliness.SYSTEM_DEFAULT: LivelinessPolicy.SYSTEM_DEFAULT,
+        QosLiveliness.MANUAL_BY_TOPIC: LivelinessPolicy.MANUAL_BY_TOPIC,
+    }.get(qos.liveliness, LivelinessPolicy.AUTOMATIC)
 
     def duration(t: QosTime) -> Any:
         return Duration(nanoseconds=_time_to_ns(t))

@@ -9,6 +9,7 @@ no partial message is ever returned. ``BagSummary.recovered`` then says what hap
 """
 from __future__ import annotations
 
+import re
 import struct
 import zlib
 from collections.abc import Collection, Iterator
@@ -419,7 +420,11 @@ class BagReader:
             reader = Reader(path)
             reader.open()
         except Exception as exc:  # rosbags raises many kinds for bad files
-            raise BagError(f"{path}: {_reason(exc)}") from None
+            reason = _reason(exc)
+            if reason.startswith("Could not load YAML"):
+                where = re.search(r"line \d+, column \d+", reason)
+                reason = "metadata.yaml is not valid YAML" + (f" ({where.group(0)})" if where else "")
+            raise BagError(f"{path}: {reason}") from None
         self._reader = reader
         try:
             topics: dict[tuple[str, str], TopicSummary] = {}
