@@ -29,7 +29,7 @@ def claim_domain(start: int | None = None) -> tuple[int, IO[str]]:
     for k in range(len(ids)):
         domain = ids[(offset + k) % len(ids)]
         path = LOCK_DIR / f"subgoal-ros-domain-{domain}.lock"
-        handle = open(path, "a+", encoding="utf-8")
+        handle = open(path, "a+", encoding="utf-8")  # noqa: SIM115 - held open: the lock lives with it
         try:
             fcntl.flock(handle.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError:

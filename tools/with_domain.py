@@ -11,7 +11,7 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from ros_domain import claim_domain, loopback_env  # noqa: E402
+from ros_domain import claim_domain, loopback_env
 
 
 def main(argv: list[str]) -> int:

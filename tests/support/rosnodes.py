@@ -118,7 +118,7 @@ class TopicProbe:
         while self._running and self.context.ok():
             try:
                 self._executor.spin_once(timeout_sec=0.05)
-            except Exception:  # noqa: BLE001 - shutting down
+            except Exception:
                 if not self._running:
                     return
                 raise

@@ -5,7 +5,8 @@ inverse of its holding pose. Configurations are (heading layer k, row r, column 
 centres ((q + 0.5) * cell, (r + 0.5) * cell) and headings 2*pi*k/K. A configuration is free
 when the footprint keeps at least `clearance` from every obstacle; with
 clearance >= cell * sqrt(2) / 2 every straight move between neighbouring free cell centres,
-and the short hop from an exact pose to an adjacent free centre, is collision free.
+the short hop from an exact pose to an adjacent free centre, and a straight shortcut whose
+densely sampled points all fall in free cells, is collision free.
 `rot_free[k]` holds where the whole sweep from heading k to k+1 is free (sampled so that no
 point of the footprint moves more than `sweep_step` between samples), so orientation changes
 never pass through walls.

@@ -227,3 +227,59 @@ def bounded_flood(
             queue[tail] = nb_node
             tail += 1
     return FLOOD_DISCONNECTED
+
+
+@nb.njit(cache=True, nogil=True)
+def _point_covered(free: NDArray[np.bool_], k: int, x: float, y: float, cell: float, reach: float) -> bool:
+    """Whether a free cell centre of layer k lies within `reach` of (x, y) (among the 4 nearest)."""
+    H = free.shape[1]
+    W = free.shape[2]
+    q0 = int(math.floor(x / cell - 0.5))
+    r0 = int(math.floor(y / cell - 0.5))
+    for r in range(r0, r0 + 2):
+        for q in range(q0, q0 + 2):
+            if (0 <= r < H and 0 <= q < W and free[k, r, q]
+                    and math.hypot((q + 0.5) * cell - x, (r + 0.5) * cell - y) <= reach):
+                return True
+    return False
+
+
+@nb.njit(cache=True, nogil=True)
+def _segment_clear(free: NDArray[np.bool_], k: int, x0: float, y0: float, x1: float, y1: float, cell: float,
+                   reach: float) -> bool:
+    """Whether every sample of the segment (at most cell/20 apart) is covered by a free cell centre."""
+    length = math.hypot(x1 - x0, y1 - y0)
+    n = int(math.ceil(length / (0.05 * cell))) + 1
+    for s in range(n + 1):
+        t = s / n
+        if not _point_covered(free, k, x0 + t * (x1 - x0), y0 + t * (y1 - y0), cell, reach):
+            return False
+    return True
+
+
+@nb.njit(cache=True, nogil=True)
+def shortcut(free: NDArray[np.bool_], xy: NDArray[np.float64], layer: NDArray[np.int64], cell: float,
+             reach: float) -> NDArray[np.int64]:
+    """Indices of the points of a grid path kept by greedy line-of-sight shortcutting.
+
+    Points i < j are joined directly when they and every point between lie in one heading layer
+    and each sample of the segment lies within `reach` of a free cell centre (reach = clearance
+    minus the sample spacing: the free centre's clearance then covers the whole segment).
+    """
+    m = len(xy)
+    keep = np.empty(m, dtype=np.int64)
+    count = 0
+    i = 0
+    keep[count] = 0
+    count += 1
+    while i < m - 1:
+        j_best = i + 1
+        j = i + 2
+        while j < m and layer[j] == layer[i] and layer[j - 1] == layer[i]:
+            if _segment_clear(free, layer[i], xy[i, 0], xy[i, 1], xy[j, 0], xy[j, 1], cell, reach):
+                j_best = j
+            j += 1
+        keep[count] = j_best
+        count += 1
+        i = j_best
+    return keep[:count]

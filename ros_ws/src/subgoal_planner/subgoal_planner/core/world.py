@@ -17,7 +17,7 @@ import numpy as np
 
 from .cspace import CSpace, Footprint, GridSpec
 from .geometry import BoolArray, FloatArray, compose, inverse, rect_corners, wrap_angle
-from .gridsearch import FLOOD_DISCONNECTED, astar, bounded_flood
+from .gridsearch import FLOOD_DISCONNECTED, astar, bounded_flood, shortcut
 from .scenario import Scenario, ScenarioError
 
 POSE_TOL = 1e-6
@@ -83,13 +83,14 @@ class PlannerConfig:
     """Cell decomposition parameters."""
 
     n_layers: int = 16  # heading layers for the loaded robot (multiple of 4: temporary headings lie on layers)
-    clearance: float | None = None  # None: cell * sqrt(2) / 2, the least that makes grid moves exact
+    clearance: float | None = None  # None: cell * (sqrt(2)/2 + 1/20): grid moves and shortcuts exact
     sweep_step: float = 0.01  # m, largest footprint displacement between sampled sweep headings
     rot_cost: float = 1e-3  # tie-breaking cost of one heading-layer rotation (not travel)
     flood_budget: int = 4000  # cells flooded from the goal before A* (cheap proof of enclosed goals)
+    smooth: bool = True  # shorten grid paths by line-of-sight shortcuts within a heading layer
 
     def resolved_clearance(self, cell: float) -> float:
-        return cell * math.sqrt(2.0) / 2.0 + 1e-9 if self.clearance is None else self.clearance
+        return cell * (math.sqrt(2.0) / 2.0 + 0.05) if self.clearance is None else self.clearance
 
 
 def occupancy_from_scenario(scen: Scenario) -> BoolArray:
@@ -281,6 +282,9 @@ class World:
             th = wrap_angle(cells[:, 0] * (2 * math.pi / cs.n_layers))
         mid = np.column_stack([xy, th])
         poses = np.vstack([start[None], mid, goal[None]])
+        layers = np.concatenate([[cells[0, 0]], cells[:, 0], [cells[-1, 0]]]).astype(np.int64)
+        if self.config.smooth:
+            poses = poses[shortcut(free, np.ascontiguousarray(poses[:, :2]), layers, c, self.clearance - 0.05 * c)]
         length = float(np.hypot(*np.diff(poses[:, :2], axis=0).T).sum())
         return PathPlan(PlanStatus.OK, poses, length)
 
