@@ -92,12 +92,7 @@ def camera_from_msg(msg: CameraInfo) -> CameraModel:
     if k is None or not np.isfinite(k).all():
         raise InputError("camera_info K is not 9 finite numbers", "camera_info")
     if not (
-        k[0, 0] > 0.0
-        and k[1, 1] > 0.0
-        and k[2, 2] == 1.0
-        and k[1, 0] == 0.0
-        and k[2, 0] == 0.0
-        and k[2, 1] == 0.0
+        k[0, 0] > 0.0 and k[1, 1] > 0.0 and k[2, 2] == 1.0 and k[1, 0] == 0.0 and k[2, 0] == 0.0 and k[2, 1] == 0.0
     ):
         raise InputError("camera_info K is not a pinhole matrix with positive focal lengths", "camera_info")
     if not (0 < msg.width <= MAX_IMAGE_SIDE and 0 < msg.height <= MAX_IMAGE_SIDE):
@@ -161,9 +156,7 @@ def bounds_from_map(msg: OccupancyGrid) -> FieldBounds:
         raise InputError(f"map is {w}x{h} cells with {len(msg.data)} values", "map")
     width, height = ox + w * res, oy + h * res
     if not (0.0 < width <= 1e4 and 0.0 < height <= 1e4):
-        raise InputError(
-            f"map extent {width:.3g} x {height:.3g} m does not contain a field at the origin", "map"
-        )
+        raise InputError(f"map extent {width:.3g} x {height:.3g} m does not contain a field at the origin", "map")
     return FieldBounds(width, height)
 
 
@@ -191,9 +184,7 @@ def object_info(obj: TrackedObject) -> dict[str, Any]:
     }
 
 
-def objects_to_markers(
-    objects: Iterable[TrackedObject], frame_id: str, stamp: Time, height: float
-) -> MarkerArray:
+def objects_to_markers(objects: Iterable[TrackedObject], frame_id: str, stamp: Time, height: float) -> MarkerArray:
     """Per object a CUBE (ns "objects", pose, scale = size x height) and a TEXT_VIEW_FACING
     (ns "objects_info", same id, text = JSON {"id","target","holding","size","faces","seen"})."""
     out = MarkerArray()
@@ -283,9 +274,7 @@ def scan_to_msg(
     return msg
 
 
-def image_to_msg(
-    rgb: UInt8Array, stamp: Time, frame_id: str = "camera_optical", encoding: str = "rgb8"
-) -> Image:
+def image_to_msg(rgb: UInt8Array, stamp: Time, frame_id: str = "camera_optical", encoding: str = "rgb8") -> Image:
     msg = Image()
     msg.header.frame_id, msg.header.stamp = frame_id, stamp
     msg.height, msg.width = int(rgb.shape[0]), int(rgb.shape[1])
@@ -330,9 +319,7 @@ def pose_to_msg(pose: Pose2D, stamp: Time, frame_id: str = "map") -> PoseStamped
     return msg
 
 
-def map_msg(
-    width_m: float, height_m: float, resolution: float, stamp: Time, frame_id: str = "map"
-) -> OccupancyGrid:
+def map_msg(width_m: float, height_m: float, resolution: float, stamp: Time, frame_id: str = "map") -> OccupancyGrid:
     msg = OccupancyGrid()
     msg.header.frame_id, msg.header.stamp = frame_id, stamp
     msg.info.resolution = float(resolution)

@@ -32,15 +32,9 @@ class Spec:
 SPECS: dict[str, Spec] = {
     # reflectors
     "sensing_radius": Spec(0.8, 0.0, 30.0, True, doc="m, reflectors are looked for within this radius"),
-    "intensity_threshold": Spec(
-        500.0, 0.0, 1e9, True, doc="scan intensity at or above which a return is a reflector"
-    ),
-    "reflector_width": Spec(
-        0.06, 0.0, 1.0, True, doc="m, width of a reflector strip (clusters up to 2x are kept)"
-    ),
-    "cluster_gap": Spec(
-        0.05, 0.0, 1.0, True, doc="m, max distance between neighbouring returns of one strip"
-    ),
+    "intensity_threshold": Spec(500.0, 0.0, 1e9, True, doc="scan intensity at or above which a return is a reflector"),
+    "reflector_width": Spec(0.06, 0.0, 1.0, True, doc="m, width of a reflector strip (clusters up to 2x are kept)"),
+    "cluster_gap": Spec(0.05, 0.0, 1.0, True, doc="m, max distance between neighbouring returns of one strip"),
     "min_cluster_points": Spec(3, 1, 1000, doc="returns a strip needs to count"),
     "max_nan_fraction": Spec(0.5, 0.0, 1.0, doc="scans with more NaN ranges than this fraction are rejected"),
     # the printed code and the camera mount
@@ -49,43 +43,26 @@ SPECS: dict[str, Spec] = {
     "camera_height": Spec(0.17, 0.0, 3.0, doc="m, height of camera_optical above the floor"),
     "object_height": Spec(0.25, 0.0, 3.0, True, doc="m, box height (marker scale z)"),
     "qr_backend": Spec("zxing", choices=BACKENDS, doc="QR decoder"),
+    "qr_upscale": Spec(2.0, 0.0, 4.0, doc="zxing: second pass on the frame enlarged this much (<= 1: off)"),
     "max_code_distance": Spec(1.5, 0.0, 20.0, True, doc="m, code pose estimates further away are ignored"),
-    "max_reproj_px": Spec(
-        3.0, 0.0, 100.0, True, doc="px, RMS corner error above which a code pose is refused"
-    ),
+    "max_reproj_px": Spec(3.0, 0.0, 100.0, True, doc="px, RMS corner error above which a code pose is refused"),
     # fusion and tracking
-    "fuse_max_dist": Spec(
-        0.15, 0.0, 2.0, doc="m, camera face estimate to reflector cluster distance for fusion"
-    ),
-    "fuse_max_angle_deg": Spec(
-        25.0, 0.0, 90.0, doc="deg, camera/laser face-normal disagreement allowed for fusion"
-    ),
+    "fuse_max_dist": Spec(0.15, 0.0, 2.0, doc="m, camera face estimate to reflector cluster distance for fusion"),
+    "fuse_max_angle_deg": Spec(25.0, 0.0, 90.0, doc="deg, camera/laser face-normal disagreement allowed for fusion"),
     "camera_weight": Spec(0.2, 0.0, 1.0, True, doc="weight of a camera-only sighting (laser-refined: 1)"),
-    "moved_dist": Spec(
-        0.15, 0.0, 10.0, True, doc="m, a sighting further than this from the estimate restarts it"
-    ),
+    "moved_dist": Spec(0.15, 0.0, 10.0, True, doc="m, a sighting further than this from the estimate restarts it"),
     "moved_angle_deg": Spec(15.0, 0.0, 180.0, True, doc="deg, same for yaw"),
     "max_weight": Spec(20.0, 1.0, 1e6, doc="cap on an estimate's accumulated weight"),
     "candidate_merge_dist": Spec(0.15, 0.0, 2.0, True, doc="m, clusters this close are one candidate"),
     "candidate_min_hits": Spec(2, 1, 1000, doc="scans a candidate must be seen in before it is published"),
-    "candidate_miss_limit": Spec(
-        10, 1, 100000, doc="scans in view without it before a candidate is forgotten"
-    ),
-    "associate_dist": Spec(
-        0.1, 0.0, 2.0, doc="m, a cluster this close to a known object's footprint is that object"
-    ),
+    "candidate_miss_limit": Spec(10, 1, 100000, doc="scans in view without it before a candidate is forgotten"),
+    "associate_dist": Spec(0.1, 0.0, 2.0, doc="m, a cluster this close to a known object's footprint is that object"),
     # time and rates
     "image_rate_hz": Spec(15.0, 0.0, 1000.0, True, doc="max camera frames processed per second"),
-    "publish_rate_hz": Spec(
-        5.0, 0.0, 1000.0, True, doc="rate of /perception/candidates and checks for changes"
-    ),
-    "pose_max_dt": Spec(
-        0.1, 0.0, 10.0, True, doc="s, max stamp gap between a sensor message and a robot pose"
-    ),
+    "publish_rate_hz": Spec(5.0, 0.0, 1000.0, True, doc="rate of /perception/candidates and checks for changes"),
+    "pose_max_dt": Spec(0.1, 0.0, 10.0, True, doc="s, max stamp gap between a sensor message and a robot pose"),
     "pose_history_s": Spec(3.0, 0.1, 600.0, doc="s, robot poses kept for stamp lookup"),
-    "scan_image_max_dt": Spec(
-        0.3, 0.0, 10.0, True, doc="s, max stamp gap between a frame and the scan fused with it"
-    ),
+    "scan_image_max_dt": Spec(0.3, 0.0, 10.0, True, doc="s, max stamp gap between a frame and the scan fused with it"),
     "warn_throttle_s": Spec(5.0, 0.0, 3600.0, doc="s, one warning per reason per this period"),
     "map_frame": Spec("map", doc="frame of /robot_pose, /map and the outputs"),
 }
@@ -104,6 +81,7 @@ class Config:
     camera_height: float
     object_height: float
     qr_backend: str
+    qr_upscale: float
     max_code_distance: float
     max_reproj_px: float
     fuse_max_dist: float

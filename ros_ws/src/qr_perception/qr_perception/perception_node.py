@@ -15,7 +15,7 @@ import sys
 import time
 from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -115,9 +115,7 @@ class PoseHistory:
             t0, t1 = self.stamps[i - 1], self.stamps[i]
             if t1 - t0 <= 2.0 * self.max_dt:
                 return interpolate_pose(self.poses[i - 1], self.poses[i], (t - t0) / (t1 - t0))
-        best = min(
-            (j for j in (i - 1, i) if 0 <= j < len(self.stamps)), key=lambda j: abs(self.stamps[j] - t)
-        )
+        best = min((j for j in (i - 1, i) if 0 <= j < len(self.stamps)), key=lambda j: abs(self.stamps[j] - t))
         return self.poses[best] if abs(self.stamps[best] - t) <= self.max_dt else None
 
 
@@ -127,7 +125,7 @@ class PerceptionNode(Node):
         self.cfg: Config = self._load_parameters()
         c = self.cfg
         self.stats = Stats(c.warn_throttle_s)
-        self.reader = QrReader(c.qr_backend)
+        self.reader = QrReader(c.qr_backend, c.qr_upscale)
         self.reflector_params = ReflectorParams(
             sensing_radius=c.sensing_radius,
             intensity_threshold=c.intensity_threshold,
@@ -136,10 +134,11 @@ class PerceptionNode(Node):
             max_width=2.0 * c.reflector_width,
             max_nan_fraction=c.max_nan_fraction,
         )
+        # clusters for fusing with a code are looked for as far as codes are used; candidates only
+        # inside the sensing radius
+        self.fusion_params = replace(self.reflector_params, sensing_radius=max(c.sensing_radius, c.max_code_distance))
         self.objects = ObjectTracker(
-            TrackerParams(
-                moved_dist=c.moved_dist, moved_angle=math.radians(c.moved_angle_deg), max_weight=c.max_weight
-            )
+            TrackerParams(moved_dist=c.moved_dist, moved_angle=math.radians(c.moved_angle_deg), max_weight=c.max_weight)
         )
         self.candidates = CandidateTracker(
             CandidateParams(
@@ -162,27 +161,20 @@ class PerceptionNode(Node):
         self.pub_candidates = self.create_publisher(PoseArray, "/perception/candidates", RELIABLE)
         self.pub_objects = self.create_publisher(MarkerArray, "/objects", LATCHED)
         self.pub_stats = self.create_publisher(String, "/perception/stats", LATCHED)
-        self.create_subscription(
-            LaserScan, "/scan", self._guard("scan", self.on_scan), qos_profile_sensor_data
-        )
-        self.create_subscription(
-            Image, "/camera/image_raw", self._guard("image", self.on_image), LATEST_IMAGE
-        )
+        self.create_subscription(LaserScan, "/scan", self._guard("scan", self.on_scan), qos_profile_sensor_data)
+        self.create_subscription(Image, "/camera/image_raw", self._guard("image", self.on_image), LATEST_IMAGE)
         self.create_subscription(
             CameraInfo,
             "/camera/camera_info",
             self._guard("camera_info", self.on_camera_info),
             qos_profile_sensor_data,
         )
-        self.create_subscription(
-            PoseStamped, "/robot_pose", self._guard("robot_pose", self.on_pose), RELIABLE
-        )
+        self.create_subscription(PoseStamped, "/robot_pose", self._guard("robot_pose", self.on_pose), RELIABLE)
         self.create_subscription(OccupancyGrid, "/map", self._guard("map", self.on_map), LATCHED)
         self.create_timer(1.0 / c.publish_rate_hz, self._guard("timer", self.on_timer))
         self._publish(force=True)
         self.get_logger().info(
-            f"perception up: backend {c.qr_backend}, sensing radius {c.sensing_radius} m, "
-            f"code {c.code_size} m"
+            f"perception up: backend {c.qr_backend}, sensing radius {c.sensing_radius} m, code {c.code_size} m"
         )
 
     # ------------------------------------------------------------ setup
@@ -209,9 +201,7 @@ class PerceptionNode(Node):
             try:
                 fn(*args)
             except Exception as exc:
-                self._warn(
-                    "bad_inputs", f"internal_{name}", f"{type(exc).__name__}: {str(exc)[:200]}", error=True
-                )
+                self._warn("bad_inputs", f"internal_{name}", f"{type(exc).__name__}: {str(exc)[:200]}", error=True)
 
         return run
 
@@ -262,9 +252,7 @@ class PerceptionNode(Node):
     def on_pose(self, msg: PoseStamped) -> None:
         frame = msg.header.frame_id
         if frame and frame.lstrip("/") != self.cfg.map_frame:
-            self._warn(
-                "bad_poses", "frame", f"robot pose in frame {frame[:32]!r}, expected {self.cfg.map_frame!r}"
-            )
+            self._warn("bad_poses", "frame", f"robot pose in frame {frame[:32]!r}, expected {self.cfg.map_frame!r}")
             return
         try:
             pose = conv.pose_from_msg(msg)
@@ -287,22 +275,23 @@ class PerceptionNode(Node):
             return
         robot = self.poses.at(t)
         if robot is None:
-            self._warn(
-                "dropped", "scan_no_pose", f"no robot pose within {self.cfg.pose_max_dt} s of scan {t:.3f}"
-            )
+            self._warn("dropped", "scan_no_pose", f"no robot pose within {self.cfg.pose_max_dt} s of scan {t:.3f}")
             return
         pts = scan_points(scan)
-        clusters = [c.transformed(robot) for c in find_reflectors(scan, self.reflector_params, pts)]
+        clusters = [c.transformed(robot) for c in find_reflectors(scan, self.fusion_params, pts)]
         self.scans.append(ScanRecord(t, robot, robot.transform_array(pts[0]), clusters))
+        radius = self.cfg.sensing_radius
+        near = [c for c in clusters if math.hypot(c.x - robot.x, c.y - robot.y) <= radius]
         fov = (min(scan.angle_min, scan.angle_max), max(scan.angle_min, scan.angle_max))
-        self.candidates.update(clusters, self.objects, robot, self.cfg.sensing_radius, fov, t)
+        self.candidates.update(near, self.objects, robot, radius, fov, t)
         self.stats.bump("scans")
 
     def on_image(self, msg: Image) -> None:
         t = conv.stamp_to_sec(msg.header.stamp)
         if not self._check_stamp("image", t):
             return
-        if self.last_frame_stamp is not None and t - self.last_frame_stamp < 1.0 / self.cfg.image_rate_hz:
+        # 10 % slack: a camera running at exactly the limit (with jitter) is not halved
+        if self.last_frame_stamp is not None and t - self.last_frame_stamp < 0.9 / self.cfg.image_rate_hz:
             self.stats.count("dropped", "rate_limited")
             return
         if self.camera is None:
@@ -329,9 +318,7 @@ class PerceptionNode(Node):
             return
         robot = self.poses.at(t)
         if robot is None:
-            self._warn(
-                "dropped", "image_no_pose", f"no robot pose within {self.cfg.pose_max_dt} s of frame {t:.3f}"
-            )
+            self._warn("dropped", "image_no_pose", f"no robot pose within {self.cfg.pose_max_dt} s of frame {t:.3f}")
             return
         if self.bounds is None:
             self._warn("dropped", "no_map", "no valid /map yet: cannot check payload targets")
@@ -349,9 +336,7 @@ class PerceptionNode(Node):
     def _observe(self, payload: Payload, corners: np.ndarray, robot: Pose2D, t: float) -> None:
         c = self.cfg
         assert self.camera is not None
-        est = estimate_face_pose(
-            corners, self.camera.k, self.camera.dist, c.code_size, c.code_height, c.camera_height
-        )
+        est = estimate_face_pose(corners, self.camera.k, self.camera.dist, c.code_size, c.code_height, c.camera_height)
         if est is None or est.distance > c.max_code_distance or est.reproj_px > c.max_reproj_px:
             why = "no solution" if est is None else f"{est.distance:.2f} m, {est.reproj_px:.1f} px"
             self._warn("dropped", "code_pose", f"unusable pose for {payload.id} face {payload.face}: {why}")
@@ -374,9 +359,7 @@ class PerceptionNode(Node):
         status = self.objects.observe(payload, pose, 1.0 if fused_laser else c.camera_weight, t)
         self.stats.bump("sightings_laser" if fused_laser else "sightings_camera")
         if status in ("conflict", "invalid"):
-            self._warn(
-                "rejected", status, f"code for {payload.id} face {payload.face} contradicts the known object"
-            )
+            self._warn("rejected", status, f"code for {payload.id} face {payload.face} contradicts the known object")
             return
         if status in ("new", "moved"):
             obj = self.objects.objects[payload.id]

@@ -43,9 +43,7 @@ class Scan:
     intensities: FloatArray
 
     def angles(self) -> FloatArray:
-        out: FloatArray = self.angle_min + self.angle_increment * np.arange(
-            len(self.ranges), dtype=np.float64
-        )
+        out: FloatArray = self.angle_min + self.angle_increment * np.arange(len(self.ranges), dtype=np.float64)
         return out
 
 
@@ -182,10 +180,7 @@ def find_reflectors(
     for k in b:
         if groups:
             last = groups[-1][-1]
-            if (
-                idx[k] - idx[last] <= prm.max_index_gap
-                and float(np.hypot(*(pts[k] - pts[last]))) <= prm.cluster_gap
-            ):
+            if idx[k] - idx[last] <= prm.max_index_gap and float(np.hypot(*(pts[k] - pts[last]))) <= prm.cluster_gap:
                 groups[-1].append(int(k))
                 continue
         groups.append([int(k)])

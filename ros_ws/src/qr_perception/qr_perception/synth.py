@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import cv2
 import numpy as np
@@ -66,6 +67,7 @@ class SynthObject:
         return encode_payload(Payload(p.id, face, p.size, p.target, p.holding))
 
 
+@lru_cache(maxsize=256)
 def qr_matrix(text: str) -> UInt8Array:
     """The code's modules (1 = dark), no quiet zone."""
     qr = segno.make(text, micro=False, error="l")
@@ -73,6 +75,7 @@ def qr_matrix(text: str) -> UInt8Array:
     return np.array(rows, dtype=np.uint8)
 
 
+@lru_cache(maxsize=64)
 def _face_texture(text: str, width_m: float, box: BoxSpec, ppm: float) -> UInt8Array:
     """RGB texture of one face at `ppm` pixels per metre (row 0 = top of the box)."""
     w_px, h_px = max(4, round(width_m * ppm)), max(4, round(box.height * ppm))
@@ -86,11 +89,16 @@ def _face_texture(text: str, width_m: float, box: BoxSpec, ppm: float) -> UInt8A
         n = mods.shape[0]
         qz = box.quiet_zone_modules
         big = np.pad(mods, qz, constant_values=0)
-        hi = 16  # pixels per module before resampling to ppm
-        img = np.where(np.kron(big, np.ones((hi, hi), np.uint8)) > 0, 0, 255).astype(np.uint8)
-        side_m = box.code_size * (n + 2 * qz) / n
-        side_px = max(2, round(side_m * ppm))
-        img = np.asarray(cv2.resize(img, (side_px, side_px), interpolation=cv2.INTER_AREA), np.uint8)
+        tpm = box.code_size / n * ppm  # texels per module
+        if abs(tpm - round(tpm)) < 1e-6 and tpm >= 1.0:  # exact: every module a block of texels
+            img = np.where(np.kron(big, np.ones((round(tpm), round(tpm)), np.uint8)) > 0, 0, 255).astype(np.uint8)
+            side_px = img.shape[0]
+        else:
+            hi = 16  # pixels per module before resampling to ppm
+            img = np.where(np.kron(big, np.ones((hi, hi), np.uint8)) > 0, 0, 255).astype(np.uint8)
+            side_m = box.code_size * (n + 2 * qz) / n
+            side_px = max(2, round(side_m * ppm))
+            img = np.asarray(cv2.resize(img, (side_px, side_px), interpolation=cv2.INTER_AREA), np.uint8)
         cx = w_px / 2
         cy = (box.height - box.code_centre_height) * ppm
         r0, c0 = round(cy - side_px / 2), round(cx - side_px / 2)
@@ -134,12 +142,18 @@ def render_view(
     occlusion: float = 0.0,
     rng: np.random.Generator | None = None,
     ss: int = 2,
+    nearest: bool = False,
 ) -> UInt8Array:
     """RGB view (cam.height, cam.width, 3) from the robot's camera.
 
-    occlusion: fraction of the code's width (from its right edge) hidden by a grey bar on every
-    visible code; blur_sigma: Gaussian blur in output pixels; noise_sigma: pixel noise.
+    occlusion: fraction of each visible symbol's area hidden by a grey square at its bottom-right
+    corner (the corner without a finder pattern); blur_sigma: Gaussian blur in output pixels;
+    noise_sigma: pixel noise. nearest: mimic a rasterizer without filtering (the simulator's
+    pybullet TinyRenderer): the texture at 3 texels per module, sampled nearest-neighbour, no
+    supersampling, so small codes alias.
     """
+    if nearest:
+        ss = 1
     cam = cam or CameraSpec()
     box = box or BoxSpec()
     rng = rng or np.random.default_rng(0)
@@ -172,15 +186,17 @@ def render_view(
             continue  # crosses the image plane: not needed by the tests
         scale = k_ss[0, 0] / max(dist, 0.05)  # image pixels per metre near the face
         ppm = float(np.clip(1.5 * scale, 300.0, 6000.0))
+        ppm = 2.0 ** (round(4.0 * math.log2(ppm)) / 4.0)  # a few resolutions, so textures are cached
         text = obj.code_text(f)
-        tex = _face_texture(text, w_m, box, ppm)
+        if nearest:
+            ppm = 3.0 * (qr_matrix(text).shape[0] if text else 33) / box.code_size
+        tex = _face_texture(text, w_m, box, ppm).copy()
         if occlusion > 0.0 and text:
-            half = box.code_size / 2 * 1.15
-            c_right = (w_m / 2 + half) * ppm
-            c_left = c_right - occlusion * 2 * half * ppm
-            r0 = (box.height - box.code_centre_height - half) * ppm
-            r1 = (box.height - box.code_centre_height + half) * ppm
-            tex[max(0, round(r0)) : round(r1), max(0, round(c_left)) : round(c_right)] = (120, 120, 120)
+            side = math.sqrt(min(occlusion, 1.0)) * box.code_size
+            c1 = (w_m / 2 + box.code_size / 2) * ppm  # symbol's right edge (texture columns)
+            r1 = (box.height - box.code_centre_height + box.code_size / 2) * ppm  # its bottom edge (rows)
+            r0, c0 = max(0, round(r1 - side * ppm)), max(0, round(c1 - side * ppm))
+            tex[r0 : round(r1), c0 : round(c1)] = (120, 120, 120)
         # texture pixel (col, row) -> face plane (a, h)
         s_mat = np.array(
             [
@@ -196,7 +212,7 @@ def render_view(
             h_tot,
             (canvas.shape[1], canvas.shape[0]),
             dst=canvas,
-            flags=cv2.INTER_LINEAR,
+            flags=cv2.INTER_NEAREST if nearest else cv2.INTER_LINEAR,
             borderMode=cv2.BORDER_TRANSPARENT,
         )
     img = np.asarray(cv2.resize(canvas, (cam.width, cam.height), interpolation=cv2.INTER_AREA), np.uint8)

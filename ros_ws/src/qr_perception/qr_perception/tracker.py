@@ -55,10 +55,7 @@ class ObjectTracker:
         pairs += list(zip(a.holding[:2], b.holding[:2], strict=True))
         if any(abs(x - y) > tol for x, y in pairs):
             return False
-        return (
-            abs(angle_diff(a.target[2], b.target[2])) <= tol
-            and abs(angle_diff(a.holding[2], b.holding[2])) <= tol
-        )
+        return abs(angle_diff(a.target[2], b.target[2])) <= tol and abs(angle_diff(a.holding[2], b.holding[2])) <= tol
 
     def observe(self, payload: Payload, pose: Pose2D, weight: float, stamp: float) -> str:
         """Fuse one sighting; returns "new", "updated", "moved", or "conflict"/"invalid" (refused)."""
@@ -66,9 +63,7 @@ class ObjectTracker:
             return "invalid"
         obj = self.objects.get(payload.id)
         if obj is None:
-            self.objects[payload.id] = TrackedObject(
-                payload, pose, weight, len(self.objects), {payload.face}, 1, stamp
-            )
+            self.objects[payload.id] = TrackedObject(payload, pose, weight, len(self.objects), {payload.face}, 1, stamp)
             self.version += 1
             return "new"
         if not self._same_object(obj.payload, payload):
@@ -155,9 +150,7 @@ class CandidateTracker:
             n = min(cand.hits, 10)
             cand.x += (c.x - cand.x) / (n + 1)
             cand.y += (c.y - cand.y) / (n + 1)
-            cand.normal_yaw = wrap_angle(
-                cand.normal_yaw + angle_diff(c.normal_yaw, cand.normal_yaw) / (n + 1)
-            )
+            cand.normal_yaw = wrap_angle(cand.normal_yaw + angle_diff(c.normal_yaw, cand.normal_yaw) / (n + 1))
             cand.hits += 1
             cand.misses = 0
             cand.last_stamp = stamp
@@ -169,9 +162,7 @@ class CandidateTracker:
                 bearing = math.atan2(ly, lx)
                 # margin so a cluster near the edge of the circle or the field of view is not
                 # forgotten because its returns fell just outside
-                inside = (
-                    math.hypot(lx, ly) <= 0.9 * sensing_radius and fov[0] + 0.1 <= bearing <= fov[1] - 0.1
-                )
+                inside = math.hypot(lx, ly) <= 0.9 * sensing_radius and fov[0] + 0.1 <= bearing <= fov[1] - 0.1
                 if inside:
                     cand.misses += 1
             if cand.misses < p.miss_limit:
@@ -180,9 +171,7 @@ class CandidateTracker:
         self.drop_known(objects)
 
     def drop_known(self, objects: ObjectTracker) -> None:
-        self.candidates = [
-            c for c in self.candidates if objects.owner_of(c.x, c.y, self.params.associate_dist) is None
-        ]
+        self.candidates = [c for c in self.candidates if objects.owner_of(c.x, c.y, self.params.associate_dist) is None]
 
     def published(self) -> list[Candidate]:
         return [c for c in self.candidates if c.hits >= self.params.min_hits]

@@ -1,4 +1,5 @@
 """The QR payload validator: every valid payload accepted, everything else a PayloadError (and only that)."""
+
 from __future__ import annotations
 
 import json
@@ -8,7 +9,6 @@ from typing import Any
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-
 from qr_perception.payload import (
     KEYS,
     MAX_PAYLOAD_BYTES,
@@ -42,8 +42,14 @@ def payloads(draw: st.DrawFn) -> Payload:
 
 
 def valid_dict() -> dict[str, Any]:
-    return {"v": 1, "id": "A", "face": 0, "size": [0.4, 0.3], "target": [2.45, 3.175, 0.0],
-            "holding": [-0.45, 0.0, 0.0]}
+    return {
+        "v": 1,
+        "id": "A",
+        "face": 0,
+        "size": [0.4, 0.3],
+        "target": [2.45, 3.175, 0.0],
+        "holding": [-0.45, 0.0, 0.0],
+    }
 
 
 def reason_of(text: str | bytes, bounds: FieldBounds | None = FIELD) -> str:
@@ -94,7 +100,7 @@ def test_random_json_objects_are_rejected_with_a_reason(data: dict[str, Any]) ->
         assert parse_payload(encode_payload(p), FIELD) == p
 
 
-HOSTILE_VALUES = [float("nan"), float("inf"), -float("inf"), True, None, "1 ", [], {}, [1.0], 1e308 * 10]
+HOSTILE_VALUES: list[Any] = [float("nan"), float("inf"), -float("inf"), True, None, "1 ", [], {}, [1.0], 1e308 * 10]
 
 
 @settings(max_examples=300)
