@@ -1,0 +1,279 @@
+"""The simulator node `sim`: steps a SimWorld in simulated time and speaks the docs/interfaces.md topics.
+
+Time: the node is the clock source. It advances the world in fixed physics steps
+(`physics_dt`, default 10 ms) and publishes `/clock` (`clock_rate`, default every step), so the
+rest of the graph runs with use_sim_time. Sensors are published when their period has elapsed
+in sim time, stamped with the sim time of the measurement. `real_time_factor` throttles: 0 runs
+as fast as the machine allows (default), R > 0 keeps sim time at R x wall time when the machine
+can (it never bursts to catch up a backlog). The loop is a steady-clock timer that runs a few
+physics steps per call and returns, so incoming commands and service calls are handled between
+steps (at most `MAX_STEPS_PER_CALL` steps of sim time late).
+
+The camera is rendered only while /camera/image_raw has a subscriber (rendering is most of the
+cost), and an unchanged view reuses the previous, identical render.
+
+Parameters: one per field of `config.SimConfig` (same name and default); invalid values end the
+node at start-up with one error line and exit code 2.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from dataclasses import fields
+
+import rclpy
+from geometry_msgs.msg import PoseStamped, TwistStamped
+from nav_msgs.msg import OccupancyGrid, Odometry
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.clock import Clock, ClockType
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import CameraInfo, Image, LaserScan
+from std_msgs.msg import String
+from std_srvs.srv import SetBool
+from subgoal_planner.core.scenario import ScenarioError, load_scenario
+from visualization_msgs.msg import MarkerArray
+
+from . import conversions as conv
+from .config import SimConfig, config_defaults
+from .world import SimWorld
+
+LATCHED = QoSProfile(
+    depth=1,
+    history=HistoryPolicy.KEEP_LAST,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
+RELIABLE = QoSProfile(
+    depth=10,
+    history=HistoryPolicy.KEEP_LAST,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
+LOOP_PERIOD = 0.001  # s wall; the timer is always due when the sim runs unthrottled
+MAX_STEPS_PER_CALL = 5  # physics steps per loop call: bounds the sim-time latency of commands (50 ms)
+MAX_CALL_WALL = 0.004  # s; an unthrottled call returns after this much wall time anyway
+MAX_BACKLOG_WALL = 0.1  # s; a throttled sim further behind than this re-anchors instead of bursting
+OBJECTS_PERIOD_NS = 100_000_000  # ground-truth objects re-published at most at 10 Hz sim while moving
+STATUS_PERIOD_WALL = 30.0  # s between status log lines
+
+
+class ConfigError(Exception):
+    """A parameter or the scenario is invalid; str() is the one-line reason."""
+
+
+class _Every:
+    """A sim-time schedule: due at t0, t0 + period, ... (skipping missed slots, never bursting)."""
+
+    def __init__(self, rate_hz: float) -> None:
+        self.period_ns = max(1, round(1e9 / rate_hz))
+        self.next_ns = 0
+
+    def due(self, now_ns: int) -> bool:
+        if now_ns < self.next_ns:
+            return False
+        self.next_ns += self.period_ns
+        if self.next_ns <= now_ns:
+            self.next_ns = now_ns + self.period_ns
+        return True
+
+
+class SimNode(Node):
+    """Owns the SimWorld; publishes clock, sensors and ground truth; serves /lift; obeys /cmd_vel."""
+
+    def __init__(self) -> None:
+        super().__init__("sim")
+        self.cfg = self._read_config()
+        if self.get_parameter("use_sim_time").value:
+            raise ConfigError("parameter use_sim_time = True: the simulator is the clock source, it cannot use /clock")
+        try:
+            scenario = load_scenario(self.cfg.scenario)
+        except ScenarioError as exc:
+            raise ConfigError(f"parameter scenario: {exc}") from None
+        self.world = SimWorld(scenario, self.cfg)
+        self._sizes = {o.id: o.size for o in scenario.objects}
+        self._step_ns = round(self.cfg.physics_dt * 1e9)
+        self._rejected = 0
+        self._make_interfaces()
+        self._sched = {
+            name: _Every(getattr(self.cfg, f"{name}_rate"))
+            for name in ("clock", "scan", "camera", "odom", "ground_truth")
+        }
+        self._objects_dirty = False
+        self._objects_last_ns = 0
+        self._wall_anchor = time.monotonic()
+        self._sim_anchor_ns = 0
+        self._status_wall = self._wall_anchor
+        self._status_sim_ns = 0
+        self._renders = 0
+        self._publish_static()
+        self._tick_publish()
+        self._timer = self.create_timer(LOOP_PERIOD, self._loop, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.get_logger().info(
+            f"scenario {scenario.name} ({scenario.source}), {len(scenario.objects)} objects, physics_dt "
+            f"{self.cfg.physics_dt:g} s, real_time_factor {self.cfg.real_time_factor:g} (0 = unthrottled), "
+            f"seed {self.cfg.seed}"
+        )
+
+    # ------------------------------------------------------------------ set-up
+    def _read_config(self) -> SimConfig:
+        """Declare one parameter per SimConfig field and build the validated config."""
+        dynamic = ParameterDescriptor(dynamic_typing=True)
+        values: dict[str, object] = {}
+        for name, default in config_defaults().items():
+            param = self.declare_parameter(name, default, dynamic)
+            values[name] = param.value
+        kwargs: dict[str, object] = {}
+        types = {
+            f.name: type(default) for f, default in zip(fields(SimConfig), config_defaults().values(), strict=True)
+        }
+        for name, value in values.items():
+            kind = types[name]
+            if kind is float and isinstance(value, int) and not isinstance(value, bool):
+                value = float(value)
+            if not isinstance(value, kind) or isinstance(value, bool) != (kind is bool):
+                raise ConfigError(f"parameter {name} = {value!r}: must be of type {kind.__name__}")
+            kwargs[name] = value
+        cfg = SimConfig(**kwargs)  # type: ignore[arg-type]
+        problems = cfg.validate()
+        if problems:
+            raise ConfigError(problems[0])
+        return cfg
+
+    def _make_interfaces(self) -> None:
+        self._pub_clock = self.create_publisher(ClockMsg, "/clock", RELIABLE)
+        self._pub_scan = self.create_publisher(LaserScan, "/scan", qos_profile_sensor_data)
+        self._pub_image = self.create_publisher(Image, "/camera/image_raw", qos_profile_sensor_data)
+        self._pub_info = self.create_publisher(CameraInfo, "/camera/camera_info", qos_profile_sensor_data)
+        self._pub_odom = self.create_publisher(Odometry, "/odom", qos_profile_sensor_data)
+        self._pub_map = self.create_publisher(OccupancyGrid, "/map", LATCHED)
+        self._pub_objects = self.create_publisher(MarkerArray, "/sim/objects", LATCHED)
+        self._pub_robot = self.create_publisher(PoseStamped, "/sim/robot_pose", RELIABLE)
+        self._pub_lifted = self.create_publisher(String, "/sim/lifted", LATCHED)
+        self.create_subscription(TwistStamped, "/cmd_vel", self._on_cmd, RELIABLE)
+        self.create_service(SetBool, "/lift", self._on_lift)
+
+    def _publish_static(self) -> None:
+        now = self.world.time_ns
+        self._pub_map.publish(conv.grid_msg(self.world.occupancy(), self.world.scenario.cell, now))
+        self._publish_objects()
+        self._pub_lifted.publish(String(data=""))
+
+    # ------------------------------------------------------------------ inputs
+    def _on_cmd(self, msg: TwistStamped) -> None:
+        parsed = conv.twist_from_msg(msg)
+        if isinstance(parsed, str):
+            self._rejected += 1
+            self.get_logger().warning(f"{parsed} ({self._rejected} rejected so far)", throttle_duration_sec=2.0)
+            return
+        self.world.set_command(*parsed)
+
+    def _on_lift(self, request: SetBool.Request, response: SetBool.Response) -> SetBool.Response:
+        result = self.world.lift() if request.data else self.world.lower()
+        response.success = result.ok
+        response.message = result.message
+        if result.ok:
+            self.get_logger().info(f"{'lift' if request.data else 'lower'}: {result.message}")
+            self._pub_lifted.publish(String(data=self.world.lifted or ""))
+            self._publish_objects()
+        else:
+            self.get_logger().info(f"{'lift' if request.data else 'lower'} {result.message}")
+        return response
+
+    # ------------------------------------------------------------------ loop
+    def _loop(self) -> None:
+        """Run a few physics steps (as many as the throttle allows), then return to the executor."""
+        start = time.monotonic()
+        rtf = self.cfg.real_time_factor
+        steps = MAX_STEPS_PER_CALL
+        if rtf > 0.0:
+            target_ns = self._sim_anchor_ns + (start - self._wall_anchor) * rtf * 1e9
+            behind_ns = target_ns - self.world.time_ns
+            if behind_ns > MAX_BACKLOG_WALL * rtf * 1e9:  # machine too slow: do not burst, re-anchor
+                self._wall_anchor, self._sim_anchor_ns = start, self.world.time_ns
+                behind_ns = 0.0
+            steps = min(steps, int(behind_ns // self._step_ns))
+        for k in range(steps):
+            self.world.step()
+            self._tick_publish()
+            if k + 1 < steps and time.monotonic() - start > MAX_CALL_WALL:
+                break
+        if start - self._status_wall > STATUS_PERIOD_WALL:
+            self._log_status(start)
+
+    def _tick_publish(self) -> None:
+        """Publish whatever is due at the world's current sim time."""
+        w = self.world
+        now = w.time_ns
+        if self._sched["clock"].due(now):
+            self._pub_clock.publish(conv.clock_msg(now))
+        if self._sched["odom"].due(now):
+            self._pub_odom.publish(conv.odom_msg(w.odometry.pose, w.odometry.twist, now))
+        if self._sched["ground_truth"].due(now):
+            self._pub_robot.publish(conv.pose_stamped_msg(w.robot_pose, now))
+        if self._sched["scan"].due(now):
+            scan = w.scan()
+            self._pub_scan.publish(
+                conv.scan_msg(scan, self.cfg.laser_range_min, self.cfg.laser_range_max, 1.0 / self.cfg.scan_rate)
+            )
+        if self._sched["camera"].due(now):
+            if self._pub_image.get_subscription_count() > 0:  # nobody looks: skip the costly render
+                self._renders += 1
+                self._pub_image.publish(conv.image_msg(w.camera(), now))
+            self._pub_info.publish(
+                conv.camera_info_msg(self.cfg.image_width, self.cfg.image_height, *w.intrinsics(), now)
+            )
+        if w.lifted is not None:
+            self._objects_dirty = True
+        if self._objects_dirty and now - self._objects_last_ns >= OBJECTS_PERIOD_NS:
+            self._publish_objects()
+
+    def _publish_objects(self) -> None:
+        w = self.world
+        self._pub_objects.publish(
+            conv.objects_msg(w.object_poses(), self._sizes, self.cfg.object_height, w.lifted, w.time_ns)
+        )
+        self._objects_dirty = False
+        self._objects_last_ns = w.time_ns
+
+    def _log_status(self, wall: float) -> None:
+        sim_s = (self.world.time_ns - self._status_sim_ns) * 1e-9
+        rtf = sim_s / max(wall - self._status_wall, 1e-9)
+        pose = self.world.robot_pose
+        self.get_logger().info(
+            f"sim time {self.world.time:.1f} s, real-time factor {rtf:.1f}, robot ({pose[0]:.2f}, {pose[1]:.2f}, "
+            f"{math.degrees(pose[2]):.0f} deg), lifted {self.world.lifted or '-'}, images {self._renders}, "
+            f"rejected commands {self._rejected}"
+        )
+        self._status_wall, self._status_sim_ns = wall, self.world.time_ns
+
+    def destroy_node(self) -> None:
+        self.world.close()
+        super().destroy_node()
+
+
+def main(args: list[str] | None = None) -> int:
+    """Start the simulator; exit code 2 (one error line) on a bad parameter or scenario."""
+    rclpy.init(args=args)
+    node: SimNode | None = None
+    try:
+        node = SimNode()
+        rclpy.spin(node)
+    except ConfigError as exc:
+        print(f"[sim] error: {exc}", file=sys.stderr)
+        return 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
