@@ -312,8 +312,8 @@ class PerceptionNode(Node):
 
     def process_frame(self, gray: np.ndarray, t: float) -> None:
         detections = self.reader.read(gray)
-        for _ in range(detections.errors):
-            self._warn("rejected", "unreadable", "a QR symbol was found but could not be decoded")
+        for _ in range(detections.errors):  # seen at an edge or blurred, usually: counted, not warned
+            self.stats.count("dropped", "unreadable_code")
         if not detections.codes:
             return
         robot = self.poses.at(t)

@@ -228,6 +228,8 @@ def test_aliased_views_like_the_simulator(aliased: list[Result]) -> None:
 def test_blur(reader: QrReader) -> None:
     rs = run_grid(reader, 2, (1.0, 2.0), (0.0,), distances=(0.3, 0.5, 0.7, 0.9), angles=(0, 30, 45), reps=3)
     print("\n" + table("blurred views (Gaussian sigma px), d <= 0.9 m, angle <= 45 deg", rs, "blur", (1.0, 2.0)))
+    for blur in (1.0, 2.0):
+        print(table(f"blur sigma {blur} px, by distance", [r for r in rs if r.blur == blur], "d", (0.3, 0.5, 0.7, 0.9)))
     mild = [r for r in rs if r.blur == 1.0]
     assert rate([r for r in mild if r.d <= 0.7]) >= 0.85
     assert not any(r.wrong for r in rs)
