@@ -361,6 +361,8 @@ class PerceptionNode(Node):
         if status in ("conflict", "invalid"):
             self._warn("rejected", status, f"code for {payload.id} face {payload.face} contradicts the known object")
             return
+        if status == "pending":
+            self.stats.bump("sightings_held")
         if status in ("new", "moved"):
             obj = self.objects.objects[payload.id]
             verb = "recognized" if status == "new" else "moved"

@@ -2,9 +2,10 @@
 
 ObjectTracker: one entry per object id, whichever face it was read from. A new sighting that
 agrees with the estimate (within moved_dist / moved_angle) is averaged into it (weighted,
-yaw on the circle, total weight capped so later sightings still count); a sighting far off
-means the object was moved: the estimate restarts there. A sighting whose payload contradicts
-the known object's (size, target, holding) is refused.
+yaw on the circle, total weight capped so later sightings still count); a sighting far off is
+held, and a second consecutive far one that agrees with it means the object was moved (e.g. it
+is being carried): the estimate restarts there. A single outlier changes nothing. A sighting
+whose payload contradicts the known object's (size, target, holding) is refused.
 
 CandidateTracker: reflector clusters in the map frame, merged across scans, that no known
 object accounts for. A cluster within associate_dist of a known object's footprint boundary
@@ -33,13 +34,14 @@ class TrackedObject:
     faces: set[int] = field(default_factory=set)
     seen: int = 0
     last_stamp: float = 0.0
+    pending: Pose2D | None = None  # a sighting far from the estimate, waiting for a second one
 
 
 @dataclass(frozen=True)
 class TrackerParams:
-    moved_dist: float = 0.15
-    moved_angle: float = math.radians(15.0)
-    max_weight: float = 20.0
+    moved_dist: float = 0.08
+    moved_angle: float = math.radians(12.0)
+    max_weight: float = 10.0
     payload_tolerance: float = 1e-3
 
 
@@ -58,7 +60,9 @@ class ObjectTracker:
         return abs(angle_diff(a.target[2], b.target[2])) <= tol and abs(angle_diff(a.holding[2], b.holding[2])) <= tol
 
     def observe(self, payload: Payload, pose: Pose2D, weight: float, stamp: float) -> str:
-        """Fuse one sighting; returns "new", "updated", "moved", or "conflict"/"invalid" (refused)."""
+        """Fuse one sighting; returns "new", "updated", "pending" (far from the estimate: held until a
+        second one confirms it), "moved" (confirmed: the estimate restarts there), or
+        "conflict"/"invalid" (refused)."""
         if not pose.is_finite() or not (weight > 0.0 and math.isfinite(weight)):
             return "invalid"
         obj = self.objects.get(payload.id)
@@ -72,11 +76,14 @@ class ObjectTracker:
         obj.seen += 1
         obj.last_stamp = max(obj.last_stamp, stamp)
         self.version += 1
-        p = self.params
-        far = math.hypot(pose.x - obj.pose.x, pose.y - obj.pose.y) > p.moved_dist
-        if far or abs(angle_diff(pose.yaw, obj.pose.yaw)) > p.moved_angle:
-            obj.pose, obj.weight = pose, weight
-            return "moved"
+        if not self._near(pose, obj.pose):
+            # one far sighting may be an outlier; two consecutive ones that agree mean it moved
+            if obj.pending is not None and self._near(pose, obj.pending):
+                obj.pose, obj.weight, obj.pending = pose, weight, None
+                return "moved"
+            obj.pending = pose
+            return "pending"
+        obj.pending = None
         total = obj.weight + weight
         f = weight / total
         obj.pose = Pose2D(
@@ -84,8 +91,12 @@ class ObjectTracker:
             obj.pose.y + f * (pose.y - obj.pose.y),
             wrap_angle(obj.pose.yaw + f * angle_diff(pose.yaw, obj.pose.yaw)),
         )
-        obj.weight = min(total, p.max_weight)
+        obj.weight = min(total, self.params.max_weight)
         return "updated"
+
+    def _near(self, a: Pose2D, b: Pose2D) -> bool:
+        p = self.params
+        return math.hypot(a.x - b.x, a.y - b.y) <= p.moved_dist and abs(angle_diff(a.yaw, b.yaw)) <= p.moved_angle
 
     def owner_of(self, x: float, y: float, associate_dist: float) -> TrackedObject | None:
         """The known object whose footprint boundary passes within associate_dist of (x, y)."""

@@ -45,9 +45,9 @@ def test_two_faces_of_one_object_are_one_entry_with_both_faces() -> None:
 def test_weighted_average_and_yaw_across_pi() -> None:
     t = ObjectTracker()
     t.observe(payload(0), Pose2D(0.0, 0.0, math.pi - 0.05), 1.0, 0.0)
-    t.observe(payload(0), Pose2D(0.1, 0.0, -math.pi + 0.05), 3.0, 1.0)
+    t.observe(payload(0), Pose2D(0.04, 0.0, -math.pi + 0.05), 3.0, 1.0)
     obj = t.objects["A"]
-    assert obj.pose.x == pytest.approx(0.075)
+    assert obj.pose.x == pytest.approx(0.03)
     assert abs(angle_diff(obj.pose.yaw, -math.pi + 0.025)) < 1e-9  # averaged on the circle, not to 0
 
 
@@ -55,16 +55,41 @@ def test_weight_cap_keeps_the_estimate_responsive() -> None:
     t = ObjectTracker()
     for _ in range(100):
         t.observe(payload(0), Pose2D(0.0, 0.0, 0.0), 1.0, 0.0)
-    t.observe(payload(0), Pose2D(0.1, 0.0, 0.0), 1.0, 0.0)
-    assert t.objects["A"].pose.x == pytest.approx(0.1 / 21)
+    t.observe(payload(0), Pose2D(0.05, 0.0, 0.0), 1.0, 0.0)
+    assert t.objects["A"].pose.x == pytest.approx(0.05 / 11)  # weight capped at 10
 
 
-def test_a_far_sighting_means_the_object_was_moved() -> None:
+def test_two_consecutive_far_sightings_mean_the_object_was_moved() -> None:
     t = ObjectTracker()
     t.observe(payload(0), Pose2D(0.0, 0.0, 0.0), 1.0, 0.0)
-    assert t.observe(payload(2), Pose2D(1.0, 0.0, 0.0), 1.0, 1.0) == "moved"
-    assert t.objects["A"].pose == Pose2D(1.0, 0.0, 0.0)
-    assert t.observe(payload(2), Pose2D(1.0, 0.0, 0.5), 1.0, 1.0) == "moved"  # turned by > 15 deg
+    assert t.observe(payload(2), Pose2D(1.0, 0.0, 0.0), 1.0, 1.0) == "pending"
+    assert t.objects["A"].pose == Pose2D(0.0, 0.0, 0.0)  # one far sighting changes nothing
+    assert t.observe(payload(2), Pose2D(1.01, 0.0, 0.0), 1.0, 1.1) == "moved"
+    assert t.objects["A"].pose == Pose2D(1.01, 0.0, 0.0)
+    assert t.observe(payload(2), Pose2D(1.01, 0.0, 0.5), 1.0, 1.2) == "pending"  # turned by > 12 deg
+    assert t.observe(payload(2), Pose2D(1.01, 0.0, 0.5), 1.0, 1.3) == "moved"
+
+
+def test_a_single_outlier_is_ignored_and_forgotten() -> None:
+    t = ObjectTracker()
+    t.observe(payload(0), Pose2D(0.0, 0.0, 0.0), 1.0, 0.0)
+    assert t.observe(payload(0), Pose2D(0.5, 0.0, 0.0), 1.0, 0.1) == "pending"
+    assert t.observe(payload(0), Pose2D(0.01, 0.0, 0.0), 1.0, 0.2) == "updated"  # clears the pending one
+    assert t.observe(payload(0), Pose2D(0.5, 0.0, 0.0), 1.0, 0.3) == "pending"
+    assert t.objects["A"].pose.x == pytest.approx(0.005)
+
+
+def test_a_carried_object_is_followed() -> None:
+    t = ObjectTracker()
+    x = 0.0
+    t.observe(payload(2), Pose2D(x, 0.0, 0.0), 1.0, 0.0)
+    for k in range(1, 200):  # carried at 0.2 m/s, a sighting at 15 Hz
+        x = 0.2 * k / 15.0
+        t.observe(payload(2), Pose2D(x, 0.0, 0.0), 1.0, k / 15.0)
+        assert abs(t.objects["A"].pose.x - x) <= 0.08 + 0.02
+    for k in range(30):  # set down: the estimate settles on where it is
+        t.observe(payload(2), Pose2D(x, 0.0, 0.0), 1.0, 20.0 + k)
+    assert t.objects["A"].pose.x == pytest.approx(x, abs=0.005)
 
 
 def test_a_contradicting_payload_for_a_known_id_is_refused() -> None:
