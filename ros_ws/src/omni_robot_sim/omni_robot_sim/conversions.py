@@ -9,6 +9,7 @@ from __future__ import annotations
 import array
 import math
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from typing import TypeAlias
 
 import numpy as np
@@ -62,14 +63,23 @@ def pose_stamped_msg(pose: PoseLike, ns: int, frame: str = MAP_FRAME) -> PoseSta
     return msg
 
 
-def twist_from_msg(msg: TwistStamped) -> tuple[float, float, float] | str:
+@dataclass(frozen=True)
+class Rejected:
+    """Why an incoming message was not used: a kind (for throttling) and a one-line reason."""
+
+    kind: str
+    reason: str
+
+
+def twist_from_msg(msg: TwistStamped) -> tuple[float, float, float] | Rejected:
     """(vx, vy, wz) of a base command, or why the message is rejected."""
     frame = msg.header.frame_id
     if frame not in CMD_FRAMES:
-        return f"cmd_vel in frame {frame!r} rejected: commands must be in {BASE_FRAME!r}"
+        return Rejected("frame", f"cmd_vel in frame {frame!r} rejected: commands must be in {BASE_FRAME!r}")
     values = (msg.twist.linear.x, msg.twist.linear.y, msg.twist.angular.z)
     if not all(math.isfinite(v) for v in values):
-        return f"cmd_vel with non-finite velocity ({values[0]}, {values[1]}, {values[2]}) rejected"
+        shown = ", ".join(str(v) for v in values)
+        return Rejected("non-finite", f"cmd_vel with non-finite velocity ({shown}) rejected")
     return (float(values[0]), float(values[1]), float(values[2]))
 
 

@@ -60,6 +60,7 @@ MAX_CALL_WALL = 0.004  # s; an unthrottled call returns after this much wall tim
 MAX_BACKLOG_WALL = 0.1  # s; a throttled sim further behind than this re-anchors instead of bursting
 OBJECTS_PERIOD_NS = 100_000_000  # ground-truth objects re-published at most at 10 Hz sim while moving
 STATUS_PERIOD_WALL = 30.0  # s between status log lines
+WARN_PERIOD_WALL = 2.0  # s between two warnings about the same kind of bad input
 
 
 class ConfigError(Exception):
@@ -98,6 +99,7 @@ class SimNode(Node):
         self._sizes = {o.id: o.size for o in scenario.objects}
         self._step_ns = round(self.cfg.physics_dt * 1e9)
         self._rejected = 0
+        self._warned: dict[str, float] = {}
         self._make_interfaces()
         self._sched = {
             name: _Every(getattr(self.cfg, f"{name}_rate"))
@@ -166,11 +168,18 @@ class SimNode(Node):
     # ------------------------------------------------------------------ inputs
     def _on_cmd(self, msg: TwistStamped) -> None:
         parsed = conv.twist_from_msg(msg)
-        if isinstance(parsed, str):
+        if isinstance(parsed, conv.Rejected):
             self._rejected += 1
-            self.get_logger().warning(f"{parsed} ({self._rejected} rejected so far)", throttle_duration_sec=2.0)
+            self._warn_throttled(parsed.kind, f"{parsed.reason} ({self._rejected} rejected so far)")
             return
         self.world.set_command(*parsed)
+
+    def _warn_throttled(self, kind: str, text: str) -> None:
+        """At most one warning per kind of problem every WARN_PERIOD_WALL seconds."""
+        now = time.monotonic()
+        if now - self._warned.get(kind, -math.inf) >= WARN_PERIOD_WALL:
+            self._warned[kind] = now
+            self.get_logger().warning(text)
 
     def _on_lift(self, request: SetBool.Request, response: SetBool.Response) -> SetBool.Response:
         result = self.world.lift() if request.data else self.world.lower()
@@ -187,6 +196,14 @@ class SimNode(Node):
     # ------------------------------------------------------------------ loop
     def _loop(self) -> None:
         """Run a few physics steps (as many as the throttle allows), then return to the executor."""
+        try:
+            self._run_steps()
+        except Exception:
+            if self.context.ok():
+                raise
+            # SIGTERM/SIGINT shut the context down while this callback ran: stop quietly
+
+    def _run_steps(self) -> None:
         start = time.monotonic()
         rtf = self.cfg.real_time_factor
         steps = MAX_STEPS_PER_CALL
@@ -268,6 +285,10 @@ def main(args: list[str] | None = None) -> int:
         return 2
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception:
+        if rclpy.ok():
+            raise
+        # a signal shut the context down under the executor (it then fails to build its wait set)
     finally:
         if node is not None:
             node.destroy_node()

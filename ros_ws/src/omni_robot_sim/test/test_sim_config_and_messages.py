@@ -120,12 +120,16 @@ def test_commands_in_a_wrong_frame_or_not_finite_are_rejected() -> None:
     msg.header.frame_id = ""
     assert conv.twist_from_msg(msg) == (0.1, -0.2, 0.3)
     msg.header.frame_id = "map"
-    assert "frame 'map' rejected" in conv.twist_from_msg(msg)
+    rejected = conv.twist_from_msg(msg)
+    assert isinstance(rejected, conv.Rejected) and rejected.kind == "frame"
+    assert "frame 'map' rejected" in rejected.reason
     msg.header.frame_id = "base_link"
     msg.twist.linear.y = math.nan
-    assert "non-finite" in conv.twist_from_msg(msg)
-    msg.twist.linear.y, msg.twist.angular.z = 0.0, math.inf
-    assert "non-finite" in conv.twist_from_msg(msg)
+    for _ in range(2):
+        rejected = conv.twist_from_msg(msg)
+        assert isinstance(rejected, conv.Rejected) and rejected.kind == "non-finite"
+        assert "non-finite velocity" in rejected.reason
+        msg.twist.linear.y, msg.twist.angular.z = 0.0, math.inf
 
 
 def test_ground_truth_markers() -> None:
