@@ -115,6 +115,9 @@ def _play_args(p: argparse.ArgumentParser) -> None:
                    help="start S seconds after the first message")
     p.add_argument("--delay", type=_non_negative, default=1.0, metavar="S",
                    help="wait S seconds after creating publishers, for discovery (default 1.0)")
+    p.add_argument("--wait-for-subscribers", nargs="?", type=_non_negative, const=30.0, default=None,
+                   metavar="S", help="before playing, wait (at most S s, default 30) until every played "
+                                     "topic has a subscriber")
     p.add_argument("--node-name", default="subgoal_bag_player", help="player node name")
 
 
@@ -129,6 +132,7 @@ def _play_run(ns: argparse.Namespace, ros_args: list[str]) -> int:
         loop=ns.loop,
         start_offset_s=ns.start_offset,
         delay_s=ns.delay,
+        wait_for_subscribers_s=ns.wait_for_subscribers,
         node_name=ns.node_name,
         ros_args=tuple(ros_args),
     ))

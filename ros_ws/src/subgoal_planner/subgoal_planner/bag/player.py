@@ -37,6 +37,7 @@ class PlayOptions:
     loop: bool = False
     start_offset_s: float = 0.0
     delay_s: float = 1.0
+    wait_for_subscribers_s: float | None = None
     node_name: str = "subgoal_bag_player"
     ros_args: tuple[str, ...] = ()
 
@@ -160,6 +161,23 @@ class _Playback:
             self.counts[msg.topic] += 1
         return not self.stop.is_set()
 
+    def wait_for_subscribers(self, timeout_s: float, say: Callable[[str], None]) -> bool:
+        """Wait until every played topic has a matched subscription (at most ``timeout_s``)."""
+        started = time.monotonic()
+        deadline = started + timeout_s
+        missing = list(self.publishers)
+        while not self.stop.is_set():
+            missing = [t for t, p in self.publishers.items() if p.get_subscription_count() == 0]
+            if not missing or time.monotonic() >= deadline:
+                break
+            self.stop.wait(0.02)
+        if missing:
+            warn(f"no subscriber after {timeout_s:g} s on {', '.join(missing)}; playing anyway")
+            return False
+        say(f"every topic has a subscriber (after {time.monotonic() - started:.2f} s)")
+        self.stop.wait(0.3)  # the subscriptions' side of the match
+        return True
+
     def wait_acked(self, timeout_s: float) -> None:
         """Give reliable subscribers time to receive the last messages."""
         from rclpy.duration import Duration
@@ -187,6 +205,8 @@ def play(opts: PlayOptions, log: Callable[[str], None] | None = None) -> int:
             playback = _Playback(node, reader, topics, classes, opts, stop)
             say(f"playing {summary.path}: {len(topics)} topics, {summary.duration_s:.3f} s at rate "
                 f"{opts.rate:g}" + (f", /clock at {opts.clock_hz:g} Hz" if opts.clock_hz else ""))
+            if opts.wait_for_subscribers_s is not None:
+                playback.wait_for_subscribers(opts.wait_for_subscribers_s, say)
             stop.wait(opts.delay_s)  # let subscribers discover the publishers
             started = time.monotonic()
             loops = 0
@@ -195,10 +215,11 @@ def play(opts: PlayOptions, log: Callable[[str], None] | None = None) -> int:
                 loops += 1
                 if not finished or not opts.loop:
                     break
+            elapsed = time.monotonic() - started
             if not stop.is_set():
                 playback.wait_acked(2.0)
             total = sum(playback.counts.values())
-            say(f"published {total} messages in {time.monotonic() - started:.2f} s"
+            say(f"published {total} messages in {elapsed:.2f} s"
                 + (f" ({loops} loops)" if opts.loop else "")
                 + (f", {playback.clock_count} /clock" if opts.clock_hz else ""))
     finally:
