@@ -168,8 +168,9 @@ def test_sigkill_keeps_all_but_the_last_max_cache_s(launch: Any, probe: Any, ros
     done = bag_cli(ros_domain, "recover", str(bag), "-o", str(fixed))
     assert done.returncode == 0, done.stderr
     with any_reader(fixed) as reader:
-        got = [reader.deserialize(raw, c.msgtype).data for c, _, raw in reader.messages()
-               if c.topic == "/status"]
+        decoded: list[Any] = [reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages()
+                              if c.topic == "/status"]
+    got = [m.data for m in decoded]
     assert got == [str(i) for i in range(counts["/status"])]  # a prefix, in order, nothing corrupt
     lost_s = killed_at - sent[len(got) - 1]
     print(f"SIGKILL with --max-cache-s {max_cache}: {n - len(got)} of {n} /status messages lost, "

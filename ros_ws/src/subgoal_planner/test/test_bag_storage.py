@@ -108,7 +108,7 @@ def test_flush_puts_everything_in_the_file(tmp_path: Path) -> None:
         assert r.summary.recovered and "not closed cleanly" in r.summary.recovered
         assert [(m.topic, m.data) for m in r.messages()] == written
         assert {t.name: t.count for t in r.summary.topics} == {"/map": 1, "/scan": 5, "/status": 5}
-        assert r.summary.topic("/map").qos == (LATCHED, LATCHED)  # type: ignore[union-attr]
+        assert [t.qos for t in r.summary.topics if t.name == "/map"] == [(LATCHED, LATCHED)]
     w.close()
 
 
@@ -210,10 +210,10 @@ def ros2_sqlite_bag(path: Path) -> dict[str, int]:
     (tmp / f"{tmp.name}.db3").rename(path / f"{path.name}_0.db3")
     shutil.rmtree(tmp)
 
-    def qos_yaml(q: object, indent: str) -> str:
+    def qos_yaml(q: Any, indent: str) -> str:
         from subgoal_planner.bag.qos import qos_to_dicts
 
-        d = qos_to_dicts([q])[0]  # type: ignore[list-item]
+        d = qos_to_dicts([q])[0]
         lines = [f"{indent}- history: {d['history']}", f"{indent}  depth: {d['depth']}",
                  f"{indent}  reliability: {d['reliability']}", f"{indent}  durability: {d['durability']}"]
         for key in ("deadline", "lifespan"):
@@ -251,7 +251,7 @@ def test_reads_ros2_style_sqlite3_bag(tmp_path: Path) -> None:
         with BagReader(target) as r:
             assert r.summary.storage == "sqlite3" and r.summary.recovered is None
             assert {t.name: t.count for t in r.summary.topics} == counts
-            assert r.summary.topic("/scan").qos == (SENSOR,)  # type: ignore[union-attr]
+            assert [t.qos for t in r.summary.topics if t.name == "/scan"] == [(SENSOR,)]
             msgs = list(r.messages(["/chatter"]))
             assert [deserialize_message(m.data, String).data for m in msgs] == [f"msg {i}" for i in range(20)]
             stamps = [m.timestamp for m in r.messages()]
