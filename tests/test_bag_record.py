@@ -225,3 +225,30 @@ def test_sim_time_stamps(launch: Any, probe: Any, tmp_path: Path) -> None:
     assert all(500e9 <= t < 600e9 for t in stamps), stamps
     assert stamps == sorted(stamps)
     assert 3.0 <= (stamps[-1] - stamps[1]) / 1e9 <= 6.0  # 0.4 s wall at 10x sim speed
+
+
+def test_resubscribes_when_an_incompatible_publisher_appears(launch: Any, probe: Any, tmp_path: Path) -> None:
+    """A latched topic gets a best-effort publisher later: the recorder weakens its subscription
+    (no duplicates of the latched message) and records both publishers."""
+    node = probe.node
+    latched = node.create_publisher(String, "/mixed", LATCHED)
+    latched.publish(String(data="first"))
+    bag = tmp_path / "mixed"
+    rec = launch("subgoal_planner", "subgoal-bag",
+                 args=["record", "-o", str(bag), "--topics", "/mixed", "--rescan-s", "0.3"])
+    wait_matched(probe, [latched])
+    besteffort = node.create_publisher(String, "/mixed", qos_profile_sensor_data)
+    wait_matched(probe, [besteffort])
+    for i in range(5):
+        latched.publish(String(data=f"latched {i}"))
+        besteffort.publish(String(data=f"best effort {i}"))
+        time.sleep(0.05)
+    time.sleep(0.5)
+    log_text = rec.log()
+    assert rec.stop() == 0, rec.log()
+    assert "re-subscribed best_effort/volatile" in log_text, log_text
+    with any_reader(bag) as reader:
+        got: list[Any] = [reader.deserialize(raw, c.msgtype).data for c, _, raw in reader.messages()]
+    assert got.count("first") == 1
+    assert sorted(got) == sorted(["first", *[f"latched {i}" for i in range(5)],
+                                  *[f"best effort {i}" for i in range(5)]])

@@ -218,6 +218,7 @@ def play(opts: PlayOptions, log: Callable[[str], None] | None = None) -> int:
             elapsed = time.monotonic() - started
             if not stop.is_set():
                 playback.wait_acked(2.0)
+                stop.wait(0.3)  # best effort has no acks: let the last samples leave before the publishers go
             total = sum(playback.counts.values())
             say(f"published {total} messages in {elapsed:.2f} s"
                 + (f" ({loops} loops)" if opts.loop else "")
