@@ -14,6 +14,7 @@ from typing import Any
 
 # Face numbering in the object frame (as in qr_perception.payload): 0=+x, 1=+y, 2=-x, 3=-y.
 N_FACES = 4
+CAMERA_RENDERERS = ("columns", "tinyrenderer")
 
 
 @dataclass(frozen=True)
@@ -63,6 +64,7 @@ class SimConfig:
     camera_hfov: float = math.pi / 3.0
     camera_near: float = 0.05
     camera_far: float = 6.0
+    camera_renderer: str = "columns"  # "columns" (columns.py, same images, ~5x faster) or "tinyrenderer"
     # odometry drift: scale errors (fraction, sign drawn from the seed) and random walks
     odom_linear_scale_error: float = 0.015
     odom_angular_scale_error: float = 0.01
@@ -146,6 +148,15 @@ class SimConfig:
         need(16 <= self.image_width <= 4096, "image_width", "must be in [16, 4096] px")
         need(16 <= self.image_height <= 4096, "image_height", "must be in [16, 4096] px")
         need(self.camera_far > self.camera_near, "camera_far", "must exceed camera_near")
+        need(
+            self.camera_renderer in CAMERA_RENDERERS, "camera_renderer", f"must be one of {', '.join(CAMERA_RENDERERS)}"
+        )
+        need(
+            self.camera_renderer != "columns"
+            or self.camera_height < min(self.object_height, self.wall_height, self.obstacle_height),
+            "camera_height",
+            "the columns renderer needs the camera below every top (else use tinyrenderer)",
+        )
         need(self.odom_linear_scale_error < 0.5, "odom_linear_scale_error", "must be below 0.5")
         need(self.odom_angular_scale_error < 0.5, "odom_angular_scale_error", "must be below 0.5")
         need(

@@ -31,6 +31,7 @@ from numpy.typing import NDArray
 from subgoal_planner.core.geometry import compose, inverse
 from subgoal_planner.core.scenario import Scenario
 
+from .columns import ColumnRenderer, Lighting, Surface
 from .config import N_FACES, SimConfig
 from .odometry import DriftingOdometry
 from .textures import FaceTexture, pack_atlas, render_object_faces
@@ -184,7 +185,8 @@ class SimWorld:
         white = np.full((4, 4, 3), 255, dtype=np.uint8)
         with tempfile.TemporaryDirectory(prefix="omni_sim_tex_") as tmp:
             texture = self._load_texture(white, Path(tmp) / "white.png")
-        for mesh, rgba in ((walls, WALL_RGBA), (boxes, OBSTACLE_RGBA)):
+        self._field_meshes = ((walls, WALL_RGBA), (boxes, OBSTACLE_RGBA))
+        for mesh, rgba in self._field_meshes:
             if not mesh.indices:
                 continue
             vis = pb.createVisualShape(
@@ -277,6 +279,38 @@ class SimWorld:
         vfov = 2.0 * math.atan(0.5 * h / cfg.focal_px)
         self._projection = pb.computeProjectionMatrixFOV(
             math.degrees(vfov), w / h, cfg.camera_near, cfg.camera_far, physicsClientId=self._client
+        )
+        # the same scene for the column renderer: every vertical face, textured as in pybullet
+        patches: list[Image] = []
+        surfaces: list[Surface] = []
+        for mesh, rgba in self._field_meshes:
+            plain = np.floor(255.0 * np.array(rgba[:3], dtype=np.float32)).astype(np.uint8).reshape(1, 1, 3)
+            patches.append(plain)
+            for a, b, height, _ in mesh.faces:
+                surfaces.append(Surface(a=a, b=b, height=height, patch=len(patches) - 1, texel=1e9))
+        for index, obj in enumerate(self.scenario.objects):
+            hx, hy = 0.5 * obj.size[0], 0.5 * obj.size[1]
+            for k in range(N_FACES):
+                tex = self.face_textures[(obj.id, k)]
+                nx, ny = round(math.cos(k * math.pi / 2)), round(math.sin(k * math.pi / 2))
+                off, half_w = (hx, hy) if k % 2 == 0 else (hy, hx)
+                rx, ry = -ny, nx
+                a = (nx * off - rx * half_w, ny * off - ry * half_w)
+                b = (nx * off + rx * half_w, ny * off + ry * half_w)
+                patches.append(tex.image)
+                surfaces.append(
+                    Surface(a=a, b=b, height=cfg.object_height, patch=len(patches) - 1, texel=tex.texel, body=index)
+                )
+        self._columns = ColumnRenderer(
+            surfaces,
+            patches,
+            w,
+            h,
+            cfg.focal_px,
+            cfg.camera_height,
+            cfg.camera_near,
+            cfg.camera_far,
+            Lighting(LIGHT_DIRECTION, LIGHT_AMBIENT, LIGHT_DIFFUSE),
         )
 
     # ------------------------------------------------------------------ state
@@ -503,9 +537,7 @@ class SimWorld:
         starts = np.empty((n, 3))
         starts[:] = (x, y, z)
         ends = np.stack([x + reach * np.cos(angles), y + reach * np.sin(angles), np.full(n, z)], axis=1)
-        hits = pb.rayTestBatch(
-            starts, ends, numThreads=0, collisionFilterMask=RAY_GROUP, physicsClientId=self._client
-        )
+        hits = pb.rayTestBatch(starts, ends, numThreads=0, collisionFilterMask=RAY_GROUP, physicsClientId=self._client)
         columns = tuple(zip(*hits, strict=True))  # body, link, fraction, position, normal
         body = np.array(columns[0], dtype=np.int64)
         frac = np.array(columns[2], dtype=np.float64)
@@ -579,7 +611,19 @@ class SimWorld:
         return image
 
     def render_from(self, pose: FloatArray | tuple[float, float, float]) -> Image:
-        """Render the camera image for a base_link pose (camera at camera_height, looking along +x)."""
+        """Render the camera image for a base_link pose with the configured renderer."""
+        if self.cfg.camera_renderer == "columns":
+            return self.render_columns(pose)
+        return self.render_tiny(pose)
+
+    def render_columns(self, pose: FloatArray | tuple[float, float, float]) -> Image:
+        """The camera image by the column ray caster (columns.py): TinyRenderer's image, faster."""
+        x, y, th = (float(v) for v in pose)
+        poses = np.array(list(self._object_pose.values()), dtype=np.float64).reshape(-1, 3)
+        return self._columns.render((x, y, th), poses)
+
+    def render_tiny(self, pose: FloatArray | tuple[float, float, float]) -> Image:
+        """The camera image by pybullet's getCameraImage (TinyRenderer), camera at camera_height along +x."""
         cfg = self.cfg
         x, y, th = (float(v) for v in pose)
         eye = (x, y, cfg.camera_height)
@@ -662,6 +706,8 @@ class _MeshBuilder:
         self.verts: list[list[float]] = []
         self.normals: list[list[float]] = []
         self.indices: list[int] = []
+        # each vertical face as (left end, right end seen from the front, height, outward normal)
+        self.faces: list[tuple[tuple[float, float], tuple[float, float], float, tuple[float, float]]] = []
 
     def quad(self, corners: list[list[float]], normal: list[float]) -> None:
         """Two triangles; corners counter-clockwise seen from the side the normal points to."""
@@ -679,6 +725,7 @@ class _MeshBuilder:
                 a, b = b, a
             length = math.dist(a, b)
             nx, ny = (b[1] - a[1]) / length, -(b[0] - a[0]) / length  # right-hand normal of a->b
+            self.faces.append((a, b, height, (nx, ny)))
             pieces = max(1, math.ceil(length / PANEL - 1e-9))
             for i in range(pieces):
                 p = (a[0] + (b[0] - a[0]) * i / pieces, a[1] + (b[1] - a[1]) * i / pieces)

@@ -121,37 +121,32 @@ def test_the_symbol_appears_where_the_camera_info_intrinsics_project_it(
         assert p.y == pytest.approx(v, abs=2.5), name
 
 
+@pytest.mark.parametrize("renderer", ["columns", "tinyrenderer"])
 def test_principal_point_matches_the_renderer_to_a_quarter_pixel(
-    make_world: MakeWorld, open_scenario: MakeScenario
+    make_world: MakeWorld, open_scenario: MakeScenario, renderer: str
 ) -> None:
-    # object E spans y 0..2 with its -x face at x = 2.9; a camera at (1.0, y_eye) facing +x sees
-    # E's left edge (y = 2.0) at u = cx + f (y_eye - 2.0) / 1.9 and E's top (z = 0.25) at
-    # v = cy - f (0.25 - camera_height) / 1.9. Placing the edges 0.25 px either side of the
-    # claimed principal point, the first column / row showing E must be the next pixel centre.
+    # object E spans y 0..2 with its -x face at x = 2.9. A camera at (2.9 - depth, y_eye) facing +x
+    # sees E's left edge (y = 2.0) at u = cx + f (y_eye - 2.0) / depth and E's bottom edge (z = 0)
+    # at v = cy + f camera_height / depth. Placing the edges 0.25 px either side of a pixel centre
+    # relative to the claimed principal point, the first column / last row showing E must be the
+    # expected pixel.
     scen = open_scenario(
         field={"width": 4.0, "height": 4.0},
-        objects=[
-            {
-                "id": "E",
-                "size": [0.2, 2.0],
-                "start": [3.0, 1.0, 0.0],
-                "goal": [3.0, 3.0, 0.0],
-                "holding": [-0.45, 0.0, 0.0],
-            }
-        ],
+        objects=[{"id": "E", "size": [0.2, 2.0], "start": [3.0, 1.0, 0.0], "goal": [3.0, 3.0, 0.0],
+                  "holding": [-0.45, 0.0, 0.0]}],
     )
-    depth = 1.9
+    w = make_world(scen, camera_renderer=renderer)
+    fx, fy, cx, cy = w.intrinsics()
+    rows_below = 100
     for off in (0.25, -0.25):
-        probe = make_world(scen)
-        fx, fy, cx, cy = probe.intrinsics()
-        w = make_world(scen, camera_height=0.25 + off * depth / fy)
-        img = w.render_from((1.0, 2.0 + off * depth / fx, 0.0)).astype(int)
-        cardboard = img[300, 500]  # on E's face, below the label, left of nothing
+        depth = w.cfg.camera_height * fy / (rows_below + off)
+        img = w.render_from((2.9 - depth, 2.0 + off * depth / fx, 0.0)).astype(int)
+        cardboard = img[int(cy) + 60, 500]  # on E's face, below the label, right of the edge
         on_e = np.abs(img - cardboard).sum(axis=2) < 12
-        row = on_e[int(cy) + 20]
-        assert int(np.nonzero(row)[0].min()) == math.ceil(cx + off), off
-        col = on_e[:, 500]
-        assert int(np.nonzero(col)[0].min()) == math.ceil(cy + off), off
+        first_col = int(np.nonzero(on_e[int(cy) + 60])[0].min())
+        assert first_col == math.ceil(cx + off), (off, first_col)
+        last_row = int(np.nonzero(on_e[:, 500])[0].max())
+        assert last_row == math.floor(cy + rows_below + off), (off, last_row)
 
 
 def test_an_unchanged_view_is_not_rendered_again(make_world: MakeWorld, lone_object: Scenario) -> None:
