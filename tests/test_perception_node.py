@@ -95,6 +95,7 @@ class Feeder:
         return [] if msg is None else conv.objects_from_markers(msg)
 
     def run_until(self, robot: Pose2D, predicate: Any, what: str, max_steps: int = 40, **kw: Any) -> None:
+        """Repeat sensor cycles until predicate(): best-effort frames may be lost under load."""
         for _ in range(max_steps):
             self.step(robot, **kw)
             if predicate():
@@ -189,11 +190,11 @@ def test_hostile_inputs_are_counted_and_the_node_keeps_working(launch: Any, prob
     nan_scan = scene.scan(robot0, 0.0)
     nan_scan.ranges = [math.nan] * len(nan_scan.ranges)
     f.run_until(
-        robot0, lambda: stat(f, "bad_scans", "nan") >= 1, "NaN scan counted", scan=nan_scan, image=False, max_steps=5
+        robot0, lambda: stat(f, "bad_scans", "nan") >= 1, "NaN scan counted", scan=nan_scan, image=False, max_steps=20
     )
     wrong = conv.image_to_msg(np.zeros((480, 640, 2), np.uint8), conv.sec_to_stamp(0.0), encoding="yuv422")
     f.run_until(
-        robot0, lambda: stat(f, "bad_images", "encoding") >= 1, "wrong encoding counted", img=wrong, max_steps=5
+        robot0, lambda: stat(f, "bad_images", "encoding") >= 1, "wrong encoding counted", img=wrong, max_steps=20
     )
     old = scene.scan(robot0, f.t - 100.0)
     f.run_until(
@@ -203,7 +204,7 @@ def test_hostile_inputs_are_counted_and_the_node_keeps_working(launch: Any, prob
         scan=old,
         image=False,
         keep_stamp=True,
-        max_steps=5,
+        max_steps=20,
     )
     logs = node.log()
     assert logs.count("rejected/not_json") == 1  # throttled: one warning line for many rejections

@@ -61,6 +61,9 @@ SPECS: dict[str, Spec] = {
     "image_rate_hz": Spec(15.0, 0.0, 1000.0, True, doc="max camera frames processed per second"),
     "publish_rate_hz": Spec(5.0, 0.0, 1000.0, True, doc="rate of /perception/candidates and checks for changes"),
     "pose_max_dt": Spec(0.1, 0.0, 10.0, True, doc="s, max stamp gap between a sensor message and a robot pose"),
+    "pose_wait_s": Spec(
+        0.2, 0.0, 5.0, doc="s (wall), how long a scan/frame waits for a robot pose at or after its stamp"
+    ),
     "pose_history_s": Spec(3.0, 0.1, 600.0, doc="s, robot poses kept for stamp lookup"),
     "scan_image_max_dt": Spec(0.3, 0.0, 10.0, True, doc="s, max stamp gap between a frame and the scan fused with it"),
     "warn_throttle_s": Spec(5.0, 0.0, 3600.0, doc="s, one warning per reason per this period"),
@@ -97,6 +100,7 @@ class Config:
     image_rate_hz: float
     publish_rate_hz: float
     pose_max_dt: float
+    pose_wait_s: float
     pose_history_s: float
     scan_image_max_dt: float
     warn_throttle_s: float

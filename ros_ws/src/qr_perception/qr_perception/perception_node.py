@@ -44,6 +44,7 @@ from qr_perception.qr import QrReader, estimate_face_pose, fuse_with_scan
 from qr_perception.reflectors import (
     Cluster,
     ReflectorParams,
+    Scan,
     ScanError,
     find_reflectors,
     scan_points,
@@ -71,6 +72,7 @@ LATEST_IMAGE = QoSProfile(
     durability=DurabilityPolicy.VOLATILE,
     history=HistoryPolicy.KEEP_LAST,
 )
+MAX_PENDING_SCANS = 20
 ALLOWED_EXTRA_PARAMS = ("use_sim_time", "start_type_description_service")
 
 
@@ -83,7 +85,8 @@ class ScanRecord:
 
 
 class PoseHistory:
-    """Robot poses by stamp; `at(t)` interpolates between the two around t, else the nearest."""
+    """Robot poses by stamp; `at(t)` interpolates between the two around t (if at most 4 max_dt
+    apart), else takes the nearest within max_dt."""
 
     def __init__(self, keep_s: float, max_dt: float) -> None:
         self.keep_s, self.max_dt = keep_s, max_dt
@@ -113,7 +116,7 @@ class PoseHistory:
             return self.poses[i]
         if 0 < i < len(self.stamps):
             t0, t1 = self.stamps[i - 1], self.stamps[i]
-            if t1 - t0 <= 2.0 * self.max_dt:
+            if t1 - t0 <= 4.0 * self.max_dt:
                 return interpolate_pose(self.poses[i - 1], self.poses[i], (t - t0) / (t1 - t0))
         best = min((j for j in (i - 1, i) if 0 <= j < len(self.stamps)), key=lambda j: abs(self.stamps[j] - t))
         return self.poses[best] if abs(self.stamps[best] - t) <= self.max_dt else None
@@ -150,6 +153,8 @@ class PerceptionNode(Node):
         )
         self.poses = PoseHistory(c.pose_history_s, c.pose_max_dt)
         self.scans: deque[ScanRecord] = deque(maxlen=50)
+        self.pending_scans: deque[tuple[float, float, Scan]] = deque()
+        self.pending_frame: tuple[float, float, np.ndarray, float] | None = None
         self.camera: conv.CameraModel | None = None
         self.bounds: FieldBounds | None = None
         self.last_stamp: dict[str, float] = {}
@@ -223,6 +228,8 @@ class PerceptionNode(Node):
             self.last_stamp.clear()
             self.poses.clear()
             self.scans.clear()
+            self.pending_scans.clear()
+            self.pending_frame = None
             self.last_frame_stamp = None
         self._last_now = now
         if not math.isfinite(stamp):
@@ -262,6 +269,7 @@ class PerceptionNode(Node):
         t = conv.stamp_to_sec(msg.header.stamp)
         if self._check_stamp("robot_pose", t):
             self.poses.add(t, pose)
+            self._drain()
 
     def on_scan(self, msg: LaserScan) -> None:
         t = conv.stamp_to_sec(msg.header.stamp)
@@ -273,22 +281,18 @@ class PerceptionNode(Node):
         except (conv.InputError, ScanError) as exc:
             self._warn("bad_scans", exc.reason, str(exc))
             return
-        robot = self.poses.at(t)
-        if robot is None:
-            self._warn("dropped", "scan_no_pose", f"no robot pose within {self.cfg.pose_max_dt} s of scan {t:.3f}")
-            return
-        pts = scan_points(scan)
-        clusters = [c.transformed(robot) for c in find_reflectors(scan, self.fusion_params, pts)]
-        self.scans.append(ScanRecord(t, robot, robot.transform_array(pts[0]), clusters))
-        radius = self.cfg.sensing_radius
-        near = [c for c in clusters if math.hypot(c.x - robot.x, c.y - robot.y) <= radius]
-        fov = (min(scan.angle_min, scan.angle_max), max(scan.angle_min, scan.angle_max))
-        self.candidates.update(near, self.objects, robot, radius, fov, t)
-        self.stats.bump("scans")
+        if len(self.pending_scans) >= MAX_PENDING_SCANS:
+            self.pending_scans.popleft()
+            self._warn("dropped", "scan_backlog", "scans wait for robot poses that do not come")
+        self.pending_scans.append((time.monotonic(), t, scan))
+        self._drain()
 
     def on_image(self, msg: Image) -> None:
         t = conv.stamp_to_sec(msg.header.stamp)
         if not self._check_stamp("image", t):
+            return
+        if t == self.last_frame_stamp:
+            self._warn("bad_stamps", "image_repeated", f"frame stamp {t:.3f} repeated: not a new frame")
             return
         # 10 % slack: a camera running at exactly the limit (with jitter) is not halved
         if self.last_frame_stamp is not None and t - self.last_frame_stamp < 0.9 / self.cfg.image_rate_hz:
@@ -304,9 +308,52 @@ class PerceptionNode(Node):
             self._warn("bad_images", exc.reason, str(exc))
             return
         self.last_frame_stamp = t
-        self.process_frame(gray, t)
-        self.frame_ms.append(1000.0 * (time.perf_counter() - t0))
-        self.stats.bump("frames")
+        if self.pending_frame is not None:  # only the newest frame is worth processing
+            self.stats.count("dropped", "superseded")
+        self.pending_frame = (time.monotonic(), t, gray, time.perf_counter() - t0)
+        self._drain()
+
+    def _drain(self) -> None:
+        """Process waiting scans and the waiting frame in stamp order, each once a robot pose at or
+        after its stamp has arrived (so its pose is interpolated, not extrapolated from an older
+        one), or once it waited pose_wait_s (then the nearest pose within pose_max_dt, if any)."""
+        now = time.monotonic()
+        latest = self.poses.stamps[-1] if self.poses.stamps else None
+        while self.pending_scans or self.pending_frame is not None:
+            scan_t = self.pending_scans[0][1] if self.pending_scans else math.inf
+            frame_t = self.pending_frame[1] if self.pending_frame is not None else math.inf
+            if scan_t <= frame_t:
+                arrival, t = self.pending_scans[0][0], scan_t
+            else:
+                assert self.pending_frame is not None
+                arrival, t = self.pending_frame[0], frame_t
+            if not ((latest is not None and latest >= t) or now - arrival >= self.cfg.pose_wait_s):
+                return
+            if scan_t <= frame_t:
+                _a, t, scan = self.pending_scans.popleft()
+                self._process_scan(scan, t)
+            else:
+                assert self.pending_frame is not None
+                _a, t, gray, convert_s = self.pending_frame
+                self.pending_frame = None
+                t0 = time.perf_counter()
+                self.process_frame(gray, t)
+                self.frame_ms.append(1000.0 * (time.perf_counter() - t0 + convert_s))
+                self.stats.bump("frames")
+
+    def _process_scan(self, scan: Scan, t: float) -> None:
+        robot = self.poses.at(t)
+        if robot is None:
+            self._warn("dropped", "scan_no_pose", f"no robot pose within {self.cfg.pose_max_dt} s of scan {t:.3f}")
+            return
+        pts = scan_points(scan)
+        clusters = [c.transformed(robot) for c in find_reflectors(scan, self.fusion_params, pts)]
+        self.scans.append(ScanRecord(t, robot, robot.transform_array(pts[0]), clusters))
+        radius = self.cfg.sensing_radius
+        near = [c for c in clusters if math.hypot(c.x - robot.x, c.y - robot.y) <= radius]
+        fov = (min(scan.angle_min, scan.angle_max), max(scan.angle_min, scan.angle_max))
+        self.candidates.update(near, self.objects, robot, radius, fov, t)
+        self.stats.bump("scans")
 
     # ------------------------------------------------------------ the work
 
@@ -374,6 +421,7 @@ class PerceptionNode(Node):
     # ------------------------------------------------------------ outputs
 
     def on_timer(self) -> None:
+        self._drain()
         self._publish()
 
     def _publish(self, force: bool = False) -> None:

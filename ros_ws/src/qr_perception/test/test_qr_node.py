@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import math
+import time
 from collections.abc import Iterator
 from typing import Any
 
@@ -187,7 +188,8 @@ def test_bad_scans_images_and_stamps_are_rejected_and_counted(node: PerceptionNo
     assert stats(node)["decoded"] == 2
 
 
-def test_missing_inputs_are_counted_not_fatal(node: PerceptionNode) -> None:
+def test_missing_inputs_are_counted_not_fatal(context: Any) -> None:
+    node = make_node(context, pose_wait_s=0.0)  # no waiting for poses: judged on arrival
     scene = Scene([A])
     robot = look_at_face(A, 0, 0.5)
     node.on_image(scene.image(robot, 1.0))  # no camera_info yet
@@ -214,6 +216,42 @@ def test_missing_inputs_are_counted_not_fatal(node: PerceptionNode) -> None:
     assert s["bad_inputs"] == {"camera_info": 1, "map": 1}
     assert s["bad_poses"] == {"non_finite": 1, "frame": 1}
     assert node.camera is not None  # the last good one stays
+
+
+def test_sensors_wait_for_a_later_pose_and_use_the_interpolated_one(node: PerceptionNode) -> None:
+    scene = Scene([A])
+    start(node, scene)
+    robot = look_at_face(A, 0, 0.55, 10.0)
+    before = Pose2D(robot.x - 0.05, robot.y, robot.yaw - 0.1)
+    after = Pose2D(robot.x + 0.05, robot.y, robot.yaw + 0.1)
+    node.on_pose(scene.pose(before, 0.9))
+    node.on_scan(scene.scan(robot, 1.0))  # as a driver that localises from this very scan:
+    node.on_image(scene.image(robot, 1.0))  # the pose for t = 1.0 comes after the sensors
+    assert node.objects.objects == {} and node.pending_frame is not None and len(node.pending_scans) == 1
+    node.on_pose(scene.pose(after, 1.1))  # brackets t = 1.0: interpolated = robot
+    assert node.pending_frame is None and not node.pending_scans
+    obj = node.objects.objects["A"]
+    assert math.hypot(obj.pose.x - A.pose.x, obj.pose.y - A.pose.y) < 0.02
+    assert abs(angle_diff(obj.pose.yaw, A.pose.yaw)) < math.radians(2.0)
+    assert stats(node)["dropped"] == {}
+
+
+def test_a_newer_frame_supersedes_a_waiting_one_and_waiting_ends(context: Any) -> None:
+    node = make_node(context, pose_wait_s=0.05)
+    try:
+        scene = Scene([A])
+        start(node, scene)
+        robot = look_at_face(A, 0, 0.5)
+        node.on_pose(scene.pose(robot, 0.95))
+        node.on_image(scene.image(robot, 1.0))
+        node.on_image(scene.image(robot, 1.1))  # the first is still waiting for a pose: dropped
+        assert stats(node)["dropped"] == {"superseded": 1}
+        time.sleep(0.06)
+        node.on_timer()  # waited long enough: nearest pose (0.15 s away > pose_max_dt): no pose
+        assert node.pending_frame is None
+        assert stats(node)["dropped"] == {"superseded": 1, "image_no_pose": 1}
+    finally:
+        node.destroy_node()
 
 
 def test_a_crashing_callback_is_contained(node: PerceptionNode) -> None:
@@ -268,7 +306,9 @@ def test_pose_history_interpolates_and_limits() -> None:
     assert mid is not None and mid.x == pytest.approx(0.5) and abs(angle_diff(mid.yaw, math.pi)) < 1e-9
     assert h.at(0.18) == Pose2D(1.0, 0.0, -3.1)  # nearest, within max_dt
     assert h.at(0.25) is None
-    h.add(0.5, Pose2D(2.0, 0.0, 0.0))  # 0.4 s gap: too long to interpolate
-    assert h.at(0.3) is None
+    h.add(0.6, Pose2D(2.0, 0.0, 0.0))  # 0.5 s gap: too long to interpolate
+    assert h.at(0.35) is None
+    h.add(1.0, Pose2D(3.0, 0.0, 0.0))  # 0.4 s: interpolated
+    assert h.at(0.8) == Pose2D(2.5, 0.0, 0.0)
     h.add(2.0, Pose2D(3.0, 0.0, 0.0))  # old poses pruned
-    assert h.stamps == [2.0]
+    assert h.stamps == [1.0, 2.0]
