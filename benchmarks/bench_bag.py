@@ -95,6 +95,7 @@ def publisher(reliability: str, speedup: float, sim_seconds: float, wait_s: floa
         pubs[topic].publish(bytes(buf))
         published[topic] += 1
     wall = time.monotonic() - t0
+    print(json.dumps({"done": True}), flush=True)
     from rclpy.duration import Duration
 
     for p in pubs.values():
@@ -125,6 +126,22 @@ def _recorded(bag: Path) -> dict[str, dict[str, Any]]:
     return out
 
 
+def _recovered(bag: Path) -> dict[str, dict[str, Any]]:
+    """Like ``_recorded`` for a killed recording, through subgoal-bag's recovering reader."""
+    sys.path.insert(0, str(ROOT / "ros_ws" / "src" / "subgoal_planner"))
+    from subgoal_planner.bag.reader import BagReader
+
+    out: dict[str, dict[str, Any]] = {}
+    with BagReader(bag) as reader:
+        print(f"  recovered: {reader.summary.recovered}")
+        for t in reader.summary.topics:
+            out[t.name] = {"type": t.msgtype, "count": 0, "stamps": set()}
+        for msg in reader.messages():
+            out[msg.topic]["count"] += 1
+            out[msg.topic]["stamps"].add(struct.unpack_from("<iI", msg.data, 4))
+    return out
+
+
 def _index(topic: str, stamp: tuple[int, int]) -> int:
     """Publication index of a message from its header stamp (simulated time)."""
     return round((stamp[0] + stamp[1] / 1e9) * TOPICS[topic])
@@ -138,22 +155,34 @@ def run_case(reliability: str, args: argparse.Namespace, env: dict[str, str], wo
     rec = subprocess.Popen([str(RECORDER), "record", "-o", str(bag), "--topics", *TOPICS],
                            env=env, stdout=rec_log, stderr=subprocess.STDOUT, start_new_session=True)
     try:
-        pub = subprocess.run(
+        pub = subprocess.Popen(
             [sys.executable, __file__, "--publisher", reliability, "--speedup", str(args.speedup),
              "--sim-seconds", str(args.sim_seconds)],
-            env=env, capture_output=True, text=True, timeout=120, check=False)
-        result = json.loads(pub.stdout.strip().splitlines()[-1]) if pub.stdout.strip() else {}
+            env=env, stdout=subprocess.PIPE, text=True)
+        assert pub.stdout is not None
+        result: dict[str, Any] = {}
+        cpu = 0.0
+        for line in pub.stdout:
+            item = json.loads(line)
+            if item.get("done") and args.sigkill:
+                cpu = _cpu_seconds(rec.pid)
+                os.killpg(rec.pid, signal.SIGKILL)  # a hard kill right after the last publish
+            result.update(item)
+        pub.wait(120)
         if "published" not in result:
-            raise RuntimeError(f"publisher failed: {pub.stdout} {pub.stderr}")
-        time.sleep(1.5)  # longer than --max-cache-s: everything received is written
-        cpu = _cpu_seconds(rec.pid)
-        rec.send_signal(signal.SIGINT)
-        rc = rec.wait(30)
+            raise RuntimeError(f"publisher failed: {result}")
+        if args.sigkill:
+            rc = rec.wait(30)
+        else:
+            time.sleep(1.5)  # longer than --max-cache-s: everything received is written
+            cpu = _cpu_seconds(rec.pid)
+            rec.send_signal(signal.SIGINT)
+            rc = rec.wait(30)
     finally:
         if rec.poll() is None:
             os.killpg(rec.pid, signal.SIGKILL)
         rec_log.close()
-    recorded = _recorded(bag)
+    recorded = _recovered(bag) if args.sigkill else _recorded(bag)
     size = sum(f.stat().st_size for f in bag.iterdir())
     topics = {}
     for topic, n_pub in result["published"].items():
@@ -190,6 +219,8 @@ def main() -> int:
     parser.add_argument("--shm-segment-mb", type=float, metavar="MB",
                         help="run with a copy of config/fastdds_localhost.xml whose shared-memory segment is "
                              "MB (Fast DDS default 0.5 MB, smaller than one image)")
+    parser.add_argument("--sigkill", action="store_true",
+                        help="SIGKILL the recorder right after the last publish; report what was recovered")
     parser.add_argument("--json", type=Path, help="also write the results here")
     parser.add_argument("--keep", action="store_true", help="keep the bags (printed path)")
     parser.add_argument("--publisher", metavar="QOS", help=argparse.SUPPRESS)
@@ -240,7 +271,7 @@ def main() -> int:
     lock.close()
     if args.json:
         args.json.write_text(json.dumps(results, indent=2))
-    return 0 if all(r["loss_pct"] <= 0.1 for r in results) else 1
+    return 0 if args.sigkill or all(r["loss_pct"] <= 0.1 for r in results) else 1
 
 
 if __name__ == "__main__":
