@@ -1,9 +1,11 @@
 """Latency of the perception node per 640x480 camera frame, with a QR code in view and without.
 
 Measures the node's own image callback (PerceptionNode.on_image: message -> grayscale, QR
-detection/decoding, payload validation, pose estimate, fusion with the last scan, tracker) on
-pre-rendered synthetic frames, in this process on a private ROS context (loopback DDS, a free
-domain id); then the bare decoders on the same frames for comparison.
+detection/decoding with enlarged crops where the scan has strips, payload validation, pose
+estimate, fusion with the scan, tracker) on pre-rendered synthetic frames, in this process on a
+private ROS context (loopback DDS, a free domain id); then the bare decoders on the same frames
+(no scan: zxing enlarges the whole frame) for comparison. The machine's load is printed: the
+numbers are only comparable at a similar load.
 
     .venv/bin/python benchmarks/bench_perception.py [--frames 200] [--json out.json]
 """
@@ -13,6 +15,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 import time
 from pathlib import Path
@@ -70,8 +73,6 @@ def bench_node(frames: list[Any], warmup: int = 5) -> tuple[dict[str, float], di
     from ros_domain import claim_domain, loopback_env
 
     domain, lock = claim_domain()
-    import os
-
     os.environ.update(loopback_env(domain))
     ctx = rclpy.Context()
     rclpy.init(context=ctx, domain_id=domain)
@@ -105,7 +106,7 @@ def bench_decoders(frames: list[Any]) -> dict[str, dict[str, Any]]:
     grays = [conv.image_to_gray(img) for _r, _t, img, _s in frames]
     out: dict[str, dict[str, Any]] = {}
     for name, reader in (
-        ("zxing 2-pass (default)", QrReader("zxing", 2.0)),
+        ("zxing + whole frame 2x", QrReader("zxing", 2.0)),
         ("zxing 1-pass", QrReader("zxing", 1.0)),
         ("opencv_aruco", QrReader("opencv_aruco")),
         ("opencv", QrReader("opencv")),
@@ -113,7 +114,7 @@ def bench_decoders(frames: list[Any]) -> dict[str, dict[str, Any]]:
         ms, ok = [], 0
         for g in grays:
             t0 = time.perf_counter()
-            det = reader.read(g)
+            det = reader.read(g)  # regions=None: as the node without a scan
             ms.append(1000.0 * (time.perf_counter() - t0))
             ok += bool(det.codes)
         out[name] = {**percentiles(ms), "decoded": round(ok / len(grays), 3)}
@@ -129,6 +130,7 @@ def main(argv: list[str] | None = None) -> int:
     if ns.frames < 10:
         print("bench_perception: error: --frames must be at least 10", file=sys.stderr)
         return 2
+    print(f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs")
     t0 = time.perf_counter()
     with_code, without = render_frames(ns.frames, ns.seed)
     print(f"rendered {2 * ns.frames} frames (640x480 rgb8) in {time.perf_counter() - t0:.1f} s")

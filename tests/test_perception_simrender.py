@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 from qr_perception.geometry import Pose2D, angle_diff, face_pose, face_width, object_from_face
 from qr_perception.payload import FieldBounds, PayloadError, parse_payload
-from qr_perception.qr import QrReader, estimate_face_pose, fuse_with_scan
+from qr_perception.qr import QrReader, code_regions, estimate_face_pose, fuse_with_scan
 from qr_perception.reflectors import ReflectorParams, Scan, find_reflectors, scan_points
 
 world_mod = pytest.importorskip("omni_robot_sim.world")
@@ -96,7 +96,9 @@ def evaluate(
         r,
         np.asarray(sd.intensities, np.float64),
     )
-    for det in reader.read(gray).codes:
+    strips = [(c.x, c.y) for c in find_reflectors(scan, ReflectorParams(sensing_radius=1.5))]
+    regions = code_regions(strips, k, (gray.shape[1], gray.shape[0]), 0.12, 0.17, 0.17, 1.5)  # as the node
+    for det in reader.read(gray, regions).codes:
         try:
             p = parse_payload(det.data, bounds)
         except PayloadError:

@@ -40,7 +40,7 @@ from qr_perception import conversions as conv
 from qr_perception.geometry import Pose2D, face_width, interpolate_pose, object_from_face
 from qr_perception.params import SPECS, Config, ConfigError, validate
 from qr_perception.payload import FieldBounds, Payload, PayloadError, parse_payload
-from qr_perception.qr import QrReader, estimate_face_pose, fuse_with_scan
+from qr_perception.qr import QrReader, code_regions, estimate_face_pose, fuse_with_scan
 from qr_perception.reflectors import (
     Cluster,
     ReflectorParams,
@@ -358,19 +358,30 @@ class PerceptionNode(Node):
     # ------------------------------------------------------------ the work
 
     def process_frame(self, gray: np.ndarray, t: float) -> None:
-        detections = self.reader.read(gray)
+        c = self.cfg
+        assert self.camera is not None
+        robot = self.poses.at(t)
+        if robot is None:
+            self._warn("dropped", "image_no_pose", f"no robot pose within {c.pose_max_dt} s of frame {t:.3f}")
+            return
+        scan = min(self.scans, key=lambda s: abs(s.stamp - t), default=None)
+        if scan is not None and abs(scan.stamp - t) > c.scan_image_max_dt:
+            scan = None
+        regions = None  # without a scan: search the whole frame
+        if scan is not None:  # with one: look closely only where a strip is (+ around codes found)
+            base = [robot.inverse_transform(cl.x, cl.y) for cl in scan.clusters_map]
+            size = (self.camera.width, self.camera.height)
+            regions = code_regions(
+                base, self.camera.k, size, c.code_size, c.code_height, c.camera_height, c.max_code_distance
+            )
+        detections = self.reader.read(gray, regions)
         for _ in range(detections.errors):  # seen at an edge or blurred, usually: counted, not warned
             self.stats.count("dropped", "unreadable_code")
         if not detections.codes:
             return
-        robot = self.poses.at(t)
-        if robot is None:
-            self._warn("dropped", "image_no_pose", f"no robot pose within {self.cfg.pose_max_dt} s of frame {t:.3f}")
-            return
         if self.bounds is None:
             self._warn("dropped", "no_map", "no valid /map yet: cannot check payload targets")
             return
-        assert self.camera is not None
         for det in detections.codes:
             try:
                 payload = parse_payload(det.data, self.bounds)
@@ -378,9 +389,9 @@ class PerceptionNode(Node):
                 self._warn("rejected", exc.reason, f"{exc} in {det.data[:48]!r}")
                 continue
             self.stats.bump("decoded")
-            self._observe(payload, det.corners, robot, t)
+            self._observe(payload, det.corners, robot, t, scan)
 
-    def _observe(self, payload: Payload, corners: np.ndarray, robot: Pose2D, t: float) -> None:
+    def _observe(self, payload: Payload, corners: np.ndarray, robot: Pose2D, t: float, scan: ScanRecord | None) -> None:
         c = self.cfg
         assert self.camera is not None
         est = estimate_face_pose(corners, self.camera.k, self.camera.dist, c.code_size, c.code_height, c.camera_height)
@@ -389,9 +400,8 @@ class PerceptionNode(Node):
             self._warn("dropped", "code_pose", f"unusable pose for {payload.id} face {payload.face}: {why}")
             return
         face_map = robot.compose(est.pose)
-        scan = min(self.scans, key=lambda s: abs(s.stamp - t), default=None)
         fused_laser = False
-        if scan is not None and abs(scan.stamp - t) <= c.scan_image_max_dt:
+        if scan is not None:
             fused = fuse_with_scan(
                 face_map,
                 face_width(payload.face, payload.size),

@@ -29,6 +29,11 @@ from qr_perception.reflectors import fit_face_line
 FloatArray = NDArray[np.float64]
 UInt8Array = NDArray[np.uint8]
 BACKENDS = ("zxing", "opencv_aruco", "opencv")
+Box = tuple[float, float, float, float]  # x0, y0, x1, y1 pixels
+
+
+def _inside(p: FloatArray, box: Box) -> bool:
+    return box[0] <= p[0] <= box[2] and box[1] <= p[1] <= box[3]
 
 
 @dataclass(frozen=True)
@@ -64,14 +69,23 @@ class QrReader:
             self._zx = zxingcpp
             self._zx_formats = zxingcpp.BarcodeFormats(zxingcpp.BarcodeFormat.QRCode)
 
-    def read(self, gray: UInt8Array) -> Detections:
+    def read(self, gray: UInt8Array, regions: Sequence[Box] | None = None) -> Detections:
+        """Every code in the frame.
+
+        zxing: a pass over the frame as is, then passes over the frame enlarged `upscale` times
+        (cubic), which read small/oblique codes the first pass misses and locate corners better
+        (RMS 0.22 vs 0.36 px on synthetic views). With `regions` (pixel boxes where a code may be,
+        e.g. projected reflector strips) only small crops are enlarged: around each code found (to
+        refine its corners) and each region not already explained by one. `regions=None` means
+        "no idea where": the whole frame is enlarged.
+        """
         if gray.ndim != 2 or gray.dtype != np.uint8:
             raise ValueError("QrReader.read expects a 2-D uint8 image")
         if self._cv is None:
-            return self._read_zxing(gray)
+            return self._read_zxing(gray, regions)
         return self._read_cv(gray)
 
-    def _zx_pass(self, img: UInt8Array, scale: float) -> tuple[list[CodeDetection], int]:
+    def _zx_pass(self, img: UInt8Array, scale: float, x0: int = 0, y0: int = 0) -> tuple[list[CodeDetection], int]:
         results = self._zx.read_barcodes(
             img, formats=self._zx_formats, try_rotate=True, try_downscale=True, try_invert=False, return_errors=True
         )
@@ -86,21 +100,43 @@ class QrReader:
             corners = np.array([[p.x, p.y] for p in pts], dtype=np.float64)
             # zxing puts pixel (0, 0)'s centre at (0.5, 0.5), the camera model (K) at (0, 0);
             # cv2.resize maps original x to scale * (x + 0.5) - 0.5
-            codes.append(CodeDetection(bytes(r.bytes), corners / scale - 0.5))
+            codes.append(CodeDetection(bytes(r.bytes), corners / scale - 0.5 + np.array([x0, y0])))
         return codes, errors
 
-    def _read_zxing(self, gray: UInt8Array) -> Detections:
+    def _enlarged(self, gray: UInt8Array, box: Box) -> tuple[list[CodeDetection], int]:
+        h, w = gray.shape
+        x0, y0 = max(0, int(box[0])), max(0, int(box[1]))
+        x1, y1 = min(w, int(math.ceil(box[2]))), min(h, int(math.ceil(box[3])))
+        if x1 - x0 < 8 or y1 - y0 < 8:
+            return [], 0
+        crop = gray[y0:y1, x0:x1]
+        s = self.upscale
+        big = np.asarray(cv2.resize(crop, None, fx=s, fy=s, interpolation=cv2.INTER_CUBIC), np.uint8)
+        return self._zx_pass(big, s, x0, y0)
+
+    def _read_zxing(self, gray: UInt8Array, regions: Sequence[Box] | None) -> Detections:
         codes, errors = self._zx_pass(gray, 1.0)
-        if self.upscale > 1.0:
-            # measured on synthetic views: the enlarged pass also locates corners better (RMS 0.22
-            # vs 0.36 px), so its detections come first and the native pass only adds codes
-            big = np.asarray(
-                cv2.resize(gray, None, fx=self.upscale, fy=self.upscale, interpolation=cv2.INTER_CUBIC), np.uint8
-            )
-            first, errors = self._zx_pass(big, self.upscale)
+        if self.upscale <= 1.0:
+            return Detections(codes, errors)
+        if regions is None:  # no idea where codes are: enlarge the whole frame (~4 ms more)
+            whole = (0.0, 0.0, float(gray.shape[1]), float(gray.shape[0]))
+            first, errors = self._enlarged(gray, whole)
             seen = {c.data for c in first}
-            codes = first + [c for c in codes if c.data not in seen]
-        return Detections(codes, errors)
+            return Detections(first + [c for c in codes if c.data not in seen], errors)
+        out: dict[bytes, CodeDetection] = {}
+        for c in codes:  # refine each found code's corners on an enlarged crop around it
+            lo, hi = c.corners.min(axis=0), c.corners.max(axis=0)
+            pad = 0.25 * float((hi - lo).max()) + 8.0
+            refined, _ = self._enlarged(gray, (lo[0] - pad, lo[1] - pad, hi[0] + pad, hi[1] + pad))
+            out[c.data] = next((r for r in refined if r.data == c.data), c)
+        for box in regions or ():
+            if any(_inside(c.corners.mean(axis=0), box) for c in out.values()):
+                continue  # this region's code is already read
+            more, err = self._enlarged(gray, box)
+            errors += err
+            for m in more:
+                out.setdefault(m.data, m)
+        return Detections(list(out.values()), errors)
 
     def _read_cv(self, gray: UInt8Array) -> Detections:
         assert self._cv is not None
@@ -292,6 +328,32 @@ def estimate_face_pose(
     if x <= 0.0 or math.cos(yaw) * -x + math.sin(yaw) * -y <= 0.0:
         return None
     return FacePoseEstimate(Pose2D(float(x), float(y), math.atan2(math.sin(yaw), math.cos(yaw))), math.hypot(x, y), err)
+
+
+def code_regions(
+    points_base: Sequence[tuple[float, float]],
+    k: FloatArray,
+    size: tuple[int, int],
+    code_size: float,
+    code_height: float,
+    camera_height: float,
+    max_dist: float,
+) -> list[Box]:
+    """Pixel boxes where the code above each reflector strip (base_link x, y) would appear."""
+    fx, fy, cx, cy = float(k[0, 0]), float(k[1, 1]), float(k[0, 2]), float(k[1, 2])
+    w, h = size
+    out: list[Box] = []
+    for xb, yb in points_base:
+        if not 0.05 < xb <= max_dist:
+            continue
+        u = cx - fx * yb / xb
+        v = cy - fy * (code_height - camera_height) / xb
+        hw = fx * 0.75 * code_size / xb + 10.0
+        hh = fy * 0.75 * code_size / xb + 10.0
+        box = (max(0.0, u - hw), max(0.0, v - hh), min(float(w), u + hw), min(float(h), v + hh))
+        if box[2] - box[0] >= 8.0 and box[3] - box[1] >= 8.0:
+            out.append(box)
+    return out
 
 
 @dataclass(frozen=True)

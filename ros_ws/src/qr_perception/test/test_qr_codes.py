@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 from qr_perception.geometry import Pose2D, angle_diff, face_pose, face_width, object_from_face
 from qr_perception.payload import FieldBounds, Payload, parse_payload
-from qr_perception.qr import QrReader, estimate_face_pose, fuse_with_scan
+from qr_perception.qr import QrReader, code_regions, estimate_face_pose, fuse_with_scan
 from qr_perception.reflectors import ReflectorParams, Scan, find_reflectors, scan_points
 from qr_perception.synth import CameraSpec, SynthObject, render_scan, render_view
 
@@ -66,7 +66,11 @@ def evaluate(
     gray = to_gray(img)
     texts = {obj.code_text(f).encode() for f in range(4)}
     size = obj.payload.size
-    for det in reader.read(gray).codes:
+    regions = None  # no scan: the reader enlarges the whole frame
+    if scan is not None:  # as the node: enlarged crops only where a strip is (laser frame = base_link)
+        strips = [(c.x, c.y) for c in find_reflectors(scan, ReflectorParams(sensing_radius=1.5))]
+        regions = code_regions(strips, K, (CAM.width, CAM.height), 0.12, 0.17, 0.17, 1.5)
+    for det in reader.read(gray, regions).codes:
         if det.data not in texts:
             res.wrong = True
             continue
