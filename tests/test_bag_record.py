@@ -114,7 +114,7 @@ def test_records_topics_with_their_qos_read_by_independent_readers(launch: Any, 
 def test_all_topics_rescan_exclude_and_sigterm(launch: Any, probe: Any, tmp_path: Path) -> None:
     bag = tmp_path / "all"
     rec = launch("subgoal_planner", "subgoal-bag",
-                 args=["record", "-o", str(bag), "--all", "--rescan-s", "0.3",
+                 args=["record", "-o", str(bag), "--all", "--rescan-s", "0.3", "--executor", "single",
                        "--exclude", r"^/(rosout|parameter_events)$|ignored"])
     time.sleep(2.0)  # the recorder is up before these topics exist
     late = probe.node.create_publisher(String, "/late/topic", RELIABLE)

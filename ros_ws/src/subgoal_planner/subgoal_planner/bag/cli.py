@@ -70,6 +70,9 @@ def _record_args(p: argparse.ArgumentParser) -> None:
                    help="stamp messages with /clock time instead of system time")
     p.add_argument("--max-queue-mb", type=_positive, default=1024.0, metavar="MB",
                    help="drop (and count) messages beyond this much unwritten data (default 1024)")
+    p.add_argument("--executor", choices=["events", "single"], default="events",
+                   help="rclpy executor: events (rclpy.experimental.EventsExecutor, default) or single "
+                        "(SingleThreadedExecutor)")
     p.add_argument("--node-name", default="subgoal_bag_recorder", help="recorder node name")
 
 
@@ -98,6 +101,7 @@ def _record_run(ns: argparse.Namespace, ros_args: list[str]) -> int:
         max_queue_mb=ns.max_queue_mb,
         node_name=ns.node_name,
         ros_args=tuple(ros_args),
+        executor=ns.executor,
     ))
 
 

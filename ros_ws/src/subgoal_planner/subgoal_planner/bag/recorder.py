@@ -183,11 +183,23 @@ class RecordOptions:
     max_queue_mb: float = 1024.0
     node_name: str = "subgoal_bag_recorder"
     ros_args: tuple[str, ...] = ()
+    executor: str = "events"
+
+
+def _executor(kind: str, context: Any) -> Any:
+    """rclpy's EventsExecutor (C++, several times the callback rate) or the SingleThreadedExecutor."""
+    if kind == "events":
+        from rclpy.experimental import EventsExecutor
+
+        return EventsExecutor(context=context)
+    from rclpy.executors import SingleThreadedExecutor
+
+    return SingleThreadedExecutor(context=context)
 
 
 def record(opts: RecordOptions) -> int:
     """Record until SIGINT/SIGTERM, then close the bag. Returns the exit code (0, or 1 on write errors)."""
-    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.clock import Clock, ClockType
 
     if opts.output.exists():
         raise BagError(f"{opts.output}: output already exists, not overwriting")
@@ -203,14 +215,15 @@ def record(opts: RecordOptions) -> int:
                                  hold_zero_stamps=sim)
         rec = Recorder(node, sink, opts.selection, opts.qos_depth,
                        log=logger.info, warn=logger.warning)
-        executor = SingleThreadedExecutor(context=node.context)
+        executor = _executor(opts.executor, node.context)
         executor.add_node(node)
         started = time.monotonic()
         try:
             logger.info(f"recording to {opts.output} (stamps: {'sim' if sim else 'system'} time, "
                         f"flushed to disk at least every {opts.max_cache_s:g} s)")
             rec.rescan()
-            node.create_timer(opts.rescan_s, rec.rescan)
+            # graph re-scans on the steady clock: with use_sim_time, ROS time stands still until /clock
+            node.create_timer(opts.rescan_s, rec.rescan, clock=Clock(clock_type=ClockType.STEADY_TIME))
             while not stop.is_set() and sink.error is None:
                 executor.spin_once(timeout_sec=0.1)
         finally:
