@@ -135,6 +135,19 @@ def test_every_truncation_recovers_a_clean_prefix(tmp_path: Path) -> None:
     assert previous == len(written)
 
 
+def test_cut_file_of_a_closed_bag_is_recovered(tmp_path: Path) -> None:
+    """metadata.yaml present but the MCAP file cut short (e.g. an interrupted copy)."""
+    w, written = write_sample(tmp_path / "bag", n=30, flush_every=5)
+    w.close()
+    mcap = tmp_path / "bag" / "bag.mcap"
+    data = mcap.read_bytes()
+    mcap.write_bytes(data[: len(data) * 2 // 3])
+    with BagReader(tmp_path / "bag") as r:
+        assert r.summary.recovered and "cut short" in r.summary.recovered
+        got = [(m.topic, m.data) for m in r.messages()]
+    assert 0 < len(got) < len(written) and got == written[: len(got)]
+
+
 def test_zstd_chunks_are_recovered(tmp_path: Path) -> None:
     """Chunk-compressed MCAP (as rosbag2's default MCAP writer makes) cut short."""
     store = get_typestore(Stores.ROS2_JAZZY)

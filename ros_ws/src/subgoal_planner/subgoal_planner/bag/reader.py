@@ -337,7 +337,7 @@ class _RecoveredMcap:
             kept = len(scan.index)
             lost = scan.file_size - scan.valid_bytes
             parts.append(
-                f"{scan.path.name}: not closed cleanly ({scan.stop}); recovered {kept} messages "
+                f"{scan.path.name}: not closed cleanly or cut short ({scan.stop}); recovered {kept} messages "
                 f"from the first {scan.valid_bytes} of {scan.file_size} bytes ({lost} bytes unusable)"
             )
         return "; ".join(parts) or "MCAP summary unreadable; recovered by scanning"
