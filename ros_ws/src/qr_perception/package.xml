@@ -16,8 +16,7 @@
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>python3-opencv</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
-  <exec_depend>python3-segno</exec_depend>
-  <exec_depend>python3-zxing-cpp</exec_depend>
+  <!-- zxing-cpp and segno come from requirements.txt (pip); they have no rosdep keys -->
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>
   <export>

@@ -73,6 +73,7 @@ LATEST_IMAGE = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
 )
 MAX_PENDING_SCANS = 20
+RESTART_AFTER = 10  # consecutive older stamps on a topic that mean its publisher restarted
 ALLOWED_EXTRA_PARAMS = ("use_sim_time", "start_type_description_service")
 
 
@@ -158,6 +159,7 @@ class PerceptionNode(Node):
         self.camera: conv.CameraModel | None = None
         self.bounds: FieldBounds | None = None
         self.last_stamp: dict[str, float] = {}
+        self._out_of_order: dict[str, int] = {}
         self.last_frame_stamp: float | None = None
         self.frame_ms: deque[float] = deque(maxlen=500)
         self._last_now = self._now()
@@ -218,27 +220,37 @@ class PerceptionNode(Node):
     def _now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
 
+    def _reset_time(self, why: str) -> None:
+        self.get_logger().warning(f"{why}: clearing stamp and pose histories")
+        self.last_stamp.clear()
+        self._out_of_order.clear()
+        self.poses.clear()
+        self.scans.clear()
+        self.pending_scans.clear()
+        self.pending_frame = None
+        self.last_frame_stamp = None
+
     def _check_stamp(self, topic: str, stamp: float) -> bool:
         """False (counted) when a message is older than the last accepted one on its topic.
 
-        The node's clock going backwards (a restarted simulation) clears every history first."""
+        The node's clock going backwards (a restarted simulation), or RESTART_AFTER messages in a
+        row older than the last one on a topic (a restarted publisher on another clock), clear
+        every history first: a single old message is refused, a new timeline is followed."""
         now = self._now()
         if now + 1.0 < self._last_now:
-            self.get_logger().warning("clock jumped backwards: clearing stamp and pose histories")
-            self.last_stamp.clear()
-            self.poses.clear()
-            self.scans.clear()
-            self.pending_scans.clear()
-            self.pending_frame = None
-            self.last_frame_stamp = None
+            self._reset_time("clock jumped backwards")
         self._last_now = now
         if not math.isfinite(stamp):
             self._warn("bad_stamps", topic, "non-finite stamp")
             return False
         last = self.last_stamp.get(topic)
         if last is not None and stamp < last:
-            self._warn("bad_stamps", topic, f"stamp {stamp:.3f} older than the last one {last:.3f}")
-            return False
+            self._out_of_order[topic] = self._out_of_order.get(topic, 0) + 1
+            if self._out_of_order[topic] < RESTART_AFTER:
+                self._warn("bad_stamps", topic, f"stamp {stamp:.3f} older than the last one {last:.3f}")
+                return False
+            self._reset_time(f"{RESTART_AFTER} {topic} messages in a row went back in time")
+        self._out_of_order[topic] = 0
         self.last_stamp[topic] = stamp
         return True
 

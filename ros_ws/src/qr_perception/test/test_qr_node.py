@@ -188,6 +188,22 @@ def test_bad_scans_images_and_stamps_are_rejected_and_counted(node: PerceptionNo
     assert stats(node)["decoded"] == 2
 
 
+def test_a_restarted_publisher_is_followed_after_ten_old_stamps(node: PerceptionNode) -> None:
+    scene = Scene([A])
+    start(node, scene)
+    robot = look_at_face(A, 0, 0.5)
+    feed(node, scene, robot, 100.0)
+    for k in range(9):  # older stamps: refused, one by one
+        node.on_pose(scene.pose(robot, 1.0 + 0.1 * k))
+    assert stats(node)["bad_stamps"] == {"robot_pose": 9}
+    node.on_pose(scene.pose(robot, 2.0))  # the tenth in a row: a new timeline
+    node.on_scan(scene.scan(robot, 2.0))  # (the other topics' stamps were cleared too)
+    node.on_image(scene.image(robot, 2.05))
+    node.on_pose(scene.pose(robot, 2.1))
+    s = stats(node)
+    assert s["bad_stamps"] == {"robot_pose": 9} and s["frames"] == 2 and s["decoded"] == 2
+
+
 def test_missing_inputs_are_counted_not_fatal(context: Any) -> None:
     node = make_node(context, pose_wait_s=0.0)  # no waiting for poses: judged on arrival
     scene = Scene([A])
