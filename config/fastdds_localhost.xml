@@ -15,6 +15,8 @@
       <transport_descriptor>
         <transport_id>local_shm</transport_id>
         <type>SHM</type>
+        <!-- 16 MiB: a 640x480 rgb8 image (0.9 MB) must fit, or best-effort samples are dropped -->
+        <segment_size>16777216</segment_size>
       </transport_descriptor>
     </transport_descriptors>
     <participant profile_name="loopback_only" is_default_profile="true">

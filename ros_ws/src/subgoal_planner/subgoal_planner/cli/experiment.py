@@ -9,12 +9,15 @@ from pathlib import Path
 
 from ..core.experiment import (
     CONDITIONS,
+    LIBRARY_CONDITIONS,
     ExperimentConfig,
     condition_stats,
     run_experiment,
+    run_library_experiment,
     run_trial,
     summary,
 )
+from ..core.library import LibraryError
 from ..core.scenario import ScenarioError, load_scenario
 from ..core.world import World
 from .common import CliError, positive_int, run_cli
@@ -24,7 +27,9 @@ DESCRIPTIONS = {
     "ig": "series used, no reduction",
     "ig_reduced": "series used, completed tasks reduced",
     "ig_planned": "series used, planned transitions (beyond)",
-    "library": "library, from fresh initial states",
+    "library_no_ig": "fresh initial states: trial and error",
+    "library_reduced": "fresh states: library, reduced (paper)",
+    "library": "fresh states: library, planned transitions",
 }
 
 
@@ -37,6 +42,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-steps", type=positive_int, default=20_000, help="step cap per run")
     p.add_argument("--json", type=Path, help="write the results as JSON here")
     p.add_argument("--plot", type=Path, help="draw the series of trial 0 as a PNG, like Fig. 4")
+    p.add_argument("--library", type=Path, help="also run the library conditions with this library file")
+    p.add_argument("--library-states", type=positive_int, default=100,
+                   help="fresh random initial states for the library conditions")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return p
 
@@ -75,15 +83,30 @@ def _main(argv: list[str] | None) -> int:
               file=sys.stderr) as bar:
         results = run_experiment(scen, cfg, progress=bar.update)
     elapsed = time.perf_counter() - t0
-    doc = summary(scen, cfg, results)
-    doc["wall_time_s"] = round(elapsed, 2)
+    conditions: tuple[str, ...] = CONDITIONS
+    if ns.library:
+        with tqdm(total=ns.library_states, desc=f"{scen.name} library", unit="state", disable=ns.no_progress,
+                  file=sys.stderr) as bar:
+            try:
+                results += run_library_experiment(scen, str(ns.library), cfg, ns.library_states, progress=bar.update)
+            except LibraryError as exc:
+                raise CliError(str(exc)) from None
+        conditions = CONDITIONS + LIBRARY_CONDITIONS
+    doc = summary(scen, cfg, results, conditions)
+    doc["wall_time_s"] = round(time.perf_counter() - t0, 2)
+    if ns.library:
+        doc["library"] = {"file": str(ns.library), "fresh_states": ns.library_states}
     print(f"{scen.name}: {cfg.trials} trials, seed {cfg.seed}, {elapsed:.1f} s "
           f"(mean series length {doc['mean_series_length']:.1f} intermediate goals)")
-    print(format_table(doc, CONDITIONS))
+    print(format_table(doc, conditions))
     r = doc["ratios"]
     print(f"no_ig / ig_reduced = {r['no_ig_over_ig_reduced']:.2f} (paper: 15)   "
           f"ig_reduced / ig = {r['ig_reduced_over_ig']:.2f} (paper: 0.67)   "
           f"no_ig / ig_planned = {r['no_ig_over_ig_planned']:.2f}")
+    if ns.library:
+        lr = doc["library_ratios"]
+        print(f"library / no_ig on the same fresh states = {lr['library_over_no_ig']:.3f} (bar: <= 0.2); "
+              f"library_reduced / no_ig = {lr['library_reduced_over_no_ig']:.3f}")
     if ns.json:
         ns.json.parent.mkdir(parents=True, exist_ok=True)
         ns.json.write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
@@ -94,7 +117,7 @@ def _main(argv: list[str] | None) -> int:
         _, series = run_trial(scen, world, cfg.seed, 0, cfg.max_steps)
         if series is not None:
             plot_series(scen, scen.start_state(), series, ns.plot)
-    failed = [c for c in CONDITIONS if condition_stats(results, c).success_rate < 1.0]
+    failed = [c for c in conditions if condition_stats(results, c).success_rate < 1.0]
     if failed:
         print(f"warning: not every run succeeded in: {', '.join(failed)}", file=sys.stderr)
     return 0

@@ -45,6 +45,7 @@ class Series:
     index: IntArray  # (M,) 1-based index j of the goal within its group
     task: IntArray  # (M,) target task of each intermediate goal
     groups: tuple[Group, ...]
+    allowed: BoolArray  # (M, N) tasks that may be selected while aiming at each goal (eq. 7)
 
     def __len__(self) -> int:
         return len(self.states)
@@ -54,15 +55,15 @@ class Series:
         return self.states[-1]
 
     def allowed_tasks(self, m: int) -> IntArray:
-        """Tasks that may be selected while aiming at intermediate goal m (eq. 7).
+        """Tasks that may be selected while aiming at intermediate goal m (eq. 7)."""
+        return np.nonzero(self.allowed[m])[0].astype(np.int64)
 
-        Aiming at g(j) from g(j-1) within a group, the completed tasks T_i < j - 1 are reduced;
-        tasks that never change on the group's prefix are completed for the whole group.
-        """
-        grp = self.groups[int(self.group[m])]
-        j = int(self.index[m])
-        keep = (grp.T > 0) & (j - 1 <= grp.T)
-        return np.nonzero(keep)[0].astype(np.int64)
+
+def reduction_mask(T: IntArray, j: int) -> BoolArray:
+    """Eq. 7: aiming at g(j) from g(j-1) within a group, the completed tasks T_i < j - 1 are
+    reduced; tasks that never change on the group's prefix (T_i = 0) are completed for the
+    whole group."""
+    return np.asarray((T > 0) & (j - 1 <= T))
 
 
 def completion_index(tasks: IntArray, n_tasks: int) -> IntArray:
@@ -151,6 +152,8 @@ def _flatten(states: FloatArray, groups: list[Group]) -> Series:
             jidx.append(j)
             tasks.append(int(task))
     N = states.shape[1]
+    allowed = np.array([reduction_mask(groups[g].T, j) for g, j in zip(gidx, jidx, strict=True)],
+                       dtype=bool).reshape(-1, N)
     return Series(
         states=states[times] if times else np.zeros((0, N, 3)),
         times=np.array(times, dtype=np.int64),
@@ -158,4 +161,5 @@ def _flatten(states: FloatArray, groups: list[Group]) -> Series:
         index=np.array(jidx, dtype=np.int64),
         task=np.array(tasks, dtype=np.int64),
         groups=tuple(groups),
+        allowed=allowed,
     )

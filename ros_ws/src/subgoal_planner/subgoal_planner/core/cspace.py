@@ -26,6 +26,7 @@ import numpy as np
 from scipy.signal import fftconvolve
 
 from .geometry import BoolArray, FloatArray, point_rect_distance, rect_corners
+from .gridsearch import SearchWorkspace
 
 TEMPLATE_CACHE_SIZE = 4096
 
@@ -135,6 +136,7 @@ class CSpace:
         blocked_free, blocked_rot = self._static(occupied)
         self.static_blocked = np.stack([blocked_free, blocked_rot])  # (2, K, H, W)
         self._templates: OrderedDict[tuple[float, ...], tuple[int, int, BoolArray]] = OrderedDict()
+        self.workspace = SearchWorkspace(self.n_layers * grid.ny * grid.nx)
 
     # --- static part -------------------------------------------------------------------------
     def _kernels(self) -> tuple[BoolArray, BoolArray]:

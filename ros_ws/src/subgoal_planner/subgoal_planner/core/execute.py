@@ -115,8 +115,9 @@ def follow_series_planned(
     while m < len(series):
         order = plan_transition(world, state, robot, series.states[m], all_tasks)
         if order is None:
-            sr = random_search(world, state, robot, series.states[m], rng, series.allowed_tasks(m),
-                               max_steps - steps, escape=True)
+            # from an arbitrary state (the first goal) every task may be needed; between goals, eq. 7
+            allowed = all_tasks if m == start else series.allowed_tasks(m)
+            sr = random_search(world, state, robot, series.states[m], rng, allowed, max_steps - steps, escape=True)
             distance += sr.distance
             steps += sr.steps
             transfers += sr.transfers

@@ -6,6 +6,7 @@ trials are spread over worker processes.
 """
 from __future__ import annotations
 
+import json
 import math
 import os
 from collections.abc import Callable, Iterator, Sequence
@@ -18,6 +19,7 @@ import numpy as np
 
 from .acquire import Series, acquire
 from .execute import follow_series, follow_series_planned
+from .geometry import FloatArray
 from .scenario import Scenario, scenario_from_mapping
 from .trial import random_search
 from .world import PlannerConfig, World
@@ -72,8 +74,6 @@ class ExperimentConfig:
 @lru_cache(maxsize=4)
 def _world(scenario_key: str, scenario_json: str, planner: PlannerConfig) -> tuple[Scenario, World]:
     """One World per scenario and process (building it precomputes the static C-spaces)."""
-    import json
-
     del scenario_key
     scen = scenario_from_mapping(json.loads(scenario_json), source="<experiment>")
     return scen, World.from_scenario(scen, planner)
@@ -117,8 +117,6 @@ def run_experiment(
     progress: Callable[[int], None] | None = None,
 ) -> list[TrialResult]:
     """Run cfg.trials trials, in parallel over worker processes; results ordered by trial."""
-    import json
-
     scenario_json = json.dumps(scen.to_dict(), sort_keys=True)
     workers = cfg.workers or os.cpu_count() or 1
     workers = max(1, min(workers, cfg.trials))
@@ -132,6 +130,73 @@ def run_experiment(
     else:
         with ProcessPoolExecutor(max_workers=workers) as pool:
             for chunk in pool.map(_run_chunk, tasks):
+                results.extend(chunk)
+                if progress:
+                    progress(len(chunk))
+    return sorted(results, key=lambda r: r.trial)
+
+
+LIBRARY_CONDITIONS = ("library_no_ig", "library_reduced", "library")
+
+
+@lru_cache(maxsize=2)
+def _worker_library(path: str, mtime: float, scenario_json: str) -> Any:
+    from pathlib import Path
+
+    from .library import load_library
+
+    del mtime
+    scen = scenario_from_mapping(json.loads(scenario_json), source="<experiment>")
+    return load_library(Path(path), scen)
+
+
+def run_library_case(scen: Scenario, world: World, lib: Any, seed: int, k: int, state: FloatArray,
+                     robot: FloatArray, max_steps: int) -> TrialResult:
+    """no_ig, and the library used with and without planning, from one fresh initial state."""
+    from .library import run_from_library
+
+    rng_t, rng_red, rng_plan = trial_rngs(seed + 1_000_003, k, 3)
+    base = random_search(world, state, robot, scen.goal_state(), rng_t, max_steps=max_steps)
+    runs = {"library_no_ig": RunOutcome(base.reached, base.distance, base.steps, base.transfers)}
+    sel, ex = run_from_library(world, lib, state, robot, rng_red, planned=False, max_steps=max_steps)
+    runs["library_reduced"] = RunOutcome(ex.status.value == "reached", ex.distance, ex.steps, ex.transfers)
+    sel, ex = run_from_library(world, lib, state, robot, rng_plan, planned=True, max_steps=max_steps)
+    runs["library"] = RunOutcome(ex.status.value == "reached", ex.distance, ex.steps, ex.transfers)
+    return TrialResult(k, runs, len(sel.remaining), 0)
+
+
+def _run_library_chunk(args: tuple[str, str, float, PlannerConfig, int, int, list[float], list[float], int]) -> list[
+        TrialResult]:
+    scenario_json, path, mtime, planner, seed, k, state, robot, max_steps = args
+    scen, world = _world(str(hash(scenario_json)), scenario_json, planner)
+    lib = _worker_library(path, mtime, scenario_json)
+    return [run_library_case(scen, world, lib, seed, k, np.array(state), np.array(robot), max_steps)]
+
+
+def run_library_experiment(scen: Scenario, library_path: str, cfg: ExperimentConfig, states: int,
+                           progress: Callable[[int], None] | None = None) -> list[TrialResult]:
+    """The `library` conditions from `states` fresh random initial states (not in the library)."""
+    from pathlib import Path
+
+    from .library import fresh_initial_states, load_library
+
+    scenario_json = json.dumps(scen.to_dict(), sort_keys=True)
+    lib = load_library(Path(library_path), scen)
+    world = World.from_scenario(scen, cfg.planner)
+    fresh = fresh_initial_states(world, scen, lib, cfg.seed, states)
+    mtime = Path(library_path).stat().st_mtime
+    tasks = [(scenario_json, library_path, mtime, cfg.planner, cfg.seed, k, st.tolist(), rb.tolist(), cfg.max_steps)
+             for k, (st, rb) in enumerate(fresh)]
+    workers = max(1, min(cfg.workers or os.cpu_count() or 1, states))
+    results: list[TrialResult] = []
+    if workers == 1:
+        for task in tasks:
+            results.extend(_run_library_chunk(task))
+            if progress:
+                progress(1)
+    else:
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            for chunk in pool.map(_run_library_chunk, tasks):
                 results.extend(chunk)
                 if progress:
                     progress(len(chunk))
@@ -164,12 +229,19 @@ def summary(scen: Scenario, cfg: ExperimentConfig, results: Sequence[TrialResult
         "trials": cfg.trials,
         "seed": cfg.seed,
         "conditions": stats,
-        "mean_series_length": float(np.mean([r.series_length for r in results])) if results else math.nan,
+        "mean_series_length": float(np.mean([r.series_length for r in results if "ig" in r.runs]))
+        if any("ig" in r.runs for r in results) else math.nan,
     }
     no_ig = stats.get("no_ig", {}).get("mean_distance_m", math.nan)
     red = stats.get("ig_reduced", {}).get("mean_distance_m", math.nan)
     ig = stats.get("ig", {}).get("mean_distance_m", math.nan)
     planned = stats.get("ig_planned", {}).get("mean_distance_m", math.nan)
+    if "library" in stats:
+        lib_no = stats["library_no_ig"]["mean_distance_m"]
+        out["library_ratios"] = {
+            "library_over_no_ig": stats["library"]["mean_distance_m"] / lib_no if lib_no else math.nan,
+            "library_reduced_over_no_ig": stats["library_reduced"]["mean_distance_m"] / lib_no if lib_no else math.nan,
+        }
     out["ratios"] = {"no_ig_over_ig_reduced": no_ig / red if red else math.nan,
                      "ig_reduced_over_ig": red / ig if ig else math.nan,
                      "no_ig_over_ig_planned": no_ig / planned if planned else math.nan}

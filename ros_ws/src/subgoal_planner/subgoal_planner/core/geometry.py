@@ -26,6 +26,10 @@ def compose(a: ArrayLike, b: ArrayLike) -> FloatArray:
     """Pose a followed by pose b given in a's frame (a ∘ b)."""
     a = np.asarray(a, dtype=np.float64)
     b = np.asarray(b, dtype=np.float64)
+    if a.shape == (3,) and b.shape == (3,):  # the hot path: one pose, no array temporaries
+        c1, s1 = math.cos(a[2]), math.sin(a[2])
+        th = (a[2] + b[2] + math.pi) % TWO_PI - math.pi
+        return np.array([a[0] + c1 * b[0] - s1 * b[1], a[1] + s1 * b[0] + c1 * b[1], th])
     c, s = np.cos(a[..., 2]), np.sin(a[..., 2])
     x = a[..., 0] + c * b[..., 0] - s * b[..., 1]
     y = a[..., 1] + s * b[..., 0] + c * b[..., 1]

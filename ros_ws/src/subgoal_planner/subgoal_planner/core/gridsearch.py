@@ -61,6 +61,21 @@ def _heap_pop(hp: NDArray[np.float64], hn: NDArray[np.int64], size: int) -> int:
     return size
 
 
+class SearchWorkspace:
+    """Reusable per-grid search buffers: a stamp marks which entries belong to the current query,
+    so no O(cells) initialisation is paid per query."""
+
+    def __init__(self, n: int) -> None:
+        self.g = np.empty(n, dtype=np.float64)
+        self.parent = np.empty(n, dtype=np.int64)
+        self.stamp = np.zeros(n, dtype=np.int64)  # == query id: g/parent valid; == -query id: closed
+        self.query = 0
+
+    def next_query(self) -> int:
+        self.query += 1
+        return self.query
+
+
 @nb.njit(cache=True, nogil=True)
 def astar(
     free: NDArray[np.bool_],
@@ -69,13 +84,22 @@ def astar(
     goal: NDArray[np.int64],
     cell: float,
     rot_cost: float,
+    g: NDArray[np.float64],
+    parent: NDArray[np.int64],
+    stamp: NDArray[np.int64],
+    query: int,
+    tie: float,
+    max_expand: int,
 ) -> tuple[float, NDArray[np.int64]]:
-    """A* from start (k, r, q) to goal (k, r, q); returns (cost, path (M, 3)) or (inf, empty)."""
+    """A* from start (k, r, q) to goal (k, r, q); returns (cost, path (M, 3)) or (inf, empty).
+
+    `g`, `parent`, `stamp` are workspace buffers (see SearchWorkspace) and `query` a fresh id.
+    The heuristic (octile distance plus the rotation cost) is weighted by (1 + tie): ties between
+    equal-cost grid paths are broken towards the goal, at a cost of at most a factor (1 + tie) over
+    the shortest grid path. After `max_expand` expansions (if > 0) it stops and returns -1.
+    """
+    expanded = 0
     K, H, W = free.shape
-    n = K * H * W
-    g = np.full(n, np.inf)
-    parent = np.full(n, -1, dtype=np.int64)
-    closed = np.zeros(n, dtype=np.bool_)
     cap = 1024
     hp = np.empty(cap, dtype=np.float64)
     hn = np.empty(cap, dtype=np.int64)
@@ -83,17 +107,22 @@ def astar(
     t = (goal[0] * H + goal[1]) * W + goal[2]
     gk, gr, gq = goal[0], goal[1], goal[2]
     g[s] = 0.0
+    parent[s] = -1
+    stamp[s] = query
     size = _heap_push(hp, hn, 0, 0.0, s)
     found = False
     while size > 0:
         node = hn[0]
         size = _heap_pop(hp, hn, size)
-        if closed[node]:
+        if stamp[node] == -query:
             continue
-        closed[node] = True
+        stamp[node] = -query
         if node == t:
             found = True
             break
+        expanded += 1
+        if max_expand > 0 and expanded > max_expand:
+            return -1.0, np.empty((0, 3), dtype=np.int64)
         q = node % W
         r = (node // W) % H
         k = node // (W * H)
@@ -125,10 +154,12 @@ def astar(
                     nk = km
                 step = rot_cost
             nb_node = (nk * H + nr) * W + nq
-            if closed[nb_node]:
+            st = stamp[nb_node]
+            if st == -query:
                 continue
             cand = base + step
-            if cand < g[nb_node]:
+            if st != query or cand < g[nb_node]:
+                stamp[nb_node] = query
                 g[nb_node] = cand
                 parent[nb_node] = node
                 dr = abs(nr - gr)
@@ -136,7 +167,7 @@ def astar(
                 dk = abs(nk - gk)
                 if K - dk < dk:
                     dk = K - dk
-                h = cell * (max(dr, dq) + (SQRT2 - 1.0) * min(dr, dq)) + rot_cost * dk
+                h = (cell * (max(dr, dq) + (SQRT2 - 1.0) * min(dr, dq)) + rot_cost * dk) * (1.0 + tie)
                 if size >= cap:
                     cap *= 2
                     hp2 = np.empty(cap, dtype=np.float64)
@@ -273,13 +304,92 @@ def shortcut(free: NDArray[np.bool_], xy: NDArray[np.float64], layer: NDArray[np
     keep[count] = 0
     count += 1
     while i < m - 1:
+        j_max = i + 1
+        while j_max + 1 < m and layer[j_max + 1] == layer[i] and layer[j_max] == layer[i]:
+            j_max += 1
         j_best = i + 1
-        j = i + 2
-        while j < m and layer[j] == layer[i] and layer[j - 1] == layer[i]:
+        for j in range(j_max, i + 1, -1):  # farthest first: in open space one check suffices
             if _segment_clear(free, layer[i], xy[i, 0], xy[i, 1], xy[j, 0], xy[j, 1], cell, reach):
                 j_best = j
-            j += 1
+                break
         keep[count] = j_best
         count += 1
         i = j_best
     return keep[:count]
+
+
+@nb.njit(cache=True, nogil=True)
+def connected(
+    free: NDArray[np.bool_],
+    rot_free: NDArray[np.bool_],
+    a: NDArray[np.int64],
+    b: NDArray[np.int64],
+) -> bool:
+    """Whether configurations a and b are connected: two floods grown in lockstep, so the answer
+    costs about twice the smaller of the two components (a goal in a small pocket is cheap)."""
+    K, H, W = free.shape
+    n = K * H * W
+    mark = np.zeros(n, dtype=np.int8)
+    qa = np.empty(n, dtype=np.int64)
+    qb = np.empty(n, dtype=np.int64)
+    sa = (a[0] * H + a[1]) * W + a[2]
+    sb = (b[0] * H + b[1]) * W + b[2]
+    if sa == sb:
+        return True
+    mark[sa] = 1
+    mark[sb] = 2
+    qa[0] = sa
+    qb[0] = sb
+    ha, ta, hb, tb = 0, 1, 0, 1
+    while ha < ta and hb < tb:
+        for side in range(2):
+            if side == 0:
+                node = qa[ha]
+                ha += 1
+                me, other = 1, 2
+            else:
+                node = qb[hb]
+                hb += 1
+                me, other = 2, 1
+            q = node % W
+            r = (node // W) % H
+            k = node // (W * H)
+            for m in range(10):
+                if m < 8:
+                    nr = r + _DR[m]
+                    nq = q + _DQ[m]
+                    if nr < 0 or nr >= H or nq < 0 or nq >= W:
+                        continue
+                    nk = k
+                    if not free[nk, nr, nq]:
+                        continue
+                else:
+                    if K == 1:
+                        break
+                    nr = r
+                    nq = q
+                    if m == 8:
+                        if not rot_free[k, r, q]:
+                            continue
+                        nk = (k + 1) % K
+                    else:
+                        km = (k - 1 + K) % K
+                        if not rot_free[km, r, q]:
+                            continue
+                        nk = km
+                nb_node = (nk * H + nr) * W + nq
+                mk = mark[nb_node]
+                if mk == other:
+                    return True
+                if mk == me:
+                    continue
+                mark[nb_node] = me
+                if me == 1:
+                    qa[ta] = nb_node
+                    ta += 1
+                else:
+                    qb[tb] = nb_node
+                    tb += 1
+            if (side == 0 and ha >= ta) or (side == 1 and hb >= tb):
+                return False
+    return False

@@ -17,7 +17,7 @@ import numpy as np
 
 from .cspace import CSpace, Footprint, GridSpec
 from .geometry import BoolArray, FloatArray, compose, inverse, rect_corners, wrap_angle
-from .gridsearch import FLOOD_DISCONNECTED, astar, bounded_flood, shortcut
+from .gridsearch import astar, connected, shortcut
 from .scenario import Scenario, ScenarioError
 
 POSE_TOL = 1e-6
@@ -51,6 +51,7 @@ class PathPlan:
     status: PlanStatus
     poses: FloatArray = field(default_factory=lambda: np.zeros((0, 3)))
     length: float = 0.0
+    layers: np.ndarray | None = field(default=None, repr=False)  # heading layer per pose, until smoothed
 
     @property
     def ok(self) -> bool:
@@ -82,12 +83,12 @@ class Transfer:
 class PlannerConfig:
     """Cell decomposition parameters."""
 
-    n_layers: int = 16  # heading layers for the loaded robot (multiple of 4: temporary headings lie on layers)
+    n_layers: int = 8  # heading layers for the loaded robot (multiple of 4: temporary headings lie on layers)
     clearance: float | None = None  # None: cell * (sqrt(2)/2 + 1/20): grid moves and shortcuts exact
     sweep_step: float = 0.01  # m, largest footprint displacement between sampled sweep headings
     rot_cost: float = 1e-3  # tie-breaking cost of one heading-layer rotation (not travel)
-    flood_budget: int = 4000  # cells flooded from the goal before A* (cheap proof of enclosed goals)
     smooth: bool = True  # shorten grid paths by line-of-sight shortcuts within a heading layer
+    tie_break: float = 1e-3  # A* heuristic weight 1 + tie_break: paths within 0.1 % of the shortest grid path
 
     def resolved_clearance(self, cell: float) -> float:
         return cell * (math.sqrt(2.0) / 2.0 + 0.05) if self.clearance is None else self.clearance
@@ -212,15 +213,26 @@ class World:
         return masks
 
     # --- path queries ------------------------------------------------------------------------------
-    def plan_empty(self, start: FloatArray, goal: FloatArray, state: FloatArray) -> PathPlan:
+    def plan_empty(self, start: FloatArray, goal: FloatArray, state: FloatArray, smooth: bool = True) -> PathPlan:
         """Shortest path of the empty robot among all objects of `state`."""
         free, rot = self._masks(-1, state)
-        return self._plan(self.disk, free, rot, start, goal)
+        return self._plan(self.disk, free, rot, start, goal, smooth)
 
-    def plan_carry(self, i: int, start: FloatArray, goal: FloatArray, state: FloatArray) -> PathPlan:
+    def plan_carry(self, i: int, start: FloatArray, goal: FloatArray, state: FloatArray,
+                   smooth: bool = True) -> PathPlan:
         """Shortest path of the robot carrying object i among the other objects of `state`."""
         free, rot = self._masks(i, state)
-        return self._plan(self.carry[i], free, rot, start, goal)
+        return self._plan(self.carry[i], free, rot, start, goal, smooth)
+
+    def _smoothed(self, which: int, plan: PathPlan, state: FloatArray) -> PathPlan:
+        """`plan` shortened by line-of-sight shortcuts (done only for transfers that happen)."""
+        if not self.config.smooth or plan.layers is None or len(plan.poses) <= 2:
+            return plan
+        free, _ = self._masks(which, state)
+        keep = shortcut(free, np.ascontiguousarray(plan.poses[:, :2]), plan.layers, self.grid.cell,
+                        self.clearance - 0.05 * self.grid.cell)
+        poses = plan.poses[keep]
+        return PathPlan(PlanStatus.OK, poses, _polyline_length(poses))
 
     def _connect(self, cs: CSpace, free: BoolArray, rot: BoolArray, pose: FloatArray) -> tuple[int, int, int] | None:
         """Grid configuration adjacent to an exact pose from which the hop to it is collision free."""
@@ -255,7 +267,8 @@ class World:
                 return (k0 if frac < 0.5 else (k0 + 1) % K, r, q)
         return None
 
-    def _plan(self, cs: CSpace, free: BoolArray, rot: BoolArray, start: FloatArray, goal: FloatArray) -> PathPlan:
+    def _plan(self, cs: CSpace, free: BoolArray, rot: BoolArray, start: FloatArray, goal: FloatArray,
+              smooth: bool) -> PathPlan:
         self.queries += 1
         start = np.asarray(start, dtype=np.float64)
         goal = np.asarray(goal, dtype=np.float64)
@@ -269,9 +282,13 @@ class World:
         g_arr = np.array(g, dtype=np.int64)
         if s == g:
             return PathPlan(PlanStatus.OK, np.stack([start, goal]), float(math.hypot(*(goal[:2] - start[:2]))))
-        if bounded_flood(free, rot, g_arr, s_arr, self.config.flood_budget) == FLOOD_DISCONNECTED:
+        # two floods in lockstep prove a goal in a small pocket unreachable for the price of the pocket,
+        # where A* alone would exhaust the (large) start component
+        if not connected(free, rot, s_arr, g_arr):
             return PathPlan(PlanStatus.NO_PATH)
-        cost, cells = astar(free, rot, s_arr, g_arr, self.grid.cell, self.config.rot_cost)
+        ws = cs.workspace
+        cost, cells = astar(free, rot, s_arr, g_arr, self.grid.cell, self.config.rot_cost, ws.g, ws.parent, ws.stamp,
+                            ws.next_query(), self.config.tie_break, 0)
         if not math.isfinite(cost):
             return PathPlan(PlanStatus.NO_PATH)
         c = self.grid.cell
@@ -283,10 +300,10 @@ class World:
         mid = np.column_stack([xy, th])
         poses = np.vstack([start[None], mid, goal[None]])
         layers = np.concatenate([[cells[0, 0]], cells[:, 0], [cells[-1, 0]]]).astype(np.int64)
-        if self.config.smooth:
+        if smooth and self.config.smooth:
             poses = poses[shortcut(free, np.ascontiguousarray(poses[:, :2]), layers, c, self.clearance - 0.05 * c)]
-        length = float(np.hypot(*np.diff(poses[:, :2], axis=0).T).sum())
-        return PathPlan(PlanStatus.OK, poses, length)
+            return PathPlan(PlanStatus.OK, poses, _polyline_length(poses))
+        return PathPlan(PlanStatus.OK, poses, _polyline_length(poses), layers)
 
     # --- the action ------------------------------------------------------------------------------
     def transfer(self, state: FloatArray, robot: FloatArray, i: int, target: FloatArray) -> Transfer:
@@ -294,13 +311,18 @@ class World:
         if same_config(state[i], target):
             return Transfer(TransferStatus.NOOP, state, robot)
         hold = self.holding_pose(i, state[i])
-        empty = self.plan_empty(robot, hold, state)
+        dest = self.holding_pose(i, target)
+        free, rot = self._masks(i, state)
+        if self._connect(self.carry[i], free, rot, dest) is None:  # cheap: the target is not free
+            return Transfer(TransferStatus.BLOCKED, state, robot, loaded=PathPlan(PlanStatus.GOAL_BLOCKED))
+        empty = self.plan_empty(robot, hold, state, smooth=False)
         if not empty.ok:
             return Transfer(TransferStatus.UNREACHABLE, state, robot, empty=empty)
-        dest = self.holding_pose(i, target)
-        loaded = self.plan_carry(i, hold, dest, state)
+        loaded = self.plan_carry(i, hold, dest, state, smooth=False)
         if not loaded.ok:
             return Transfer(TransferStatus.BLOCKED, state, robot, empty=empty, loaded=loaded)
+        empty = self._smoothed(-1, empty, state)
+        loaded = self._smoothed(i, loaded, state)
         new_state = state.copy()
         new_state[i] = target
         return Transfer(TransferStatus.DONE, new_state, dest, empty.length + loaded.length, empty, loaded)
@@ -334,6 +356,12 @@ class World:
             self._placeable[key] = hit
         return hit
 
+    def liftable(self, i: int, obj_pose: FloatArray) -> bool:
+        """Whether the robot (carrying object i) can stand at i's holding pose, walls and static
+        obstacles only: an object placed where this fails could never be lifted again."""
+        free, rot = self.carry[i].masks(np.zeros((0, 3)), np.zeros((0, 2)))
+        return self._connect(self.carry[i], free, rot, self.holding_pose(i, obj_pose)) is not None
+
     def random_temporary(self, i: int, rng: np.random.Generator) -> FloatArray:
         """A random temporary configuration of object i: a free cell centre, heading in {0, pi/2, pi, 3pi/2}."""
         k = int(rng.integers(4))
@@ -342,6 +370,11 @@ class World:
             raise ValueError(f"object {self.ids[i]} fits nowhere in the field at heading {k * 90} deg")
         xy = cands[int(rng.integers(len(cands)))]
         return np.array([xy[0], xy[1], float(wrap_angle(k * math.pi / 2))])
+
+
+def _polyline_length(poses: FloatArray) -> float:
+    d = np.diff(poses[:, :2], axis=0)
+    return float(np.sqrt((d * d).sum(axis=1)).sum())
 
 
 def _tuple3(a: FloatArray) -> tuple[float, float, float]:

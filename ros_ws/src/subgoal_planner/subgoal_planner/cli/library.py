@@ -1,0 +1,137 @@
+"""`subgoal-library`: build, inspect and query a library of series of intermediate goals."""
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ..core.library import LibraryError, build_library, goal_sets, load_library
+from ..core.scenario import ScenarioError, load_scenario
+from ..core.world import World
+from .common import CliError, positive_int, run_cli
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="subgoal-library", description=__doc__)
+    sub = p.add_subparsers(dest="command", required=True)
+    b = sub.add_parser("build", help="build a library for a scenario")
+    b.add_argument("--scenario", required=True, help="built-in scenario name or YAML path")
+    b.add_argument("--initial-states", type=positive_int, default=2000, help="random initial states per goal set")
+    b.add_argument("--seed", type=int, default=1)
+    b.add_argument("--out", type=Path, required=True, help="library file to write (.npz)")
+    b.add_argument("--workers", type=int, default=0, help="worker processes (default: one per core)")
+    b.add_argument("--max-steps", type=positive_int, default=20_000, help="step cap per trial-and-error run")
+    b.add_argument("--no-progress", action="store_true")
+    i = sub.add_parser("info", help="print a library's header and per-goal-set counts")
+    i.add_argument("library", type=Path)
+    q = sub.add_parser("query", help="select the nearest intermediate goal for recognized objects")
+    q.add_argument("--library", type=Path, required=True)
+    q.add_argument("--objects", required=True, help="'A=x,y,theta;B=x,y,theta' (metres, radians, map frame)")
+    q.add_argument("--scenario", help="check the library against this scenario")
+    return p
+
+
+def parse_objects(text: str) -> tuple[list[str], np.ndarray]:
+    """'A=x,y,th;B=x,y,th' -> ids and (n, 3) configurations; CliError on bad input."""
+    ids: list[str] = []
+    rows: list[list[float]] = []
+    for part in [p for p in text.split(";") if p.strip()]:
+        if "=" not in part:
+            raise CliError(f"--objects: {part.strip()!r} is not ID=x,y,theta")
+        oid, vals = part.split("=", 1)
+        oid = oid.strip()
+        try:
+            nums = [float(v) for v in vals.split(",")]
+        except ValueError:
+            raise CliError(f"--objects: {part.strip()!r}: x,y,theta must be numbers") from None
+        if len(nums) != 3 or not all(math.isfinite(v) for v in nums):
+            raise CliError(f"--objects: {part.strip()!r}: need three finite numbers x,y,theta")
+        if oid in ids:
+            raise CliError(f"--objects: object {oid!r} given twice")
+        ids.append(oid)
+        rows.append(nums)
+    if not ids:
+        raise CliError("--objects: no objects given")
+    return ids, np.array(rows)
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_cli(_main, args)
+
+
+def _main(argv: list[str] | None) -> int:
+    ns = build_parser().parse_args(argv)
+    try:
+        if ns.command == "build":
+            return _build(ns)
+        if ns.command == "info":
+            return _info(ns)
+        return _query(ns)
+    except (ScenarioError, LibraryError) as exc:
+        raise CliError(str(exc)) from None
+
+
+def _build(ns: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    scen = load_scenario(ns.scenario)
+    World.from_scenario(scen)
+    sets = goal_sets(scen)
+    if not sets:
+        raise CliError(f"scenario {scen.name} has fewer than two objects: nothing to build")
+    total = len(sets) * ns.initial_states
+    t0 = time.perf_counter()
+    with tqdm(total=total, desc=f"{scen.name}: {len(sets)} goal sets x {ns.initial_states}", unit="series",
+              disable=ns.no_progress, file=sys.stderr) as bar:
+        lib = build_library(scen, ns.initial_states, ns.seed, workers=ns.workers, max_steps=ns.max_steps,
+                            progress=bar.update)
+    size = lib.save(ns.out)
+    elapsed = time.perf_counter() - t0
+    print(f"wrote {ns.out}: {lib.header['series']} series ({lib.header['failed']} failed runs) for "
+          f"{len(sets)} goal sets in {elapsed:.1f} s, {size / 1e6:.2f} MB")
+    for info in lib.header["sets"]:
+        print(f"  {'+'.join(info['ids']):<12} series {info['series']:>6}  failed {info['failed']:>4}  "
+              f"intermediate goals {info['intermediate_goals']:>8}")
+    if lib.header["failed"]:
+        print(f"warning: {lib.header['failed']} trial-and-error runs hit the step cap ({ns.max_steps}); "
+              "their series are empty and never selected", file=sys.stderr)
+    return 0
+
+
+def _info(ns: argparse.Namespace) -> int:
+    lib = load_library(ns.library)
+    h = lib.header
+    print(f"{ns.library}: subgoal library schema {h['schema']}")
+    for key in ("scenario", "scenario_hash", "objects", "seed", "initial_states", "max_steps", "rho", "series",
+                "failed", "build_time_s", "built_at", "data_sha256"):
+        print(f"  {key:<15} {h.get(key)}")
+    print(f"  {'goal set':<12} {'series':>7} {'failed':>7} {'goals':>8} {'mean/series':>12} {'no_ig m':>9}")
+    for info in h["sets"]:
+        gs = lib.sets[info["key"]]
+        ok = gs.ok
+        mean_len = float(np.diff(gs.offsets)[ok].mean()) if ok.any() else 0.0
+        mean_d = float(gs.no_ig_distance[ok].mean()) if ok.any() else 0.0
+        print(f"  {info['key']:<12} {info['series']:>7} {info['failed']:>7} {info['intermediate_goals']:>8} "
+              f"{mean_len:>12.1f} {mean_d:>9.1f}")
+    return 0
+
+
+def _query(ns: argparse.Namespace) -> int:
+    ids, state = parse_objects(ns.objects)
+    scen = load_scenario(ns.scenario) if ns.scenario else None
+    lib = load_library(ns.library, scen)
+    t0 = time.perf_counter()
+    sel = lib.select(ids, state)
+    dt = (time.perf_counter() - t0) * 1e3
+    print(f"goal set {'+'.join(sel.goal_set)}: series {sel.series_id}, intermediate goal {sel.index} "
+          f"(distance {sel.distance:.3f}), {len(sel.remaining)} goals to the goal state ({dt:.2f} ms)")
+    for k, goal in enumerate(sel.remaining):
+        cells = "  ".join(f"{oid}=({x:.3f}, {y:.3f}, {th:+.3f})" for oid, (x, y, th) in zip(sel.goal_set, goal,
+                                                                                             strict=True))
+        tag = "selected" if k == 0 else ("goal" if k == len(sel.remaining) - 1 else "")
+        print(f"  [{sel.index + k:>3}] {cells}  {tag}")
+    return 0

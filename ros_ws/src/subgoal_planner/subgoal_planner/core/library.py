@@ -1,0 +1,421 @@
+"""The subgoal library: thousands of series of intermediate goals, one goal state per set of
+objects that may have been recognized, and nearest-state selection (the paper's Section IV).
+
+For a scenario with objects O there is a goal state for every subset S of O with |S| >= 2 (the
+objects of S at their goals, the others absent). For each, K random collision-free initial
+states of the objects of S, one trial-and-error run each and the series acquired from it.
+
+Selection metric between two configurations of the objects of S (documented in the README):
+
+    d^2 = sum_i (x_i - x'_i)^2 + (y_i - y'_i)^2 + (2 * rho * sin((theta_i - theta'_i) / 2))^2
+
+i.e. positions in metres and, per object, the chord of the wrapped angle difference scaled by
+rho (default 0.25 m, about an object's half-diagonal: a turn by a small angle a moves its
+corners by about rho * a). Each configuration is embedded as (x, y, rho cos theta, rho sin theta)
+per object, where the Euclidean distance is exactly d, so a k-d tree answers nearest queries.
+"""
+from __future__ import annotations
+
+import hashlib
+import io
+import itertools
+import json
+import os
+import time
+import zipfile
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+from functools import lru_cache
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial import cKDTree
+
+from .acquire import Series, acquire
+from .geometry import FloatArray
+from .scenario import Scenario, scenario_from_mapping
+from .trial import random_search
+from .world import PlannerConfig, TransferStatus, World
+
+LIBRARY_SCHEMA = 1
+DEFAULT_RHO = 0.25
+IntArray = NDArray[np.int64]
+
+
+class LibraryError(ValueError):
+    """A library file is missing, corrupt, truncated, of another version or another scenario."""
+
+
+def goal_sets(scen: Scenario) -> list[tuple[str, ...]]:
+    """Every subset of the scenario's objects with at least two members, in scenario order."""
+    ids = scen.object_ids
+    out: list[tuple[str, ...]] = []
+    for k in range(2, len(ids) + 1):
+        out.extend(itertools.combinations(ids, k))
+    return out
+
+
+def set_key(ids: Sequence[str]) -> str:
+    return "+".join(ids)
+
+
+@dataclass(frozen=True)
+class SeriesRecord:
+    """One built series (or a failed run: empty states)."""
+
+    initial: FloatArray  # (n, 3)
+    states: FloatArray  # (M, n, 3)
+    allowed: NDArray[np.bool_]  # (M, n) tasks selectable when aiming at each goal (eq. 7)
+    task: IntArray  # (M,) target task per goal
+    no_ig_distance: float
+    steps: int
+    ok: bool
+
+
+def random_initial_state(world: World, scen: Scenario, goal: FloatArray, rng: np.random.Generator,
+                         moves: int | None = None, tries: int = 5000) -> tuple[FloatArray, FloatArray]:
+    """A random collision-free initial state from which the goal is reachable, and the robot pose.
+
+    Uniform random placements are often deadlocked (two objects each standing on the other's
+    holding pose can never be lifted), so the state is drawn by a random walk from the goal
+    state instead: `moves` (default 3 per object) random feasible transfers to random temporary
+    configurations. Every transfer can be undone (carry the object back along the same path), so
+    the goal is reachable from every state drawn.
+    """
+    n = world.n_objects
+    moves = 3 * n if moves is None else moves
+    state = np.array(goal, dtype=np.float64)
+    robot = np.array(scen.robot_start, dtype=np.float64)
+    done = 0
+    for _ in range(tries):
+        if done >= moves:
+            break
+        i = int(rng.integers(n))
+        res = world.transfer(state, robot, i, world.random_temporary(i, rng))
+        if res.status is TransferStatus.DONE:
+            state, robot = res.state, res.robot
+            done += 1
+    if done < moves:
+        raise LibraryError(f"could not draw an initial state for {'+'.join(world.ids)}: "
+                           f"only {done} of {moves} random moves were feasible in {tries} tries")
+    return state, robot
+
+
+def build_one(world: World, scen: Scenario, goal: FloatArray, rng: np.random.Generator, max_steps: int) -> SeriesRecord:
+    """One random initial state, one trial-and-error run, the series acquired from it."""
+    initial, robot = random_initial_state(world, scen, goal, rng)
+    res = random_search(world, initial, robot, goal, rng, max_steps=max_steps, record=True)
+    n = world.n_objects
+    if not res.reached or res.states is None:
+        return SeriesRecord(initial, np.zeros((0, n, 3)), np.zeros((0, n), bool), np.zeros(0, np.int64),
+                            res.distance, res.steps, False)
+    series = acquire(res.states, goal)
+    return SeriesRecord(initial, series.states, series.allowed, series.task, res.distance, res.steps, True)
+
+
+@lru_cache(maxsize=2)
+def _worker_world(scenario_json: str, planner: PlannerConfig) -> tuple[Scenario, World]:
+    scen = scenario_from_mapping(json.loads(scenario_json), source="<library>")
+    return scen, World.from_scenario(scen, planner)
+
+
+def _build_chunk(args: tuple[str, PlannerConfig, int, int, tuple[str, ...], Sequence[int], int]) -> list[SeriesRecord]:
+    scenario_json, planner, seed, set_index, ids, ks, max_steps = args
+    scen, full = _worker_world(scenario_json, planner)
+    world = full.subset([scen.index(i) for i in ids])
+    goal = np.array([scen.objects[scen.index(i)].goal for i in ids])
+    out = []
+    for k in ks:
+        rng = np.random.default_rng(np.random.SeedSequence([seed, set_index, k]))
+        out.append(build_one(world, scen, goal, rng, max_steps))
+    return out
+
+
+@dataclass
+class GoalSetSeries:
+    """All series of one goal set, concatenated: series s owns rows offsets[s]:offsets[s+1]."""
+
+    ids: tuple[str, ...]
+    initial: FloatArray  # (S, n, 3)
+    offsets: IntArray  # (S + 1,)
+    states: FloatArray  # (total, n, 3)
+    allowed: NDArray[np.bool_]  # (total, n)
+    task: IntArray  # (total,)
+    no_ig_distance: FloatArray  # (S,)
+    steps: IntArray  # (S,)
+    ok: NDArray[np.bool_]  # (S,)
+    rho: float = DEFAULT_RHO
+    _tree: cKDTree | None = field(default=None, repr=False)
+    _row_series: IntArray | None = field(default=None, repr=False)
+
+    @property
+    def n_series(self) -> int:
+        return len(self.ok)
+
+    def series(self, s: int) -> Series:
+        """Series s as a core Series (its reduction from the stored allowed sets; no group detail)."""
+        a, b = int(self.offsets[s]), int(self.offsets[s + 1])
+        m = b - a
+        return Series(states=self.states[a:b], times=np.arange(m, dtype=np.int64), group=np.zeros(m, np.int64),
+                      index=np.arange(1, m + 1, dtype=np.int64), task=self.task[a:b], groups=(),
+                      allowed=self.allowed[a:b])
+
+    def embed(self, states: FloatArray) -> FloatArray:
+        """(..., n, 3) configurations -> (..., 4n) points where Euclidean distance is the metric."""
+        th = states[..., 2]
+        feat = np.stack([states[..., 0], states[..., 1], self.rho * np.cos(th), self.rho * np.sin(th)], axis=-1)
+        return feat.reshape(*states.shape[:-2], -1)
+
+    def tree(self) -> cKDTree:
+        if self._tree is None:
+            self._tree = cKDTree(self.embed(self.states)) if len(self.states) else None
+            self._row_series = np.repeat(np.arange(self.n_series), np.diff(self.offsets))
+        if self._tree is None:
+            raise LibraryError(f"goal set {set_key(self.ids)} has no series")
+        return self._tree
+
+    def nearest(self, state: FloatArray) -> tuple[int, int, float]:
+        """(series, index within it, distance) of the intermediate goal nearest to `state`."""
+        dist, row = self.tree().query(self.embed(state[None])[0], k=1)
+        assert self._row_series is not None
+        s = int(self._row_series[int(row)])
+        return s, int(row) - int(self.offsets[s]), float(dist)
+
+
+@dataclass(frozen=True)
+class Selection:
+    """The choice for a recognized set: series, index of the nearest goal, and what remains."""
+
+    goal_set: tuple[str, ...]
+    series_id: int
+    index: int
+    distance: float
+    remaining: FloatArray  # (M - index, n, 3): the selected goal, then the rest up to the goal state
+    series: Series
+
+
+@dataclass
+class Library:
+    """A loaded (or freshly built) library."""
+
+    header: dict[str, Any]
+    sets: dict[str, GoalSetSeries]
+
+    def select(self, ids: Sequence[str], state: FloatArray) -> Selection:
+        """Nearest intermediate goal among the series whose goal state is the recognized set `ids`
+        (in any order; `state` rows follow `ids`)."""
+        order = self.header["objects"]
+        unknown = [i for i in ids if i not in order]
+        if unknown:
+            raise LibraryError(f"unknown object ids {unknown} (library objects: {', '.join(order)})")
+        canon = tuple(sorted(ids, key=order.index))
+        key = set_key(canon)
+        if key not in self.sets:
+            raise LibraryError(f"no goal set {key} in the library (sets: {', '.join(self.sets)})")
+        perm = [list(ids).index(i) for i in canon]
+        canon_state = np.asarray(state, dtype=np.float64)[perm]
+        gs = self.sets[key]
+        s, m, d = gs.nearest(canon_state)
+        series = gs.series(s)
+        return Selection(canon, s, m, d, series.states[m:], series)
+
+    # --- storage --------------------------------------------------------------------------------
+    def save(self, path: Path) -> int:
+        """Write one .npz (no pickles) with a JSON header; returns the file size in bytes."""
+        arrays: dict[str, np.ndarray] = {}
+        for k, (key, gs) in enumerate(self.sets.items()):
+            p = f"set{k}_"
+            arrays[p + "initial"] = gs.initial
+            arrays[p + "offsets"] = gs.offsets
+            arrays[p + "states"] = gs.states.astype(np.float32)
+            arrays[p + "allowed"] = gs.allowed
+            arrays[p + "task"] = gs.task.astype(np.int8)
+            arrays[p + "no_ig_distance"] = gs.no_ig_distance
+            arrays[p + "steps"] = gs.steps
+            arrays[p + "ok"] = gs.ok
+            self.header["sets"][k]["key"] = key
+        digest = hashlib.sha256()
+        for name in sorted(arrays):
+            digest.update(name.encode())
+            digest.update(np.ascontiguousarray(arrays[name]).tobytes())
+        self.header["data_sha256"] = digest.hexdigest()
+        arrays["header"] = np.frombuffer(json.dumps(self.header, sort_keys=True).encode("utf-8"), dtype=np.uint8)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(path.name + ".tmp")
+        with open(tmp, "wb") as fh:
+            np.savez_compressed(fh, **arrays)  # type: ignore[arg-type]
+        os.replace(tmp, path)
+        return path.stat().st_size
+
+
+def load_library(path: Path, scen: Scenario | None = None) -> Library:
+    """Load and verify a library file; with `scen`, it must have been built for that scenario."""
+    where = str(path)
+    if not path.is_file():
+        raise LibraryError(f"{where}: no such library file")
+    try:
+        raw = path.read_bytes()
+        with np.load(io.BytesIO(raw), allow_pickle=False) as npz:
+            if "header" not in npz.files:
+                raise LibraryError(f"{where}: not a subgoal library (no header)")
+            header = json.loads(npz["header"].tobytes().decode("utf-8"))
+            if not isinstance(header, dict) or header.get("format") != "subgoal-library":
+                raise LibraryError(f"{where}: not a subgoal library (header format)")
+            if header.get("schema") != LIBRARY_SCHEMA:
+                raise LibraryError(f"{where}: library schema {header.get('schema')!r}, this program reads "
+                                   f"schema {LIBRARY_SCHEMA}; rebuild it with `subgoal-library build`")
+            arrays = {name: npz[name] for name in npz.files if name != "header"}
+    except LibraryError:
+        raise
+    except (zipfile.BadZipFile, OSError, ValueError, KeyError, EOFError, UnicodeDecodeError) as exc:
+        raise LibraryError(f"{where}: corrupt or truncated library file ({type(exc).__name__}: {exc})") from None
+    digest = hashlib.sha256()
+    for name in sorted(arrays):
+        digest.update(name.encode())
+        digest.update(np.ascontiguousarray(arrays[name]).tobytes())
+    if digest.hexdigest() != header.get("data_sha256"):
+        raise LibraryError(f"{where}: corrupt library file (data checksum mismatch)")
+    if scen is not None and (header.get("scenario") != scen.name or header.get("scenario_hash") != scen.content_hash()):
+        raise LibraryError(f"{where}: built for scenario {header.get('scenario')!r} "
+                           f"(hash {str(header.get('scenario_hash'))[:12]}), not {scen.name!r} "
+                           f"(hash {scen.content_hash()[:12]}); rebuild it with `subgoal-library build`")
+    sets: dict[str, GoalSetSeries] = {}
+    try:
+        for k, info in enumerate(header["sets"]):
+            p = f"set{k}_"
+            sets[info["key"]] = GoalSetSeries(
+                ids=tuple(info["ids"]), initial=arrays[p + "initial"], offsets=arrays[p + "offsets"].astype(np.int64),
+                states=arrays[p + "states"].astype(np.float64), allowed=arrays[p + "allowed"].astype(bool),
+                task=arrays[p + "task"].astype(np.int64), no_ig_distance=arrays[p + "no_ig_distance"],
+                steps=arrays[p + "steps"].astype(np.int64), ok=arrays[p + "ok"].astype(bool),
+                rho=float(header.get("rho", DEFAULT_RHO)))
+    except (KeyError, TypeError, ValueError) as exc:
+        raise LibraryError(f"{where}: inconsistent library file ({type(exc).__name__}: {exc})") from None
+    return Library(header, sets)
+
+
+def build_library(
+    scen: Scenario,
+    initial_states: int,
+    seed: int,
+    workers: int = 0,
+    max_steps: int = 20_000,
+    planner: PlannerConfig | None = None,
+    progress: Callable[[int], None] | None = None,
+    chunk: int = 25,
+) -> Library:
+    """Build every goal set's series; the result depends on seed only, not on `workers`."""
+    planner = planner or PlannerConfig()
+    t0 = time.time()
+    scenario_json = json.dumps(scen.to_dict(), sort_keys=True)
+    sets = goal_sets(scen)
+    tasks = []
+    for si, ids in enumerate(sets):
+        for a in range(0, initial_states, chunk):
+            tasks.append((scenario_json, planner, seed, si, ids, list(range(a, min(initial_states, a + chunk))),
+                          max_steps))
+    workers = workers or os.cpu_count() or 1
+    records: dict[int, list[SeriesRecord]] = {si: [] for si in range(len(sets))}
+    if workers == 1:
+        results = map(_build_chunk, tasks)
+        for task, recs in zip(tasks, results, strict=True):
+            records[task[3]].extend(recs)
+            if progress:
+                progress(len(recs))
+    else:
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            for task, recs in zip(tasks, pool.map(_build_chunk, tasks), strict=True):
+                records[task[3]].extend(recs)
+                if progress:
+                    progress(len(recs))
+    out: dict[str, GoalSetSeries] = {}
+    set_info = []
+    for si, ids in enumerate(sets):
+        recs = records[si]
+        lengths = np.array([len(r.states) for r in recs], dtype=np.int64)
+        n = len(ids)
+        gs = GoalSetSeries(
+            ids=ids,
+            initial=np.stack([r.initial for r in recs]),
+            offsets=np.concatenate([[0], np.cumsum(lengths)]).astype(np.int64),
+            states=np.concatenate([r.states for r in recs]) if lengths.sum() else np.zeros((0, n, 3)),
+            allowed=np.concatenate([r.allowed for r in recs]) if lengths.sum() else np.zeros((0, n), bool),
+            task=np.concatenate([r.task for r in recs]) if lengths.sum() else np.zeros(0, np.int64),
+            no_ig_distance=np.array([r.no_ig_distance for r in recs]),
+            steps=np.array([r.steps for r in recs], dtype=np.int64),
+            ok=np.array([r.ok for r in recs], dtype=bool),
+        )
+        out[set_key(ids)] = gs
+        set_info.append({"ids": list(ids), "series": gs.n_series, "failed": int((~gs.ok).sum()),
+                         "intermediate_goals": int(lengths.sum())})
+    header: dict[str, Any] = {
+        "format": "subgoal-library",
+        "schema": LIBRARY_SCHEMA,
+        "scenario": scen.name,
+        "scenario_hash": scen.content_hash(),
+        "objects": list(scen.object_ids),
+        "seed": seed,
+        "initial_states": initial_states,
+        "max_steps": max_steps,
+        "rho": DEFAULT_RHO,
+        "sets": set_info,
+        "series": sum(s["series"] for s in set_info),
+        "failed": sum(s["failed"] for s in set_info),
+        "build_time_s": round(time.time() - t0, 2),
+        "built_at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+    }
+    return Library(header, out)
+
+
+
+def run_from_library(
+    world: World,
+    lib: Library,
+    state: FloatArray,
+    robot: FloatArray,
+    rng: np.random.Generator,
+    planned: bool = True,
+    max_steps: int = 20_000,
+) -> tuple[Selection, Any]:
+    """Adaptation (Section IV): select the intermediate goal nearest to the current state among the
+    series for the world's objects, reach it, then follow that series to the goal.
+
+    planned=True carries objects straight to the farthest reachable goal of the series (the
+    executive's behaviour); planned=False is the paper's use: random search to the selected goal
+    with every task allowed, then random search between goals with completed tasks reduced.
+    """
+    from .execute import Execution, follow_series, follow_series_planned
+    from .trial import SearchStatus
+
+    sel = lib.select(world.ids, state)
+    if planned:
+        return sel, follow_series_planned(world, state, robot, sel.series, rng, start=sel.index, max_steps=max_steps)
+    first = random_search(world, state, robot, sel.series.states[sel.index], rng, max_steps=max_steps)
+    if not first.reached:
+        return sel, Execution(SearchStatus.STEP_CAP, first.state, first.robot, first.distance, first.steps,
+                              first.transfers, 0)
+    rest = follow_series(world, first.state, first.robot, sel.series, rng, reduce=True, start=sel.index + 1,
+                         max_steps=max_steps - first.steps)
+    return sel, Execution(rest.status, rest.state, rest.robot, first.distance + rest.distance,
+                          first.steps + rest.steps, first.transfers + rest.transfers, rest.reached + 1)
+
+
+def fresh_initial_states(world: World, scen: Scenario, lib: Library | None, seed: int, count: int) -> list[
+        tuple[FloatArray, FloatArray]]:
+    """`count` random initial states (and robot poses) drawn like the library's but from another seed
+    stream, none equal to an initial state stored in the library."""
+    goal = np.array([scen.objects[scen.index(i)].goal for i in world.ids])
+    stored = lib.sets[set_key(world.ids)].initial if lib is not None and set_key(world.ids) in lib.sets else None
+    out: list[tuple[FloatArray, FloatArray]] = []
+    k = 0
+    while len(out) < count:
+        rng = np.random.default_rng(np.random.SeedSequence([seed, 104729, k]))
+        k += 1
+        state, robot = random_initial_state(world, scen, goal, rng)
+        if stored is not None and (np.abs(stored - state[None]).reshape(len(stored), -1).max(axis=1) < 1e-6).any():
+            continue
+        out.append((state, robot))
+    return out
