@@ -27,6 +27,9 @@ setup(
             "subgoal-experiment = subgoal_planner.cli.experiment:main",
             "subgoal-library = subgoal_planner.cli.library:main",
             "subgoal-bag = subgoal_planner.bag.cli:main",
+            "explorer = subgoal_planner.nodes.explorer:main",
+            "executive = subgoal_planner.nodes.executive:main",
+            "subgoal-demo = subgoal_planner.demo.run:main",
         ],
     },
 )
