@@ -108,6 +108,33 @@ def footprint_hits_rect(
     return np.asarray(hit)
 
 
+def footprint_hits_any(
+    point: FloatArray, fp: Footprint, headings: FloatArray, obstacles: FloatArray, clearance: float
+) -> bool:
+    """Whether the footprint with its centre at `point` (2,), at ANY of `headings`, comes closer than
+    `clearance` to any of the rectangles `obstacles` (S, 4, 2): the exact check of one pose's
+    small rotation (an exact pose between heading layers)."""
+    if len(obstacles) == 0:
+        return False
+    if (point_rect_distance(point[None, :], obstacles) < fp.radius + clearance).any():
+        return True
+    if fp.rect_pose is None:
+        return False
+    e = np.stack([obstacles[:, 1] - obstacles[:, 0], obstacles[:, 3] - obstacles[:, 0]], axis=1)  # (S, 2, 2)
+    b_normals = e / np.linalg.norm(e, axis=-1, keepdims=True)
+    for heading in headings:
+        f = fp.rect_corners_at(float(heading)) + point[None, :]
+        fn = _normals(f)
+        normals = np.concatenate([b_normals, np.broadcast_to(fn, (len(obstacles), 2, 2))], axis=1)
+        normals = np.concatenate([normals, -normals], axis=1)  # (S, 8, 2)
+        hb = np.einsum("sck,sak->sac", obstacles, normals).max(axis=2)  # (S, 8)
+        hf = np.einsum("ck,sak->sac", f, normals).min(axis=2)
+        # separating-axis test on the 8 axes (both signs): overlap within `clearance` on all of them
+        if (hb - hf + clearance > 0).all(axis=1).any():
+            return True
+    return False
+
+
 class CSpace:
     """Free-configuration masks of one footprint on one static map, for any object placement."""
 

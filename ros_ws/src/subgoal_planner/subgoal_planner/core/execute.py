@@ -89,6 +89,32 @@ def plan_transition(
     return None if best is None else best[1]
 
 
+def plan_with_detour(
+    world: World,
+    state: FloatArray,
+    robot: FloatArray,
+    target: FloatArray,
+    rng: np.random.Generator,
+    temporaries: int = 8,
+) -> list[tuple[int, FloatArray]] | None:
+    """Moves [(object, configuration), ...] reaching `target` with one temporary move first: an
+    object that differs goes to one of `temporaries` random free configurations, then the others
+    (and it) go straight to the target (`plan_transition`). None when no such plan is found."""
+    from .world import TransferStatus, same_configs
+
+    every = np.arange(len(state))
+    for j in np.nonzero(~same_configs(state, target))[0]:
+        for _ in range(temporaries):
+            temp = world.random_temporary(int(j), rng)
+            res = world.transfer(state, robot, int(j), temp)
+            if res.status is not TransferStatus.DONE:
+                continue
+            order = plan_transition(world, res.state, res.robot, target, every)
+            if order is not None:
+                return [(int(j), temp)] + [(i, target[i]) for i in order]
+    return None
+
+
 def follow_series_planned(
     world: World,
     state: FloatArray,

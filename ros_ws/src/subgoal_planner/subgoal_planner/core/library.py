@@ -177,12 +177,17 @@ class GoalSetSeries:
             raise LibraryError(f"goal set {set_key(self.ids)} has no series")
         return self._tree
 
-    def nearest(self, state: FloatArray) -> tuple[int, int, float]:
-        """(series, index within it, distance) of the intermediate goal nearest to `state`."""
-        dist, row = self.tree().query(self.embed(state[None])[0], k=1)
+    def nearest(self, state: FloatArray, k: int = 1) -> list[tuple[int, int, float]]:
+        """(series, index within it, distance) of the k intermediate goals nearest to `state`, nearest first."""
+        tree = self.tree()
+        k = min(k, tree.n)
+        dist, rows = tree.query(self.embed(state[None])[0], k=k)
         assert self._row_series is not None
-        s = int(self._row_series[int(row)])
-        return s, int(row) - int(self.offsets[s]), float(dist)
+        out = []
+        for d, row in zip(np.atleast_1d(dist), np.atleast_1d(rows), strict=True):
+            s = int(self._row_series[int(row)])
+            out.append((s, int(row) - int(self.offsets[s]), float(d)))
+        return out
 
 
 @dataclass(frozen=True)
@@ -207,6 +212,10 @@ class Library:
     def select(self, ids: Sequence[str], state: FloatArray) -> Selection:
         """Nearest intermediate goal among the series whose goal state is the recognized set `ids`
         (in any order; `state` rows follow `ids`)."""
+        return self.candidates(ids, state, 1)[0]
+
+    def candidates(self, ids: Sequence[str], state: FloatArray, k: int) -> list[Selection]:
+        """The k nearest intermediate goals for the recognized set `ids`, nearest first."""
         order = self.header["objects"]
         unknown = [i for i in ids if i not in order]
         if unknown:
@@ -218,13 +227,15 @@ class Library:
         perm = [list(ids).index(i) for i in canon]
         canon_state = np.asarray(state, dtype=np.float64)[perm]
         gs = self.sets[key]
-        s, m, d = gs.nearest(canon_state)
-        series = gs.series(s)
-        return Selection(canon, s, m, d, series.states[m:], series)
+        out = []
+        for s, m, d in gs.nearest(canon_state, k):
+            series = gs.series(s)
+            out.append(Selection(canon, s, m, d, series.states[m:], series))
+        return out
 
     # --- storage --------------------------------------------------------------------------------
-    def save(self, path: Path) -> int:
-        """Write one .npz (no pickles) with a JSON header; returns the file size in bytes."""
+    def arrays(self) -> dict[str, np.ndarray]:
+        """The stored arrays, by name (what `data_sha256` covers)."""
         arrays: dict[str, np.ndarray] = {}
         for k, (key, gs) in enumerate(self.sets.items()):
             p = f"set{k}_"
@@ -237,11 +248,12 @@ class Library:
             arrays[p + "steps"] = gs.steps
             arrays[p + "ok"] = gs.ok
             self.header["sets"][k]["key"] = key
-        digest = hashlib.sha256()
-        for name in sorted(arrays):
-            digest.update(name.encode())
-            digest.update(np.ascontiguousarray(arrays[name]).tobytes())
-        self.header["data_sha256"] = digest.hexdigest()
+        return arrays
+
+    def save(self, path: Path) -> int:
+        """Write one .npz (no pickles) with a JSON header; returns the file size in bytes."""
+        arrays = self.arrays()
+        self.header["data_sha256"] = data_digest(arrays)
         arrays["header"] = np.frombuffer(json.dumps(self.header, sort_keys=True).encode("utf-8"), dtype=np.uint8)
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_name(path.name + ".tmp")
@@ -249,6 +261,15 @@ class Library:
             np.savez_compressed(fh, **arrays)  # type: ignore[arg-type]
         os.replace(tmp, path)
         return path.stat().st_size
+
+
+def data_digest(arrays: dict[str, np.ndarray]) -> str:
+    """sha256 over the arrays' names and bytes, in name order."""
+    digest = hashlib.sha256()
+    for name in sorted(arrays):
+        digest.update(name.encode())
+        digest.update(np.ascontiguousarray(arrays[name]).tobytes())
+    return digest.hexdigest()
 
 
 def load_library(path: Path, scen: Scenario | None = None) -> Library:
@@ -272,11 +293,7 @@ def load_library(path: Path, scen: Scenario | None = None) -> Library:
         raise
     except (zipfile.BadZipFile, OSError, ValueError, KeyError, EOFError, UnicodeDecodeError) as exc:
         raise LibraryError(f"{where}: corrupt or truncated library file ({type(exc).__name__}: {exc})") from None
-    digest = hashlib.sha256()
-    for name in sorted(arrays):
-        digest.update(name.encode())
-        digest.update(np.ascontiguousarray(arrays[name]).tobytes())
-    if digest.hexdigest() != header.get("data_sha256"):
+    if data_digest(arrays) != header.get("data_sha256"):
         raise LibraryError(f"{where}: corrupt library file (data checksum mismatch)")
     if scen is not None and (header.get("scenario") != scen.name or header.get("scenario_hash") != scen.content_hash()):
         raise LibraryError(f"{where}: built for scenario {header.get('scenario')!r} "
@@ -367,8 +384,9 @@ def build_library(
         "build_time_s": round(time.time() - t0, 2),
         "built_at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
     }
-    return Library(header, out)
-
+    lib = Library(header, out)
+    lib.header["data_sha256"] = data_digest(lib.arrays())
+    return lib
 
 
 def run_from_library(
@@ -379,20 +397,43 @@ def run_from_library(
     rng: np.random.Generator,
     planned: bool = True,
     max_steps: int = 20_000,
+    candidates: int = 32,
 ) -> tuple[Selection, Any]:
     """Adaptation (Section IV): select the intermediate goal nearest to the current state among the
     series for the world's objects, reach it, then follow that series to the goal.
 
-    planned=True carries objects straight to the farthest reachable goal of the series (the
-    executive's behaviour); planned=False is the paper's use: random search to the selected goal
-    with every task allowed, then random search between goals with completed tasks reduced.
+    planned=True (the executive's behaviour) takes, among the `candidates` nearest intermediate
+    goals, the nearest one that a direct planned transition reaches (every differing object moved
+    once), then carries objects straight to the farthest reachable goal of the series each time;
+    planned=False is the paper's use: random search to the nearest goal with every task allowed,
+    then random search between goals with completed tasks reduced.
     """
-    from .execute import Execution, follow_series, follow_series_planned
+    from .execute import Execution, follow_series, follow_series_planned, plan_transition, plan_with_detour
     from .trial import SearchStatus
 
-    sel = lib.select(world.ids, state)
     if planned:
+        cands = lib.candidates(world.ids, state, candidates)
+        every = np.arange(world.n_objects)
+        direct = [c for c in cands if plan_transition(world, state, robot, c.series.states[c.index], every) is not None]
+        if direct:
+            sel = direct[0]
+            return sel, follow_series_planned(world, state, robot, sel.series, rng, start=sel.index,
+                                              max_steps=max_steps)
+        # no goal nearby is reachable directly: one temporary move first, for the nearest few goals
+        for sel in cands[:8]:
+            moves = plan_with_detour(world, state, robot, sel.series.states[sel.index], rng)
+            if moves is None:
+                continue
+            s, r, dist = state, robot, 0.0
+            for i, conf in moves:
+                res = world.transfer(s, r, i, conf)
+                s, r, dist = res.state, res.robot, dist + res.distance
+            rest = follow_series_planned(world, s, r, sel.series, rng, start=sel.index, max_steps=max_steps)
+            return sel, Execution(rest.status, rest.state, rest.robot, dist + rest.distance,
+                                  rest.steps + len(moves), rest.transfers + len(moves), rest.reached)
+        sel = cands[0]
         return sel, follow_series_planned(world, state, robot, sel.series, rng, start=sel.index, max_steps=max_steps)
+    sel = lib.select(world.ids, state)
     first = random_search(world, state, robot, sel.series.states[sel.index], rng, max_steps=max_steps)
     if not first.reached:
         return sel, Execution(SearchStatus.STEP_CAP, first.state, first.robot, first.distance, first.steps,

@@ -15,7 +15,7 @@ from enum import Enum
 
 import numpy as np
 
-from .cspace import CSpace, Footprint, GridSpec
+from .cspace import CSpace, Footprint, GridSpec, footprint_hits_any
 from .geometry import BoolArray, FloatArray, compose, inverse, rect_corners, wrap_angle
 from .gridsearch import astar, connected, shortcut
 from .scenario import Scenario, ScenarioError
@@ -216,13 +216,13 @@ class World:
     def plan_empty(self, start: FloatArray, goal: FloatArray, state: FloatArray, smooth: bool = True) -> PathPlan:
         """Shortest path of the empty robot among all objects of `state`."""
         free, rot = self._masks(-1, state)
-        return self._plan(self.disk, free, rot, start, goal, smooth)
+        return self._plan(self.disk, free, rot, start, goal, smooth, self._corners(state))
 
     def plan_carry(self, i: int, start: FloatArray, goal: FloatArray, state: FloatArray,
                    smooth: bool = True) -> PathPlan:
         """Shortest path of the robot carrying object i among the other objects of `state`."""
         free, rot = self._masks(i, state)
-        return self._plan(self.carry[i], free, rot, start, goal, smooth)
+        return self._plan(self.carry[i], free, rot, start, goal, smooth, self._corners(state, exclude=i))
 
     def _smoothed(self, which: int, plan: PathPlan, state: FloatArray) -> PathPlan:
         """`plan` shortened by line-of-sight shortcuts (done only for transfers that happen)."""
@@ -234,8 +234,15 @@ class World:
         poses = plan.poses[keep]
         return PathPlan(PlanStatus.OK, poses, _polyline_length(poses))
 
-    def _connect(self, cs: CSpace, free: BoolArray, rot: BoolArray, pose: FloatArray) -> tuple[int, int, int] | None:
-        """Grid configuration adjacent to an exact pose from which the hop to it is collision free."""
+    def _connect(self, cs: CSpace, free: BoolArray, rot: BoolArray, pose: FloatArray,
+                 obstacles: FloatArray | None = None) -> tuple[int, int, int] | None:
+        """Grid configuration adjacent to an exact pose from which the hop to it is collision free.
+
+        A heading between two layers is connected to the nearer layer when the small rotation at
+        the exact position is free, checked exactly against `obstacles` (the movable objects'
+        corners) and the occupied cells nearby; otherwise (no obstacle list) the whole sweep
+        between the two layers must be free in `rot`.
+        """
         c = self.grid.cell
         x, y = float(pose[0]), float(pose[1])
         q0, r0 = math.floor(x / c - 0.5), math.floor(y / c - 0.5)
@@ -256,26 +263,57 @@ class World:
         t = (float(pose[2]) % (2 * math.pi)) / (2 * math.pi / K)
         k0 = math.floor(t) % K
         frac = t - math.floor(t)
+        near = k0 if frac < 0.5 else (k0 + 1) % K
+        small_turn_ok: bool | None = None
         for _, r, q in cands:
-            if frac < 1e-7:
-                if free[k0, r, q]:
-                    return (k0, r, q)
-            elif frac > 1 - 1e-7:
-                if free[(k0 + 1) % K, r, q]:
-                    return ((k0 + 1) % K, r, q)
+            if frac < 1e-7 or frac > 1 - 1e-7:
+                if free[near, r, q]:
+                    return (near, r, q)
             elif rot[k0, r, q]:
-                return (k0 if frac < 0.5 else (k0 + 1) % K, r, q)
+                return (near, r, q)
+            elif obstacles is not None and free[near, r, q]:
+                if small_turn_ok is None:
+                    small_turn_ok = self._small_turn_free(cs, pose, cs.headings[near], obstacles)
+                if small_turn_ok:
+                    return (near, r, q)
         return None
 
+    def _small_turn_free(self, cs: CSpace, pose: FloatArray, heading: float, obstacles: FloatArray) -> bool:
+        """Whether the footprint at the exact position turning from pose's heading to `heading` keeps
+        the clearance from the objects `obstacles` (S, 4, 2) and from the occupied cells nearby."""
+        c = self.grid.cell
+        delta = float(wrap_angle(heading - pose[2]))
+        n = max(2, math.ceil(abs(delta) * cs.footprint.reach / self.config.sweep_step) + 1)
+        headings = pose[2] + np.linspace(0.0, delta, n)
+        reach = cs.footprint.reach + self.clearance + c
+        occ = np.pad(self.occupied, 1, constant_values=True)  # outside the field is wall
+        ra = max(math.floor((pose[1] - reach) / c) + 1, 0)
+        rb = max(math.ceil((pose[1] + reach) / c) + 1, 0)
+        qa = max(math.floor((pose[0] - reach) / c) + 1, 0)
+        qb = max(math.ceil((pose[0] + reach) / c) + 1, 0)
+        rr, qq = np.nonzero(occ[ra:rb, qa:qb])
+        rr = rr + ra - 1
+        qq = qq + qa - 1
+        squares = rect_corners(np.column_stack([(qq + 0.5) * c, (rr + 0.5) * c, np.zeros(len(rr))]),
+                               np.array([c, c])).reshape(-1, 4, 2)
+        near = np.concatenate([squares, obstacles.reshape(-1, 4, 2)])
+        return not footprint_hits_any(np.asarray(pose[:2], dtype=np.float64), cs.footprint, headings, near,
+                                      self.clearance)
+
+    def _corners(self, state: FloatArray, exclude: int = -1) -> FloatArray:
+        """Corners (S, 4, 2) of the objects of `state` that are obstacles (all but `exclude`)."""
+        keep = np.arange(len(state)) != exclude
+        return rect_corners(state[keep], self.sizes[keep]).reshape(-1, 4, 2)
+
     def _plan(self, cs: CSpace, free: BoolArray, rot: BoolArray, start: FloatArray, goal: FloatArray,
-              smooth: bool) -> PathPlan:
+              smooth: bool, obstacles: FloatArray | None = None) -> PathPlan:
         self.queries += 1
         start = np.asarray(start, dtype=np.float64)
         goal = np.asarray(goal, dtype=np.float64)
-        s = self._connect(cs, free, rot, start)
+        s = self._connect(cs, free, rot, start, obstacles)
         if s is None:
             return PathPlan(PlanStatus.START_BLOCKED)
-        g = self._connect(cs, free, rot, goal)
+        g = self._connect(cs, free, rot, goal, obstacles)
         if g is None:
             return PathPlan(PlanStatus.GOAL_BLOCKED)
         s_arr = np.array(s, dtype=np.int64)
@@ -313,7 +351,7 @@ class World:
         hold = self.holding_pose(i, state[i])
         dest = self.holding_pose(i, target)
         free, rot = self._masks(i, state)
-        if self._connect(self.carry[i], free, rot, dest) is None:  # cheap: the target is not free
+        if self._connect(self.carry[i], free, rot, dest, self._corners(state, exclude=i)) is None:  # not free
             return Transfer(TransferStatus.BLOCKED, state, robot, loaded=PathPlan(PlanStatus.GOAL_BLOCKED))
         empty = self.plan_empty(robot, hold, state, smooth=False)
         if not empty.ok:
@@ -360,7 +398,8 @@ class World:
         """Whether the robot (carrying object i) can stand at i's holding pose, walls and static
         obstacles only: an object placed where this fails could never be lifted again."""
         free, rot = self.carry[i].masks(np.zeros((0, 3)), np.zeros((0, 2)))
-        return self._connect(self.carry[i], free, rot, self.holding_pose(i, obj_pose)) is not None
+        hold = self.holding_pose(i, obj_pose)
+        return self._connect(self.carry[i], free, rot, hold, np.zeros((0, 4, 2))) is not None
 
     def random_temporary(self, i: int, rng: np.random.Generator) -> FloatArray:
         """A random temporary configuration of object i: a free cell centre, heading in {0, pi/2, pi, 3pi/2}."""

@@ -1,0 +1,173 @@
+"""The subgoal library: determinism across workers, storage checks, nearest-state selection."""
+from __future__ import annotations
+
+import io
+import json
+import math
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+from subgoal_planner.core.library import (
+    Library,
+    LibraryError,
+    build_library,
+    fresh_initial_states,
+    goal_sets,
+    load_library,
+    run_from_library,
+)
+from subgoal_planner.core.scenario import load_scenario
+from subgoal_planner.core.world import World, same_configs
+
+ROOT = Path(__file__).resolve().parents[4]
+CLI = ROOT / ".venv" / "bin" / "subgoal-library"
+
+
+@pytest.fixture(scope="module")
+def small(tmp_path_factory: pytest.TempPathFactory) -> tuple[Library, Path]:
+    scen = load_scenario("field3")
+    lib = build_library(scen, initial_states=3, seed=5, workers=1)
+    path = tmp_path_factory.mktemp("lib") / "small.npz"
+    lib.save(path)
+    return lib, path
+
+
+def test_goal_sets_are_every_subset_of_two_or_more() -> None:
+    scen = load_scenario("field3")
+    assert goal_sets(scen) == [("A", "B"), ("A", "C"), ("B", "C"), ("A", "B", "C")]
+
+
+def test_same_seed_same_data_whatever_the_number_of_workers(small: tuple[Library, Path], tmp_path: Path) -> None:
+    lib1, path1 = small
+    lib2 = build_library(load_scenario("field3"), initial_states=3, seed=5, workers=2, chunk=2)
+    path2 = tmp_path / "two.npz"
+    lib2.save(path2)
+    assert lib1.header["data_sha256"] == lib2.header["data_sha256"]
+    a, b = load_library(path1), load_library(path2)
+    for key in a.sets:
+        np.testing.assert_array_equal(a.sets[key].states, b.sets[key].states)
+        np.testing.assert_array_equal(a.sets[key].offsets, b.sets[key].offsets)
+    lib3 = build_library(load_scenario("field3"), initial_states=3, seed=6, workers=1)
+    assert lib3.header["data_sha256"] != lib1.header["data_sha256"]
+
+
+def test_header_counts_and_round_trip(small: tuple[Library, Path]) -> None:
+    lib, path = small
+    loaded = load_library(path, load_scenario("field3"))
+    h = loaded.header
+    assert h["schema"] == 1 and h["scenario"] == "field3" and h["series"] == 12 and h["failed"] == 0
+    assert [s["series"] for s in h["sets"]] == [3, 3, 3, 3]
+    for key, gs in lib.sets.items():
+        np.testing.assert_allclose(loaded.sets[key].states, gs.states, atol=1e-6)  # stored as float32
+
+
+def test_failed_runs_are_counted_not_dropped(tmp_path: Path) -> None:
+    lib = build_library(load_scenario("field3"), initial_states=2, seed=1, workers=1, max_steps=1)
+    assert lib.header["series"] == 8
+    assert lib.header["failed"] == sum(s["failed"] for s in lib.header["sets"]) > 0
+    for gs in lib.sets.values():
+        assert gs.n_series == 2
+        assert (np.diff(gs.offsets)[~gs.ok] == 0).all()
+
+
+def _rewrite(src: Path, dst: Path, header_edit: dict[str, object]) -> None:
+    with np.load(src, allow_pickle=False) as npz:
+        arrays = {k: npz[k] for k in npz.files}
+    header = json.loads(arrays["header"].tobytes())
+    header.update(header_edit)
+    arrays["header"] = np.frombuffer(json.dumps(header).encode(), dtype=np.uint8)
+    buf = io.BytesIO()
+    np.savez(buf, **arrays)  # type: ignore[arg-type]
+    dst.write_bytes(buf.getvalue())
+
+
+def test_bad_files_are_rejected_with_a_clear_message(small: tuple[Library, Path], tmp_path: Path) -> None:
+    _, path = small
+    raw = path.read_bytes()
+    cases = {}
+    (tmp_path / "trunc.npz").write_bytes(raw[: len(raw) // 2])
+    cases["trunc.npz"] = "corrupt or truncated"
+    flipped = bytearray(raw)
+    mid = len(raw) // 2
+    flipped[mid : mid + 64] = bytes(64)
+    (tmp_path / "flip.npz").write_bytes(bytes(flipped))
+    cases["flip.npz"] = "corrupt"
+    _rewrite(path, tmp_path / "v2.npz", {"schema": 2})
+    cases["v2.npz"] = "library schema 2"
+    (tmp_path / "text.npz").write_text("not a library", encoding="utf-8")
+    cases["text.npz"] = "corrupt or truncated"
+    buf = io.BytesIO()
+    np.savez(buf, x=np.zeros(3))
+    (tmp_path / "other.npz").write_bytes(buf.getvalue())
+    cases["other.npz"] = "not a subgoal library"
+    for name, words in cases.items():
+        with pytest.raises(LibraryError, match=words) as info:
+            load_library(tmp_path / name)
+        assert str(info.value).startswith(str(tmp_path / name))
+        proc = subprocess.run([str(CLI), "info", str(tmp_path / name)], capture_output=True, text=True, check=False)
+        assert proc.returncode == 2, (name, proc.stdout, proc.stderr)
+        assert len(proc.stderr.strip().splitlines()) == 1 and words in proc.stderr and "Traceback" not in proc.stderr
+    with pytest.raises(LibraryError, match="built for scenario 'field3'"):
+        load_library(path, load_scenario("paper3"))
+    with pytest.raises(LibraryError, match="no such library file"):
+        load_library(tmp_path / "missing.npz")
+
+
+def metric(a: np.ndarray, b: np.ndarray, rho: float) -> float:
+    """The documented selection metric, written out independently of the k-d tree embedding."""
+    d = a - b
+    ang = (d[:, 2] + math.pi) % (2 * math.pi) - math.pi
+    return float(np.sqrt((d[:, 0] ** 2 + d[:, 1] ** 2 + (2 * rho * np.sin(ang / 2)) ** 2).sum()))
+
+
+def test_selection_matches_brute_force_on_random_off_grid_queries(small: tuple[Library, Path]) -> None:
+    lib, _ = small
+    rng = np.random.default_rng(0)
+    for gs in lib.sets.values():
+        ids = list(gs.ids)
+        for _ in range(40):
+            q = np.column_stack([rng.uniform(0, 2.7, len(ids)), rng.uniform(0, 3.5, len(ids)),
+                                 rng.uniform(-4, 4, len(ids))])
+            sel = lib.select(ids, q)
+            brute = [metric(q, g, gs.rho) for g in gs.states]
+            best = int(np.argmin(brute))
+            assert sel.distance == pytest.approx(brute[best], abs=1e-9)
+            row = int(gs.offsets[sel.series_id]) + sel.index
+            assert brute[row] == pytest.approx(brute[best], abs=1e-9)
+            assert same_configs(sel.remaining[-1], gs.states[int(gs.offsets[sel.series_id + 1]) - 1]).all()
+        # the recognized set may be given in any order
+        perm = ids[::-1]
+        q = np.column_stack([rng.uniform(0, 2.7, len(ids)), rng.uniform(0, 3.5, len(ids)), np.zeros(len(ids))])
+        assert lib.select(perm, q[::-1]).distance == pytest.approx(lib.select(ids, q).distance)
+    with pytest.raises(LibraryError, match="no goal set"):
+        lib.select(["A"], np.zeros((1, 3)))
+
+
+def test_adaptation_from_fresh_off_grid_states_reaches_the_goal(small: tuple[Library, Path]) -> None:
+    lib, _ = small
+    scen = load_scenario("field3")
+    world = World.from_scenario(scen)
+    rng = np.random.default_rng(0)
+    for state, robot in fresh_initial_states(world, scen, lib, seed=3, count=3):
+        # perceived poses are never on the grid: up to 1 cm and 1.7 degrees off
+        state = state + np.column_stack([rng.uniform(-0.01, 0.01, 3), rng.uniform(-0.01, 0.01, 3),
+                                         rng.uniform(-0.03, 0.03, 3)])
+        assert not any((np.abs(state - g) < 1e-9).all() for g in lib.sets["A+B+C"].initial)
+        for planned in (True, False):
+            sel, ex = run_from_library(world, lib, state, robot, np.random.default_rng(2), planned, max_steps=5000)
+            assert ex.status.value == "reached", planned
+            assert same_configs(ex.state, scen.goal_state()).all()
+            assert sel.goal_set == ("A", "B", "C")
+
+
+def test_query_cli(small: tuple[Library, Path]) -> None:
+    _, path = small
+    proc = subprocess.run([str(CLI), "query", "--library", str(path), "--objects", "A=0.5,1.6,1.57;C=1.4,2.3,0"],
+                          capture_output=True, text=True, check=False)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.startswith("goal set A+C: series ") and "selected" in proc.stdout and "goal" in proc.stdout
+    bad = subprocess.run([str(CLI), "query", "--library", str(path), "--objects", "A=0.5,nan,0"],
+                         capture_output=True, text=True, check=False)
+    assert bad.returncode == 2 and "three finite numbers" in bad.stderr
