@@ -9,7 +9,7 @@ Two measurements:
   /camera/image_raw (so it renders) and driving it over /cmd_vel; reports the /clock advance
   per wall second (also without an image subscriber, when the camera is not rendered).
 
-    .venv/bin/python benchmarks/bench_sim.py [--seconds 60] [--renderer tiny] [--skip-node]
+    .venv/bin/python benchmarks/bench_sim.py [--seconds 60] [--renderer columns|tinyrenderer|both] [--skip-node]
 
 The machine is shared (2 cores): run it when nothing else runs, or read the CPU-time figure.
 """
@@ -17,7 +17,7 @@ The machine is shared (2 cores): run it when nothing else runs, or read the CPU-
 from __future__ import annotations
 
 import argparse
-import math
+import os
 import sys
 import time
 from dataclasses import replace
@@ -88,6 +88,13 @@ def bench_world(seconds: float, cfg: SimConfig) -> None:
     world.close()
 
 
+def process_cpu_seconds(pid: int) -> float:
+    """User + system CPU time of a process (Linux /proc)."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    ticks = os.sysconf("SC_CLK_TCK")
+    return (int(fields[11]) + int(fields[12])) / ticks
+
+
 def bench_node(seconds: float, renderer: str, with_camera: bool) -> None:
     from geometry_msgs.msg import TwistStamped
     from rclpy.qos import qos_profile_sensor_data
@@ -115,7 +122,7 @@ def bench_node(seconds: float, renderer: str, with_camera: bool) -> None:
             return float(c.sec) + 1e-9 * c.nanosec
 
         rng = np.random.default_rng(1)
-        t0, s0 = time.monotonic(), sim_now()
+        t0, s0, c0 = time.monotonic(), sim_now(), process_cpu_seconds(proc.proc.pid)
         n_img0, n_scan0 = probe.count("/camera/image_raw"), probe.count("/scan")
         seg_end, cmd = -1.0, (0.0, 0.0, 0.0)
         while time.monotonic() - t0 < seconds:
@@ -129,11 +136,13 @@ def bench_node(seconds: float, renderer: str, with_camera: bool) -> None:
             pub.publish(msg)
             time.sleep(0.01)
         wall, sim = time.monotonic() - t0, sim_now() - s0
+        cpu = process_cpu_seconds(proc.proc.pid) - c0
         images = probe.count("/camera/image_raw") - n_img0
         scans = probe.count("/scan") - n_scan0
         label = "with an image subscriber" if with_camera else "no image subscriber (camera not rendered)"
-        print(f"node ({renderer}, {label}): {sim:.1f} s sim in {wall:.1f} s wall -> {sim / wall:.1f}x real time; "
-              f"received {images / sim:.2f} images and {scans / sim:.2f} scans per sim second")
+        print(f"node ({renderer}, {label}): {sim:.1f} s sim in {wall:.1f} s wall -> {sim / wall:.1f}x real time, "
+              f"{sim / cpu:.1f}x per CPU second of the sim process; the probe received {images / sim:.2f} images "
+              f"and {scans / sim:.2f} scans per sim second")
     finally:
         probe.close()
         proc.stop()
@@ -144,10 +153,10 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--seconds", type=float, default=60.0, help="simulated seconds for the world benchmark")
     parser.add_argument("--node-seconds", type=float, default=20.0, help="wall seconds for the node benchmark")
-    parser.add_argument("--renderer", choices=("columns", "tiny", "both"), default="both")
+    parser.add_argument("--renderer", choices=("columns", "tinyrenderer", "both"), default="both")
     parser.add_argument("--skip-node", action="store_true")
     ns = parser.parse_args()
-    renderers = ("columns", "tiny") if ns.renderer == "both" else (ns.renderer,)
+    renderers = ("columns", "tinyrenderer") if ns.renderer == "both" else (ns.renderer,)
     for r in renderers:
         bench_world(ns.seconds, replace(SimConfig(), camera_renderer=r))
     if not ns.skip_node:
@@ -160,5 +169,3 @@ def main() -> int:
 if __name__ == "__main__":
     sys.exit(main())
 
-
-_ = math

@@ -126,8 +126,23 @@ class ColumnRenderer:
         t_k = np.take_along_axis(t_masked, order, axis=0)
         s_k = np.take_along_axis(np.where(valid, s, 0.0), order, axis=0)
         q_k = np.where(np.isfinite(t_k), order, 0)
-        _paint(image, t_k, q_k, s_k, self._h, self._texel, self._row0, self._nrows, self._ncols, self._length,
-               intensity, self._atlas, self.cy, self.camera_height, self.focal)
+        _paint(
+            image,
+            t_k,
+            q_k,
+            s_k,
+            self._h,
+            self._texel,
+            self._row0,
+            self._nrows,
+            self._ncols,
+            self._length,
+            intensity,
+            self._atlas,
+            self.cy,
+            self.camera_height,
+            self.focal,
+        )
         return image
 
     def _place(self, body_poses: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -144,10 +159,23 @@ class ColumnRenderer:
 
 
 @nb.njit(cache=True, nogil=True)
-def _paint(image: Image, t_k: NDArray[np.float64], q_k: NDArray[np.int64], s_k: NDArray[np.float64],
-           height: NDArray[np.float64], texel: NDArray[np.float64], row0: NDArray[np.int64],
-           nrows: NDArray[np.int64], ncols: NDArray[np.int64], length: NDArray[np.float64],
-           intensity: NDArray[np.float32], atlas: Image, cy: float, cam_h: float, focal: float) -> None:
+def _paint(
+    image: Image,
+    t_k: NDArray[np.float64],
+    q_k: NDArray[np.int64],
+    s_k: NDArray[np.float64],
+    height: NDArray[np.float64],
+    texel: NDArray[np.float64],
+    row0: NDArray[np.int64],
+    nrows: NDArray[np.int64],
+    ncols: NDArray[np.int64],
+    length: NDArray[np.float64],
+    intensity: NDArray[np.float32],
+    atlas: Image,
+    cy: float,
+    cam_h: float,
+    focal: float,
+) -> None:
     """Per pixel: the nearest hit of its column whose surface spans the pixel's height, textured and shaded.
 
     t_k, q_k, s_k (K x W): depth, surface and position along it (0..1) of each column's hits,

@@ -40,6 +40,12 @@ def stamp(ns: int) -> Time:
     return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
 
 
+def set_stamp(t: Time, ns: int) -> None:
+    """Write integer nanoseconds into an existing Time (messages published often are reused)."""
+    t.sec = ns // 1_000_000_000
+    t.nanosec = ns % 1_000_000_000
+
+
 def clock_msg(ns: int) -> Clock:
     return Clock(clock=stamp(ns))
 
@@ -55,12 +61,22 @@ def pose_msg(x: float, y: float, theta: float, z: float = 0.0) -> Pose:
     return pose
 
 
+def set_pose(msg: Pose, x: float, y: float, theta: float) -> None:
+    """Write a planar pose into an existing Pose (z stays as it is)."""
+    msg.position.x, msg.position.y = float(x), float(y)
+    msg.orientation.z, msg.orientation.w = math.sin(0.5 * theta), math.cos(0.5 * theta)
+
+
 def pose_stamped_msg(pose: PoseLike, ns: int, frame: str = MAP_FRAME) -> PoseStamped:
     msg = PoseStamped()
-    msg.header.stamp = stamp(ns)
     msg.header.frame_id = frame
-    msg.pose = pose_msg(pose[0], pose[1], pose[2])
+    fill_pose_stamped(msg, pose, ns)
     return msg
+
+
+def fill_pose_stamped(msg: PoseStamped, pose: PoseLike, ns: int) -> None:
+    set_stamp(msg.header.stamp, ns)
+    set_pose(msg.pose, float(pose[0]), float(pose[1]), float(pose[2]))
 
 
 @dataclass(frozen=True)
@@ -114,6 +130,12 @@ def image_msg(image: NDArray[np.uint8], ns: int) -> Image:
     return msg
 
 
+def fill_image(msg: Image, image: NDArray[np.uint8], ns: int) -> None:
+    """Overwrite the pixels and stamp of an Image made by `image_msg` for an image of the same shape."""
+    set_stamp(msg.header.stamp, ns)
+    np.copyto(np.frombuffer(msg.data, dtype=np.uint8), image.reshape(-1))
+
+
 def camera_info_msg(width: int, height: int, fx: float, fy: float, cx: float, cy: float, ns: int) -> CameraInfo:
     msg = CameraInfo()
     msg.header.stamp = stamp(ns)
@@ -129,13 +151,9 @@ def camera_info_msg(width: int, height: int, fx: float, fy: float, cx: float, cy
 
 def odom_msg(pose: PoseLike, twist: PoseLike, ns: int) -> Odometry:
     msg = Odometry()
-    msg.header.stamp = stamp(ns)
     msg.header.frame_id = ODOM_FRAME
     msg.child_frame_id = BASE_FRAME
-    msg.pose.pose = pose_msg(pose[0], pose[1], pose[2])
-    msg.twist.twist.linear.x = float(twist[0])
-    msg.twist.twist.linear.y = float(twist[1])
-    msg.twist.twist.angular.z = float(twist[2])
+    fill_odom(msg, pose, twist, ns)
     # a planar base: z, roll and pitch are known exactly; x, y, yaw grow with travel (nominal values)
     pose_cov = np.zeros(36)
     pose_cov[[0, 7, 35]] = (0.02**2, 0.02**2, 0.03**2)
@@ -146,6 +164,15 @@ def odom_msg(pose: PoseLike, twist: PoseLike, ns: int) -> Odometry:
     twist_cov[[14, 21, 28]] = 1e-9
     msg.twist.covariance = twist_cov
     return msg
+
+
+def fill_odom(msg: Odometry, pose: PoseLike, twist: PoseLike, ns: int) -> None:
+    """Write the odometry pose and measured twist into an existing Odometry from `odom_msg`."""
+    set_stamp(msg.header.stamp, ns)
+    set_pose(msg.pose.pose, float(pose[0]), float(pose[1]), float(pose[2]))
+    msg.twist.twist.linear.x = float(twist[0])
+    msg.twist.twist.linear.y = float(twist[1])
+    msg.twist.twist.angular.z = float(twist[2])
 
 
 def grid_msg(grid: NDArray[np.int8], resolution: float, ns: int) -> OccupancyGrid:

@@ -4,16 +4,20 @@ Time: the node is the clock source. It advances the world in fixed physics steps
 (`physics_dt`, default 10 ms) and publishes `/clock` (`clock_rate`, default every step), so the
 rest of the graph runs with use_sim_time. Sensors are published when their period has elapsed
 in sim time, stamped with the sim time of the measurement. `real_time_factor` throttles: 0 runs
-as fast as the machine allows (default), R > 0 keeps sim time at R x wall time when the machine
-can (it never bursts to catch up a backlog). The loop is a steady-clock timer that runs a few
-physics steps per call and returns, so incoming commands and service calls are handled between
-steps (at most `MAX_STEPS_PER_CALL` steps of sim time late).
+as fast as the machine allows (the default; ~7-12x real time with the camera on this 2-core
+machine), R > 0 keeps sim time at R x wall time when the machine can (it never bursts to catch
+up a backlog). The loop is a steady-clock timer that runs up to `MAX_STEPS_PER_CALL` physics
+steps per call and returns, so commands and service calls are handled at most 50 ms of sim
+time late. A controller on /clock sees its commands arrive late in sim time by its own wall
+latency times the factor: measured with a 20 Hz sim-time controller, ~45 ms at 5x and ~95 ms
+at ~10x (max 250 ms), never near the 0.5 s watchdog; the status line logged every 10 s wall
+reports these lags and the watchdog stops, so a run can be throttled when a controller lags.
 
-The camera is rendered only while /camera/image_raw has a subscriber (rendering is most of the
+The camera is rendered only while /camera/image_raw has a subscriber (rendering is the largest
 cost), and an unchanged view reuses the previous, identical render.
 
-Parameters: one per field of `config.SimConfig` (same name and default); invalid values end the
-node at start-up with one error line and exit code 2.
+Parameters: one per field of `config.SimConfig` (same name and default, any numeric type for a
+float); invalid values end the node at start-up with one error line and exit code 2.
 """
 
 from __future__ import annotations
@@ -28,6 +32,7 @@ from geometry_msgs.msg import PoseStamped, TwistStamped
 from nav_msgs.msg import OccupancyGrid, Odometry
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
+from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
@@ -59,7 +64,8 @@ MAX_STEPS_PER_CALL = 5  # physics steps per loop call: bounds the sim-time laten
 MAX_CALL_WALL = 0.004  # s; an unthrottled call returns after this much wall time anyway
 MAX_BACKLOG_WALL = 0.1  # s; a throttled sim further behind than this re-anchors instead of bursting
 OBJECTS_PERIOD_NS = 100_000_000  # ground-truth objects re-published at most at 10 Hz sim while moving
-STATUS_PERIOD_WALL = 30.0  # s between status log lines
+STATUS_PERIOD_WALL = 10.0  # s between status log lines
+LAG_STAT_LIMIT_NS = 60_000_000_000  # stamps further than this from sim time are not sim-time stamps
 WARN_PERIOD_WALL = 2.0  # s between two warnings about the same kind of bad input
 
 
@@ -100,6 +106,7 @@ class SimNode(Node):
         self._step_ns = round(self.cfg.physics_dt * 1e9)
         self._rejected = 0
         self._warned: dict[str, float] = {}
+        self._lag_max_ns = self._lag_sum_ns = self._lag_count = 0
         self._make_interfaces()
         self._sched = {
             name: _Every(getattr(self.cfg, f"{name}_rate"))
@@ -147,14 +154,26 @@ class SimNode(Node):
         return cfg
 
     def _make_interfaces(self) -> None:
-        self._pub_clock = self.create_publisher(ClockMsg, "/clock", RELIABLE)
-        self._pub_scan = self.create_publisher(LaserScan, "/scan", qos_profile_sensor_data)
-        self._pub_image = self.create_publisher(Image, "/camera/image_raw", qos_profile_sensor_data)
-        self._pub_info = self.create_publisher(CameraInfo, "/camera/camera_info", qos_profile_sensor_data)
-        self._pub_odom = self.create_publisher(Odometry, "/odom", qos_profile_sensor_data)
+        # the high-rate publishers go without QoS event handlers: each handler is one more entity
+        # in every executor wait set (measured ~25 % of the node's CPU); subscribers still warn
+        quiet = PublisherEventCallbacks(use_default_callbacks=False)
+        self._pub_clock = self.create_publisher(ClockMsg, "/clock", RELIABLE, event_callbacks=quiet)
+        self._pub_scan = self.create_publisher(LaserScan, "/scan", qos_profile_sensor_data, event_callbacks=quiet)
+        self._pub_image = self.create_publisher(
+            Image, "/camera/image_raw", qos_profile_sensor_data, event_callbacks=quiet
+        )
+        self._pub_info = self.create_publisher(
+            CameraInfo, "/camera/camera_info", qos_profile_sensor_data, event_callbacks=quiet
+        )
+        self._pub_odom = self.create_publisher(Odometry, "/odom", qos_profile_sensor_data, event_callbacks=quiet)
+        self._pub_robot = self.create_publisher(PoseStamped, "/sim/robot_pose", RELIABLE, event_callbacks=quiet)
+        # messages published every few steps are filled in place rather than rebuilt
+        self._clock_msg = conv.clock_msg(0)
+        self._odom_msg = conv.odom_msg((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0)
+        self._robot_msg = conv.pose_stamped_msg((0.0, 0.0, 0.0), 0)
+        self._image_msg: Image | None = None
         self._pub_map = self.create_publisher(OccupancyGrid, "/map", LATCHED)
         self._pub_objects = self.create_publisher(MarkerArray, "/sim/objects", LATCHED)
-        self._pub_robot = self.create_publisher(PoseStamped, "/sim/robot_pose", RELIABLE)
         self._pub_lifted = self.create_publisher(String, "/sim/lifted", LATCHED)
         self.create_subscription(TwistStamped, "/cmd_vel", self._on_cmd, RELIABLE)
         self.create_service(SetBool, "/lift", self._on_lift)
@@ -173,6 +192,13 @@ class SimNode(Node):
             self._warn_throttled(parsed.kind, f"{parsed.reason} ({self._rejected} rejected so far)")
             return
         self.world.set_command(*parsed)
+        sent_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        lag = self.world.time_ns - sent_ns
+        if sent_ns > 0 and abs(lag) < LAG_STAT_LIMIT_NS:  # sim-time stamps only (not wall clock, not zero)
+            # how late (in sim time) the command arrived: a controller falling behind shows here
+            self._lag_max_ns = max(self._lag_max_ns, lag)
+            self._lag_sum_ns += lag
+            self._lag_count += 1
 
     def _warn_throttled(self, kind: str, text: str) -> None:
         """At most one warning per kind of problem every WARN_PERIOD_WALL seconds."""
@@ -227,11 +253,14 @@ class SimNode(Node):
         w = self.world
         now = w.time_ns
         if self._sched["clock"].due(now):
-            self._pub_clock.publish(conv.clock_msg(now))
+            conv.set_stamp(self._clock_msg.clock, now)
+            self._pub_clock.publish(self._clock_msg)
         if self._sched["odom"].due(now):
-            self._pub_odom.publish(conv.odom_msg(w.odometry.pose, w.odometry.twist, now))
+            conv.fill_odom(self._odom_msg, w.odometry.pose, w.odometry.twist, now)
+            self._pub_odom.publish(self._odom_msg)
         if self._sched["ground_truth"].due(now):
-            self._pub_robot.publish(conv.pose_stamped_msg(w.robot_pose, now))
+            conv.fill_pose_stamped(self._robot_msg, w.robot_pose, now)
+            self._pub_robot.publish(self._robot_msg)
         if self._sched["scan"].due(now):
             scan = w.scan()
             self._pub_scan.publish(
@@ -240,7 +269,11 @@ class SimNode(Node):
         if self._sched["camera"].due(now):
             if self._pub_image.get_subscription_count() > 0:  # nobody looks: skip the costly render
                 self._renders += 1
-                self._pub_image.publish(conv.image_msg(w.camera(), now))
+                if self._image_msg is None:
+                    self._image_msg = conv.image_msg(w.camera(), now)
+                else:
+                    conv.fill_image(self._image_msg, w.camera(), now)
+                self._pub_image.publish(self._image_msg)
             self._pub_info.publish(
                 conv.camera_info_msg(self.cfg.image_width, self.cfg.image_height, *w.intrinsics(), now)
             )
@@ -261,12 +294,19 @@ class SimNode(Node):
         sim_s = (self.world.time_ns - self._status_sim_ns) * 1e-9
         rtf = sim_s / max(wall - self._status_wall, 1e-9)
         pose = self.world.robot_pose
+        lag = ""
+        if self._lag_count:
+            lag = (
+                f", {self._lag_count} commands {1e-6 * self._lag_sum_ns / self._lag_count:.0f} ms late on average "
+                f"(max {1e-6 * self._lag_max_ns:.0f} ms sim)"
+            )
         self.get_logger().info(
             f"sim time {self.world.time:.1f} s, real-time factor {rtf:.1f}, robot ({pose[0]:.2f}, {pose[1]:.2f}, "
             f"{math.degrees(pose[2]):.0f} deg), lifted {self.world.lifted or '-'}, images {self._renders}, "
-            f"rejected commands {self._rejected}"
+            f"watchdog stops {self.world.watchdog_stops}, rejected commands {self._rejected}{lag}"
         )
         self._status_wall, self._status_sim_ns = wall, self.world.time_ns
+        self._lag_max_ns = self._lag_sum_ns = self._lag_count = 0
 
     def destroy_node(self) -> None:
         self.world.close()

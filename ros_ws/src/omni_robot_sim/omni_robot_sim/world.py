@@ -99,6 +99,9 @@ class StepReport:
     blocker: str | None
 
 
+FREE_STEP = StepReport(blocked=False, blocker=None)
+
+
 @dataclass(frozen=True)
 class _Static:
     body: int
@@ -125,15 +128,18 @@ class SimWorld:
         self._object_body: dict[str, int] = {}
         self._body_object: dict[int, int] = {}
         self._object_pose = {o.id: np.array(o.start, dtype=np.float64) for o in scenario.objects}
-        self._half = {o.id: (0.5 * o.size[0], 0.5 * o.size[1]) for o in scenario.objects}
+        self._radius = {o.id: 0.5 * math.hypot(*o.size) for o in scenario.objects}
+        self._object_name = {o.id: f"object {o.id}" for o in scenario.objects}
         self.face_textures: dict[tuple[str, int], FaceTexture] = {}
         self._build_field()
         self._build_objects()
         self._robot = self._build_robot()
+        self._static_targets = tuple((st.body, st.name, st.aabb) for st in self._statics)
         self._pose = np.array(scenario.robot_start, dtype=np.float64)
         self._vel = np.zeros(3)
         self._cmd = np.zeros(3)
         self._cmd_ns: int | None = None
+        self.watchdog_stops = 0  # how often a moving command expired (cmd_timeout without a new one)
         self._lifted: str | None = None
         self._carry_rel = np.zeros(3)
         self.odometry = DriftingOdometry(self.cfg, self._rng)
@@ -377,45 +383,44 @@ class SimWorld:
             self.time_ns += sub
 
     def _physics_step(self, dt: float) -> None:
-        if not self.command_active():
+        if not self.command_active() and self._cmd.any():
             self._cmd[:] = 0.0
+            self.watchdog_stops += 1
         self._accelerate(dt)
         if not self._vel.any():
-            self.last_step = StepReport(blocked=False, blocker=None)
+            self.last_step = FREE_STEP
             self.odometry.update(0.0, 0.0, 0.0, dt)
             return
-        d_body = self._vel * dt
-        start = self._pose.copy()
-        # fall-backs when the full step collides: half of it, then its world-axis components
-        # (sliding along an axis-aligned wall), with and without the turn, then the turn alone
-        c, s = math.cos(start[2]), math.sin(start[2])
-        wx, wy = c * d_body[0] - s * d_body[1], s * d_body[0] + c * d_body[1]
-        slide_x = np.array([c * wx, -s * wx, 0.0])
-        slide_y = np.array([s * wy, c * wy, 0.0])
-        turn = np.array([0.0, 0.0, d_body[2]])
-        candidates = [d_body, 0.5 * d_body, slide_x + turn, slide_y + turn, slide_x, slide_y, turn]
-        candidates = [d for d in candidates if d.any()]
-        blocker: str | None = None
-        chosen: FloatArray | None = None
-        for k, d in enumerate(candidates):
-            pose = _integrate(start, d)
-            hit = self._collision(pose)
-            if hit is None:
-                chosen = d
-                break
-            if k == 0:
-                blocker = hit
-        if chosen is None:
-            chosen = np.zeros(3)
-            self._place_robot(start)
-        else:
-            self._pose = _integrate(start, chosen)
-            self._place_robot(self._pose)
+        dx, dy, dth = (float(v) * dt for v in self._vel)
+        start = (float(self._pose[0]), float(self._pose[1]), float(self._pose[2]))
+        blocker = self._collision(_integrate(start, dx, dy, dth))
+        chosen = (dx, dy, dth)
         if blocker is not None:
+            chosen = (0.0, 0.0, 0.0)  # unless a fall-back is free:
+            # fall-backs: half the step, then its world-axis components (sliding along an
+            # axis-aligned wall) with and without the turn, then the turn alone
+            c, s = math.cos(start[2]), math.sin(start[2])
+            wx, wy = c * dx - s * dy, s * dx + c * dy
+            sx, sy = (c * wx, -s * wx), (s * wy, c * wy)
+            for cand in (
+                (0.5 * dx, 0.5 * dy, 0.5 * dth),
+                (sx[0], sx[1], dth),
+                (sy[0], sy[1], dth),
+                (sx[0], sx[1], 0.0),
+                (sy[0], sy[1], 0.0),
+                (0.0, 0.0, dth),
+            ):
+                if any(cand) and self._collision(_integrate(start, *cand)) is None:
+                    chosen = cand
+                    break
             # the wheels slip against the obstacle: keep only the motion that happened
-            self._vel = chosen / dt
-        self.last_step = StepReport(blocked=blocker is not None, blocker=blocker)
-        self.odometry.update(float(chosen[0]), float(chosen[1]), float(chosen[2]), dt)
+            self._vel[:] = (chosen[0] / dt, chosen[1] / dt, chosen[2] / dt)
+        end = _integrate(start, *chosen)
+        if blocker is not None:  # the last collision test left the robot elsewhere
+            self._place_robot(end)
+        self._pose[:] = end
+        self.last_step = FREE_STEP if blocker is None else StepReport(blocked=True, blocker=blocker)
+        self.odometry.update(chosen[0], chosen[1], chosen[2], dt)
 
     def _accelerate(self, dt: float) -> None:
         cfg = self.cfg
@@ -433,42 +438,40 @@ class SimWorld:
         self._vel[2] += dw
         self._vel[np.abs(self._vel) < 1e-12] = 0.0
 
-    def _place_robot(self, pose: FloatArray) -> None:
+    def _place_robot(self, pose: FloatArray | tuple[float, float, float]) -> None:
+        """Move the robot's body (and the carried object's) to a pose."""
         c = self._client
-        pb.resetBasePositionAndOrientation(self._robot, (pose[0], pose[1], 0.0), _quat(pose[2]), physicsClientId=c)
+        x, y, th = float(pose[0]), float(pose[1]), float(pose[2])
+        pb.resetBasePositionAndOrientation(self._robot, (x, y, 0.0), _quat(th), physicsClientId=c)
         if self._lifted is not None:
-            op = compose(pose, self._carry_rel)
-            self._object_pose[self._lifted] = op
+            rx, ry, rth = self._carry_rel
+            ct, st = math.cos(th), math.sin(th)
+            ox, oy, oth = x + ct * rx - st * ry, y + st * rx + ct * ry, _wrap(th + rth)
+            self._object_pose[self._lifted][:] = (ox, oy, oth)
             pb.resetBasePositionAndOrientation(
-                self._object_body[self._lifted], (op[0], op[1], 0.0), _quat(op[2]), physicsClientId=c
+                self._object_body[self._lifted], (ox, oy, 0.0), _quat(oth), physicsClientId=c
             )
 
-    def _collision(self, pose: FloatArray) -> str | None:
+    def _collision(self, pose: FloatArray | tuple[float, float, float]) -> str | None:
         """Place the robot (and its load) at pose; name what it penetrates, or None if free."""
         self._place_robot(pose)
-        movers: list[tuple[int, float, float, float]] = [
-            (self._robot, float(pose[0]), float(pose[1]), self.scenario.robot_radius)
-        ]
+        movers = [(self._robot, float(pose[0]), float(pose[1]), self.scenario.robot_radius)]
         if self._lifted is not None:
             op = self._object_pose[self._lifted]
-            hx, hy = self._half[self._lifted]
-            movers.append((self._object_body[self._lifted], float(op[0]), float(op[1]), math.hypot(hx, hy)))
-        targets: list[tuple[int, str, tuple[float, float, float, float]]] = [
-            (s.body, s.name, s.aabb) for s in self._statics
-        ]
+            movers.append((self._object_body[self._lifted], float(op[0]), float(op[1]), self._radius[self._lifted]))
+        targets = list(self._static_targets)
         for oid, body in self._object_body.items():
-            if oid == self._lifted:
-                continue
-            ox, oy, _ = self._object_pose[oid]
-            r = math.hypot(*self._half[oid])
-            targets.append((body, f"object {oid}", (ox - r, oy - r, ox + r, oy + r)))
+            if oid != self._lifted:
+                ox, oy, r = float(self._object_pose[oid][0]), float(self._object_pose[oid][1]), self._radius[oid]
+                targets.append((body, self._object_name[oid], (ox - r, oy - r, ox + r, oy + r)))
         c = self._client
         for mover, mx, my, mr in movers:
+            reach = (mr + 1e-3) ** 2
             for body, name, (x0, y0, x1, y1) in targets:
                 # cheap 2D rejection: bounding circle against the target's bounding box
                 ddx = max(x0 - mx, 0.0, mx - x1)
                 ddy = max(y0 - my, 0.0, my - y1)
-                if ddx * ddx + ddy * ddy > (mr + 1e-3) ** 2:
+                if ddx * ddx + ddy * ddy > reach:
                     continue
                 for point in pb.getClosestPoints(mover, body, 0.0, physicsClientId=c):
                     if point[8] < -PENETRATION_TOLERANCE:
@@ -686,17 +689,11 @@ def _hide(body: int, client: int) -> None:
     pb.changeVisualShape(body, -1, rgbaColor=(0.0, 0.0, 0.0, 0.0), physicsClientId=client)
 
 
-def _integrate(start: FloatArray, d_body: FloatArray) -> FloatArray:
+def _integrate(start: tuple[float, float, float], dx: float, dy: float, dth: float) -> tuple[float, float, float]:
     """Pose after a body-frame displacement (dx, dy in the start frame, rotated at mid-step)."""
-    mid = start[2] + 0.5 * d_body[2]
+    mid = start[2] + 0.5 * dth
     c, s = math.cos(mid), math.sin(mid)
-    return np.array(
-        [
-            start[0] + c * d_body[0] - s * d_body[1],
-            start[1] + s * d_body[0] + c * d_body[1],
-            _wrap(float(start[2] + d_body[2])),
-        ]
-    )
+    return (start[0] + c * dx - s * dy, start[1] + s * dx + c * dy, _wrap(start[2] + dth))
 
 
 class _MeshBuilder:

@@ -106,6 +106,9 @@ def test_image_and_camera_info_messages() -> None:
     )
     data = np.frombuffer(bytes(msg.data), dtype=np.uint8).reshape(480, 640, 3)
     assert np.array_equal(data, img)
+    conv.fill_image(msg, img[::-1].copy(), 9)  # the node reuses one message: pixels and stamp replaced
+    assert np.array_equal(np.frombuffer(bytes(msg.data), dtype=np.uint8).reshape(480, 640, 3), img[::-1])
+    assert msg.header.stamp.nanosec == 9 and len(msg.data) == 640 * 480 * 3
     info = conv.camera_info_msg(640, 480, 554.0, 554.0, 320.0, 239.0, 7)
     assert list(info.k) == [554.0, 0.0, 320.0, 0.0, 554.0, 239.0, 0.0, 0.0, 1.0]
     assert list(info.p) == [554.0, 0.0, 320.0, 0.0, 0.0, 554.0, 239.0, 0.0, 0.0, 0.0, 1.0, 0.0]

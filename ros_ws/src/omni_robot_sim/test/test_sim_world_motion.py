@@ -60,7 +60,7 @@ def test_watchdog_stops_the_base_half_a_second_after_the_last_command(make_world
     assert w.command_active() and w.velocity[0] == pytest.approx(0.2)  # 0.4 s: still moving
     for _ in range(60):
         w.step()
-    assert not w.command_active()
+    assert not w.command_active() and w.watchdog_stops == 1
     moved = w.robot_pose[0] - 1.0
     assert 0.5 * 0.2 <= moved <= 0.52 * 0.2  # moved for 0.5 s (+ one step), then stopped
     x = w.robot_pose[0]
