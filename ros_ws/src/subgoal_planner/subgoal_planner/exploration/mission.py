@@ -1,0 +1,509 @@
+"""The exploration mission as an event-driven state machine (no ROS): feed it what the topics
+say, call `tick` periodically, publish the goals it returns.
+
+Phases: STARTING (no map, start pose or robot pose yet) -> EXPLORING (drive the tour point by
+point; a point whose cells the path has sensed already is skipped, even while driving to it)
+-> RETURNING (every point done, and a mop-up tour for cells still not sensed, if any) -> DONE.
+A new reflector candidate interrupts EXPLORING, RETURNING or DONE: APPROACHING its approach
+pose, DWELLING there (so the camera reads the code), then back to where it was. Whenever the
+executive says "busy" the mission is WAITING (no goals at all); "idle" (or "done", or no
+executive yet) resumes what was interrupted, re-sending the goal.
+
+Goals are identified by their stamp (ns): a /driver/status naming another stamp is another
+commander's goal (while it is active, no goal is sent, for at most `foreign_hold_s`) or an old
+goal of ours (ignored).
+"""
+from __future__ import annotations
+
+import math
+from collections import deque
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from enum import Enum
+from typing import Any
+
+from .approach import ApproachPose, Candidate, approach_poses, near_known_object
+from .coverage import CoverageGrid
+from .grid import KnownObject, MapGrid
+from .planner import CoverMethod, ExplorationPlan, ExplorationPlanner, TourPoint
+from .protocol import DriverState, DriverStatus, same_stamp
+
+NS = 1_000_000_000
+IDLE_STATES = ("idle", "done")  # executive states in which the explorer drives the robot
+
+
+class Phase(Enum):
+    """Mission phase; `published` is the /exploration/state name."""
+
+    STARTING = "starting"
+    EXPLORING = "exploring"
+    APPROACHING = "approaching"
+    DWELLING = "dwelling"
+    WAITING = "waiting"
+    RETURNING = "returning"
+    DONE = "done"
+
+    @property
+    def published(self) -> str:
+        return {Phase.STARTING: "waiting", Phase.DWELLING: "approaching"}.get(self, self.value)
+
+
+class GoalKind(Enum):
+    TOUR = "tour"
+    APPROACH = "approach"
+    RETURN = "return"
+
+
+class PointStatus(Enum):
+    PENDING = "pending"
+    REACHED = "reached"
+    COVERED = "covered"  # skipped: its cells were sensed on the way
+    SKIPPED = "skipped"  # skipped: the driver refused / was blocked / timed out
+
+
+@dataclass(frozen=True)
+class GoalCommand:
+    """Publish this pose (map frame) on /goal_pose with this stamp."""
+
+    pose: tuple[float, float, float]
+    stamp_ns: int
+    kind: GoalKind
+
+
+@dataclass(frozen=True)
+class MissionConfig:
+    """Mission parameters (the node's parameters of the same names)."""
+
+    sensing_radius: float = 0.8
+    plan_margin: float = 0.05
+    robot_radius: float = 0.2
+    candidate_spacing: float = 0.1
+    cover_method: CoverMethod = CoverMethod.LATTICE
+    prune_along_path: bool = False
+    approach_distance: float = 0.6
+    approach_attempts: int = 3
+    dwell_s: float = 1.0
+    goal_timeout_s: float = 120.0
+    status_timeout_s: float = 5.0
+    retry_delay_s: float = 1.0
+    max_aborts: int = 2
+    foreign_hold_s: float = 5.0
+    candidate_merge_dist: float = 0.3
+    object_margin: float = 0.15
+    mop_up_rounds: int = 2
+    return_attempts: int = 3
+    return_tolerance: float = 0.15
+
+
+@dataclass
+class _Point:
+    point: TourPoint
+    status: PointStatus = PointStatus.PENDING
+    note: str = ""
+
+
+@dataclass
+class _Goal:
+    cmd: GoalCommand
+    sent_ns: int
+    acked_ns: int | None = None  # first status naming it
+
+
+@dataclass
+class _Task:
+    """Approaching one candidate."""
+
+    cand: Candidate
+    poses: list[ApproachPose]
+    tries: int = 0  # poses driven to (or failed) so far
+    resume: Phase = Phase.EXPLORING
+    tried: list[tuple[float, float]] = field(default_factory=list)
+
+    @property
+    def current(self) -> ApproachPose:
+        return self.poses[0]
+
+
+class Explorer:
+    """The mission. Inputs: set_map, on_pose, on_driver_status, on_candidates, on_objects,
+    on_executive; `tick(now_ns)` -> a GoalCommand to publish or None."""
+
+    def __init__(self, cfg: MissionConfig, start: Sequence[float] | None = None,
+                 log: Callable[[str], None] | None = None) -> None:
+        self.cfg = cfg
+        self.start: tuple[float, float, float] | None = _pose3(start) if start is not None else None
+        self.start_from_param = start is not None
+        self._log = log or (lambda _msg: None)
+        self.grid: MapGrid | None = None
+        self.planner: ExplorationPlanner | None = None
+        self.plan: ExplorationPlan | None = None
+        self.coverage: CoverageGrid | None = None
+        self.points: list[_Point] = []
+        self.index = 0
+        self.phase = Phase.STARTING
+        self.reason = "no map yet"
+        self.robot: tuple[float, float, float] | None = None
+        self.objects: list[KnownObject] = []
+        self.candidates: list[Candidate] = []
+        self.executive: str | None = None
+        self.goal: _Goal | None = None
+        self.task: _Task | None = None
+        self.handled: list[tuple[float, float]] = []  # candidates approached (or given up)
+        self.approached = 0
+        self.mop_ups = 0
+        self.return_failures = 0
+        self.returned = False
+        self._resume = Phase.EXPLORING
+        self._dwell_until = 0
+        self._hold_until = 0  # retry delay after an abort / a failed return
+        self._foreign_until = 0
+        self._last_stamp = 0
+        self._target: tuple[GoalKind, tuple[float, float, float]] | None = None
+        self._aborts = 0  # aborts of the current target in a row
+        self._ours: deque[int] = deque(maxlen=64)
+        self.version = 0  # bumped on every change worth publishing
+
+    # ------------------------------------------------------------------ inputs
+    def set_map(self, grid: MapGrid) -> bool:
+        """The static map; the first one is kept (False: a later, different one was ignored)."""
+        if self.grid is not None:
+            same = self.grid.occupied.shape == grid.occupied.shape and bool((self.grid.occupied == grid.occupied).all())
+            if not same:
+                self._log("a different /map arrived after the tour was planned: ignored (restart the explorer)")
+            return same
+        self.grid = grid
+        self.planner = ExplorationPlanner(grid, self.cfg.robot_radius, self.cfg.sensing_radius, self.cfg.plan_margin,
+                                          self.cfg.candidate_spacing)
+        self._try_plan()
+        return True
+
+    def on_pose(self, x: float, y: float, yaw: float, now_ns: int) -> None:
+        """The robot's localised pose (map frame)."""
+        self.robot = (x, y, yaw)
+        if self.start is None:
+            self.start = self.robot
+            self._log(f"start pose = first /robot_pose ({x:.3f}, {y:.3f}, {yaw:.3f})")
+        if self.plan is None:
+            self._try_plan()
+        if self.coverage is not None and self.coverage.mark(x, y):
+            self.version += 1
+
+    def on_objects(self, objects: Sequence[KnownObject]) -> None:
+        self.objects = list(objects)
+
+    def on_candidates(self, candidates: Sequence[Candidate]) -> None:
+        self.candidates = list(candidates)
+
+    def on_executive(self, state: str) -> None:
+        if state != self.executive:
+            self._log(f"executive: {state}")
+        self.executive = state
+
+    def on_driver_status(self, st: DriverStatus, now_ns: int) -> None:
+        g = self.goal
+        if g is not None and same_stamp(st.goal_ns, g.cmd.stamp_ns):
+            self._foreign_until = 0
+            if g.acked_ns is None:
+                g.acked_ns = now_ns
+            if st.state is DriverState.ACTIVE:
+                return
+            if st.state is DriverState.REACHED:
+                self._reached(now_ns)
+            elif st.state is DriverState.ABORTED:
+                self._aborts += 1
+                if self._aborts > self.cfg.max_aborts:
+                    self._failed(now_ns, f"aborted {self._aborts} times: {st.message}")
+                else:  # maybe pre-empted by another commander: re-send after a delay
+                    self._log(f"goal {g.cmd.kind.value} aborted ({st.message}); "
+                              f"re-sending in {self.cfg.retry_delay_s} s")
+                    self._hold_until = now_ns + round(self.cfg.retry_delay_s * NS)
+                    self.goal = None
+            else:
+                self._failed(now_ns, f"{st.state.value}: {st.message}")
+            return
+        if any(same_stamp(st.goal_ns, s) for s in self._ours):
+            return  # an old goal of ours (pre-empted by a newer one)
+        if st.state is DriverState.ACTIVE:
+            self._foreign_until = now_ns + round(self.cfg.foreign_hold_s * NS)
+        else:
+            self._foreign_until = 0
+
+    # ------------------------------------------------------------------ the clock
+    def clock_jumped(self) -> None:
+        """The clock went back (a restarted simulation): drop timers, re-send the current goal."""
+        self.goal = None
+        self._hold_until = self._foreign_until = self._dwell_until = 0
+        self._last_stamp = 0
+
+    def tick(self, now_ns: int) -> GoalCommand | None:
+        """Advance the mission; a goal to publish, or None."""
+        before = (self.phase, self.index, len(self.points), self.task is not None)
+        cmd = self._tick(now_ns)
+        if cmd is not None or before != (self.phase, self.index, len(self.points), self.task is not None):
+            self.version += 1
+        return cmd
+
+    def _tick(self, now: int) -> GoalCommand | None:
+        if self.plan is None or self.coverage is None or self.robot is None:
+            self.phase = Phase.STARTING
+            self.reason = "no map yet" if self.grid is None else "no robot pose yet"
+            return None
+        if self.phase is Phase.STARTING:
+            self.phase = Phase.EXPLORING
+            self.reason = ""
+        if self.executive is not None and self.executive not in IDLE_STATES:
+            if self.phase is not Phase.WAITING:
+                self._resume = self.phase
+                self.phase = Phase.WAITING
+                self.goal = None
+                self.reason = f"executive {self.executive}"
+                self._log(f"waiting: executive is {self.executive}")
+            return None
+        if self.phase is Phase.WAITING:
+            self.phase = self._resumed(self._resume)
+            self.reason = ""
+            self._log(f"resuming: {self.phase.value}")
+        if now < self._foreign_until:
+            self.reason = "another goal is active on the driver"
+            return None
+        if now < self._hold_until:
+            return None
+        self.reason = ""
+        # the candidate being approached: read meanwhile, or done dwelling
+        if self.task is not None:
+            if near_known_object(self.task.cand.x, self.task.cand.y, self.objects, self.cfg.object_margin):
+                self._finish_task(f"candidate ({self.task.cand.x:.2f}, {self.task.cand.y:.2f}) recognized")
+            elif self.phase is Phase.DWELLING and now >= self._dwell_until:
+                self._next_try("not recognized after dwelling")
+        # a new candidate interrupts the tour, the return, or the rest
+        if self.task is None and self.phase in (Phase.EXPLORING, Phase.RETURNING, Phase.DONE):
+            self._maybe_start_task()
+        # supervise the goal in flight
+        g = self.goal
+        if g is not None:
+            if self.phase is Phase.EXPLORING and g.cmd.kind is GoalKind.TOUR and self._point_covered(self.index):
+                self._mark(self.index, PointStatus.COVERED, "sensed on the way")
+                self.index += 1
+                self.goal = None
+            elif g.acked_ns is None and now - g.sent_ns > self.cfg.status_timeout_s * NS:
+                self._log(f"no /driver/status for goal {g.cmd.kind.value} after {self.cfg.status_timeout_s} s: "
+                          "re-sending")
+                self.goal = None
+            elif now - g.sent_ns > self.cfg.goal_timeout_s * NS:
+                self._failed(now, f"not reached within goal_timeout_s = {self.cfg.goal_timeout_s}")
+            else:
+                return None
+        return self._next_goal(now)
+
+    # ------------------------------------------------------------------ goals
+    def _send(self, pose: tuple[float, float, float], kind: GoalKind, now: int) -> GoalCommand:
+        stamp = max(now, self._last_stamp + 1_000_000)  # unique stamps, >= 1 ms apart
+        self._last_stamp = stamp
+        if (kind, pose) != self._target:
+            self._target = (kind, pose)
+            self._aborts = 0
+        self._ours.append(stamp)
+        cmd = GoalCommand(pose, stamp, kind)
+        self.goal = _Goal(cmd, now)
+        return cmd
+
+    def _next_goal(self, now: int) -> GoalCommand | None:
+        if self.phase is Phase.EXPLORING:
+            while self.index < len(self.points) and self._point_covered(self.index):
+                self._mark(self.index, PointStatus.COVERED, "sensed on the way")
+                self.index += 1
+            if self.index >= len(self.points) and not self._mop_up():
+                self.phase = Phase.RETURNING
+                self._log(f"tour done, coverage {self.coverage_fraction:.1%}: returning to the start")
+            else:
+                return self._send(self.points[self.index].point.pose, GoalKind.TOUR, now)
+        if self.phase is Phase.APPROACHING and self.task is not None:
+            return self._send(self.task.current.pose, GoalKind.APPROACH, now)
+        if self.phase is Phase.RETURNING and self.start is not None:
+            return self._send(self.start, GoalKind.RETURN, now)
+        return None
+
+    def _reached(self, now: int) -> None:
+        assert self.goal is not None
+        kind = self.goal.cmd.kind
+        self.goal = None
+        if kind is GoalKind.TOUR and self.phase is Phase.EXPLORING:
+            self._mark(self.index, PointStatus.REACHED)
+            self.index += 1
+        elif kind is GoalKind.APPROACH and self.task is not None:
+            self.phase = Phase.DWELLING
+            self._dwell_until = now + round(self.cfg.dwell_s * NS)
+        elif kind is GoalKind.RETURN:
+            self.phase = Phase.DONE
+            self.returned = True
+            self._log(f"back at the start: done, coverage {self.coverage_fraction:.1%}")
+
+    def _failed(self, now: int, why: str) -> None:
+        assert self.goal is not None
+        kind = self.goal.cmd.kind
+        self.goal = None
+        if kind is GoalKind.TOUR and self.phase is Phase.EXPLORING:
+            self._log(f"tour point {self.index} skipped ({why})")
+            self._mark(self.index, PointStatus.SKIPPED, why)
+            self.index += 1
+        elif kind is GoalKind.APPROACH and self.task is not None:
+            self._next_try(why)
+        elif kind is GoalKind.RETURN:
+            self.return_failures += 1
+            if self.return_failures >= self.cfg.return_attempts:
+                self.phase = Phase.DONE
+                self.returned = False
+                self._log(f"return to the start failed {self.return_failures} times ({why}): done without it")
+            else:
+                self._log(f"return to the start failed ({why}): retrying")
+                self._hold_until = now + round(5 * self.cfg.retry_delay_s * NS)
+
+    # ------------------------------------------------------------------ candidates
+    def _maybe_start_task(self) -> None:
+        assert self.robot is not None and self.planner is not None
+        rx, ry = self.robot[0], self.robot[1]
+        fresh = [c for c in self.candidates if self._is_new(c)]
+        if not fresh:
+            return
+        cand = min(fresh, key=lambda c: math.hypot(c.x - rx, c.y - ry))
+        space = self.planner.space
+        free = space.free_mask(self.objects)
+        reach = space.reachable(free, rx, ry)
+        poses = approach_poses(cand, space, free, reach, self.cfg.approach_distance)
+        resume = Phase.EXPLORING if self.phase is Phase.EXPLORING else Phase.RETURNING
+        self.returned = False
+        if not poses:
+            self.handled.append((cand.x, cand.y))
+            self._log(f"candidate ({cand.x:.2f}, {cand.y:.2f}): no collision-free approach pose, skipped")
+            return
+        self.task = _Task(cand, poses, resume=resume)
+        self.goal = None
+        self.phase = Phase.APPROACHING
+        self._log(f"new candidate ({cand.x:.2f}, {cand.y:.2f}): approaching {_fmt(poses[0].pose)}")
+
+    def _is_new(self, c: Candidate) -> bool:
+        if near_known_object(c.x, c.y, self.objects, self.cfg.object_margin):
+            return False
+        d = self.cfg.candidate_merge_dist
+        return all(math.hypot(c.x - hx, c.y - hy) > d for hx, hy in self.handled)
+
+    def _next_try(self, why: str) -> None:
+        """The current approach pose did not do it: the next one at least 0.15 m away, or give up."""
+        task = self.task
+        assert task is not None
+        task.tries += 1
+        task.tried.append(task.current.pose[:2])
+        rest = [p for p in task.poses[1:]
+                if all(math.hypot(p.pose[0] - x, p.pose[1] - y) >= 0.15 for x, y in task.tried)]
+        still_reported = any(math.hypot(c.x - task.cand.x, c.y - task.cand.y) <= self.cfg.candidate_merge_dist
+                             for c in self.candidates)
+        if task.tries < self.cfg.approach_attempts and rest and still_reported:
+            task.poses = rest
+            self.phase = Phase.APPROACHING
+            self.goal = None
+            self._log(f"candidate ({task.cand.x:.2f}, {task.cand.y:.2f}): {why}; trying {_fmt(rest[0].pose)}")
+        else:
+            self._finish_task(f"candidate ({task.cand.x:.2f}, {task.cand.y:.2f}) given up after {task.tries} "
+                              f"tries ({why})")
+
+    def _finish_task(self, why: str) -> None:
+        task = self.task
+        assert task is not None
+        self.handled.append((task.cand.x, task.cand.y))
+        self.approached += 1
+        self.task = None
+        self.goal = None
+        self.phase = Phase.EXPLORING if task.resume is Phase.EXPLORING else Phase.RETURNING
+        self._log(f"{why}: resuming {self.phase.value}")
+
+    # ------------------------------------------------------------------ tour bookkeeping
+    def _try_plan(self) -> None:
+        if self.planner is None or self.start is None or self.plan is not None:
+            return
+        plan = self.planner.plan(self.start, method=self.cfg.cover_method, prune_along_path=self.cfg.prune_along_path)
+        self.plan = plan
+        assert self.grid is not None
+        self.coverage = CoverageGrid(self.grid, self.cfg.sensing_radius, plan.target)
+        self.points = [_Point(p) for p in plan.points]
+        self.index = 0
+        self.version += 1
+        self._log(f"tour: {len(plan.points)} points, {plan.length:.2f} m (grid: nearest neighbour "
+                  f"{plan.grid_length_nn:.2f} m, 2-opt {plan.grid_length:.2f} m), {plan.n_target} of {plan.n_free} "
+                  f"free cells to sense, planned in {plan.seconds * 1000:.0f} ms")
+
+    def _point_covered(self, i: int) -> bool:
+        if self.coverage is None or not 0 <= i < len(self.points):
+            return False
+        return bool(self.coverage.covered.reshape(-1)[self.points[i].point.cells].all())
+
+    def _mark(self, i: int, status: PointStatus, note: str = "") -> None:
+        if 0 <= i < len(self.points):
+            self.points[i].status = status
+            self.points[i].note = note
+
+    def _mop_up(self) -> bool:
+        """After the tour: plan points for target cells still not sensed; False when there is nothing
+        (more) to do."""
+        if self.coverage is None or self.planner is None or self.robot is None:
+            return False
+        left = self.coverage.uncovered
+        if not left.any() or self.mop_ups >= self.cfg.mop_up_rounds:
+            return False
+        self.mop_ups += 1
+        plan = self.planner.plan(self.robot, objects=self.objects, target=left, closed=False,
+                                 method=CoverMethod.GREEDY)
+        if not plan.points:
+            self._log(f"{int(left.sum())} cells not sensed and no reachable position senses them")
+            return False
+        self.points += [_Point(p) for p in plan.points]
+        self._log(f"mop-up {self.mop_ups}: {int(left.sum())} cells not sensed yet, {len(plan.points)} more points")
+        return True
+
+    def _resumed(self, phase: Phase) -> Phase:
+        """The phase to go back to after waiting for the executive (goals are re-sent)."""
+        if phase in (Phase.APPROACHING, Phase.DWELLING):
+            return Phase.APPROACHING if self.task is not None else Phase.EXPLORING
+        if phase is Phase.DONE and self.start is not None and self.robot is not None:
+            far = math.hypot(self.robot[0] - self.start[0], self.robot[1] - self.start[1]) > self.cfg.return_tolerance
+            if far:
+                self.returned = False
+                self.return_failures = 0
+                return Phase.RETURNING
+        if phase is Phase.STARTING:
+            return Phase.EXPLORING
+        return phase
+
+    # ------------------------------------------------------------------ outputs
+    @property
+    def coverage_fraction(self) -> float:
+        return 0.0 if self.coverage is None else self.coverage.fraction
+
+    def state_dict(self) -> dict[str, Any]:
+        """The /exploration/state JSON."""
+        task = self.task
+        return {
+            "state": self.phase.published,
+            "phase": self.phase.value,
+            "coverage": round(self.coverage_fraction, 4),
+            "next": min(self.index, len(self.points)),
+            "of": len(self.points),
+            "candidate": None if task is None else [round(task.cand.x, 3), round(task.cand.y, 3)],
+            "reason": self.reason,
+            "executive": self.executive,
+            "points": {s.value: sum(1 for p in self.points if p.status is s) for s in PointStatus},
+            "approached": self.approached,
+            "mop_ups": self.mop_ups,
+            "tour_length_m": None if self.plan is None else round(self.plan.length, 3),
+            "start": None if self.start is None else [round(v, 3) for v in self.start],
+            "returned": self.returned,
+        }
+
+
+def _pose3(p: Sequence[float]) -> tuple[float, float, float]:
+    if len(p) not in (2, 3) or not all(math.isfinite(float(v)) for v in p):
+        raise ValueError(f"a pose is (x, y[, theta]) finite, got {list(p)!r}")
+    return (float(p[0]), float(p[1]), float(p[2]) if len(p) == 3 else 0.0)
+
+
+def _fmt(p: Sequence[float]) -> str:
+    return "(" + ", ".join(f"{v:.2f}" for v in p) + ")"

@@ -1,0 +1,100 @@
+"""The JSON strings the explorer reads and writes (docs/interfaces.md), parsed without ROS."""
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from enum import Enum
+from typing import Any
+
+STAMP_MATCH_NS = 1000  # a status names our goal when its stamp is within 1 us of the one we sent
+
+
+class DriverState(Enum):
+    """`state` of /driver/status."""
+
+    ACTIVE = "active"
+    REACHED = "reached"
+    BLOCKED = "blocked"
+    ABORTED = "aborted"
+    REFUSED = "refused"
+
+
+@dataclass(frozen=True)
+class DriverStatus:
+    """One /driver/status message: which goal (stamp in ns, None if unreadable) and how it stands."""
+
+    goal_ns: int | None
+    state: DriverState
+    remaining_m: float = math.nan
+    message: str = ""
+
+
+class ProtocolError(ValueError):
+    """A JSON message that does not follow docs/interfaces.md; str() says why."""
+
+
+def stamp_to_ns(value: Any) -> int | None:
+    """A goal stamp as the driver may write it: "sec.nanosec" (9 digits), a number of seconds,
+    or {"sec": s, "nanosec": n}; None when it is none of these."""
+    if isinstance(value, bool):
+        return None
+    if isinstance(value, dict):
+        sec, nsec = value.get("sec"), value.get("nanosec")
+        if isinstance(sec, int) and isinstance(nsec, int):
+            return sec * 1_000_000_000 + nsec
+        return None
+    if isinstance(value, int | float):
+        return round(float(value) * 1e9) if math.isfinite(value) else None
+    if isinstance(value, str):
+        text = value.strip()
+        head, dot, tail = text.partition(".")
+        if dot and head.lstrip("-").isdigit() and tail.isdigit() and len(tail) == 9:
+            return int(head) * 1_000_000_000 + int(tail)
+        try:
+            f = float(text)
+        except ValueError:
+            return None
+        return round(f * 1e9) if math.isfinite(f) else None
+    return None
+
+
+def ns_to_stamp_text(ns: int) -> str:
+    """"sec.nanosec" with 9 digits, the form docs/interfaces.md uses for goal stamps."""
+    return f"{ns // 1_000_000_000}.{ns % 1_000_000_000:09d}"
+
+
+def same_stamp(a: int | None, b: int | None) -> bool:
+    return a is not None and b is not None and abs(a - b) <= STAMP_MATCH_NS
+
+
+def _object(text: str, topic: str) -> dict[str, Any]:
+    try:
+        data = json.loads(text)
+    except (ValueError, TypeError) as exc:
+        raise ProtocolError(f"{topic}: not JSON ({exc})") from None
+    if not isinstance(data, dict):
+        raise ProtocolError(f"{topic}: not a JSON object")
+    return data
+
+
+def parse_driver_status(text: str) -> DriverStatus:
+    """/driver/status -> DriverStatus, or ProtocolError."""
+    data = _object(text, "/driver/status")
+    try:
+        state = DriverState(data.get("state"))
+    except ValueError:
+        raise ProtocolError(f"/driver/status: unknown state {data.get('state')!r}") from None
+    rem = data.get("remaining_m", math.nan)
+    remaining = float(rem) if isinstance(rem, int | float) and not isinstance(rem, bool) else math.nan
+    msg = data.get("message", "")
+    return DriverStatus(stamp_to_ns(data.get("goal")), state, remaining, msg if isinstance(msg, str) else str(msg))
+
+
+def parse_executive_state(text: str) -> str:
+    """/executive/state -> its `state` string, or ProtocolError."""
+    data = _object(text, "/executive/state")
+    state = data.get("state")
+    if not isinstance(state, str) or not state:
+        raise ProtocolError(f"/executive/state: no state string in {text[:80]!r}")
+    return state

@@ -1,0 +1,278 @@
+"""The exploration node `explorer`: covers the field with a tour of grid points, through the driver.
+
+A thin rclpy shell around `subgoal_planner.exploration.mission.Explorer` (all decisions are
+there, testable without ROS): messages in -> mission events, a timer on the node's clock
+(simulated time with use_sim_time) -> `tick` -> /goal_pose, and the latched outputs.
+
+Topics (docs/interfaces.md):
+  in   /map (OccupancyGrid, latched), /robot_pose (PoseStamped, reliable),
+       /driver/status (String JSON, latched), /perception/candidates (PoseArray, reliable),
+       /objects (MarkerArray, latched), /executive/state (String JSON, latched)
+  out  /goal_pose (PoseStamped, reliable), only while the executive is "idle"/"done" or silent;
+       /exploration/state (String JSON, latched), /exploration/coverage (OccupancyGrid, latched:
+       0 sensed, 100 free and not yet sensed, -1 occupied), /exploration/path (Path, latched:
+       the tour's waypoints, start first and last)
+
+Start pose: the parameter `start_pose` [x, y, theta] (map frame) if set, else the first
+/robot_pose received. The tour is planned from it and the robot returns to it at the end; a
+restarted explorer should be given `start_pose` explicitly (otherwise it takes the robot's
+pose at its restart as the start) and re-covers the field from its current position.
+"""
+from __future__ import annotations
+
+import json
+import math
+import sys
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import rclpy
+from geometry_msgs.msg import PoseArray, PoseStamped
+from nav_msgs.msg import OccupancyGrid, Path
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import String
+from visualization_msgs.msg import Marker, MarkerArray
+
+from ..exploration.approach import Candidate
+from ..exploration.grid import KnownObject, MapGrid
+from ..exploration.mission import Explorer, GoalCommand
+from ..exploration.params import SPECS, NodeConfig, ParamError, validate
+from ..exploration.protocol import ProtocolError, parse_driver_status, parse_executive_state
+
+LATCHED = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+RELIABLE = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
+OBJECTS_NS = "objects"
+WARN_PERIOD_NS = 5_000_000_000  # one warning per kind per 5 s (ROS time)
+
+
+def yaw_of(q: Any) -> float:
+    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+
+
+def map_grid_from_msg(msg: OccupancyGrid) -> MapGrid:
+    """OccupancyGrid -> MapGrid: >= 50 or unknown (-1) is occupied. ValueError when unusable."""
+    info = msg.info
+    w, h, res = int(info.width), int(info.height), float(info.resolution)
+    if w <= 0 or h <= 0 or not (math.isfinite(res) and res > 0):
+        raise ValueError(f"map {w}x{h} cells of {res} m")
+    if len(msg.data) != w * h:
+        raise ValueError(f"map data has {len(msg.data)} cells, not {w}x{h}")
+    if abs(yaw_of(info.origin.orientation)) > 1e-6:
+        raise ValueError("map origin is rotated (not supported)")
+    data = np.asarray(msg.data, dtype=np.int16).reshape(h, w)
+    return MapGrid((data >= 50) | (data < 0), res, (float(info.origin.position.x), float(info.origin.position.y)))
+
+
+def objects_from_markers(msg: MarkerArray) -> list[KnownObject]:
+    """The CUBE markers of namespace "objects" (the recognized set, per qr_perception)."""
+    out = []
+    for m in msg.markers:
+        if m.ns == OBJECTS_NS and m.type == Marker.CUBE and m.action == Marker.ADD:
+            p = m.pose.position
+            out.append(KnownObject(m.text or str(m.id), (float(p.x), float(p.y), yaw_of(m.pose.orientation)),
+                                   (float(m.scale.x), float(m.scale.y))))
+    return out
+
+
+class ExplorerNode(Node):
+    """Parameters, subscriptions and publications around the mission."""
+
+    def __init__(self) -> None:
+        super().__init__("explorer")
+        self.cfg: NodeConfig = self._load_parameters()
+        self.mission = Explorer(self.cfg.mission, self.cfg.start_pose, log=self.get_logger().info)
+        self._warned: dict[str, int] = {}
+        self._published_version = -1
+        self._coverage_version = -1
+        self._coverage_ns = -(1 << 62)
+        self._path_points = -1
+        self._last_now = 0
+        self.goal_pub = self.create_publisher(PoseStamped, "/goal_pose", RELIABLE)
+        self.state_pub = self.create_publisher(String, "/exploration/state", LATCHED)
+        self.coverage_pub = self.create_publisher(OccupancyGrid, "/exploration/coverage", LATCHED)
+        self.path_pub = self.create_publisher(Path, "/exploration/path", LATCHED)
+        self.create_subscription(OccupancyGrid, "/map", self._guard("map", self.on_map), LATCHED)
+        self.create_subscription(PoseStamped, "/robot_pose", self._guard("pose", self.on_pose), RELIABLE)
+        self.create_subscription(String, "/driver/status", self._guard("status", self.on_status), LATCHED)
+        self.create_subscription(PoseArray, "/perception/candidates", self._guard("candidates", self.on_candidates),
+                                 RELIABLE)
+        self.create_subscription(MarkerArray, "/objects", self._guard("objects", self.on_objects), LATCHED)
+        self.create_subscription(String, "/executive/state", self._guard("executive", self.on_executive), LATCHED)
+        self.create_timer(1.0 / self.cfg.tick_rate_hz, self._guard("timer", self.on_timer))
+        self._publish_state()
+        start = "first /robot_pose" if self.cfg.start_pose is None else str(list(self.cfg.start_pose))
+        self.get_logger().info(f"explorer up: sensing radius {self.cfg.mission.sensing_radius} m, start {start}")
+
+    # ------------------------------------------------------------------ set-up
+    def _load_parameters(self) -> NodeConfig:
+        values: dict[str, object] = {}
+        for name, spec in SPECS.items():
+            desc = ParameterDescriptor(description=spec.doc, read_only=True, dynamic_typing=True)
+            values[name] = self.declare_parameter(name, spec.default, desc).value
+        start = self.declare_parameter(
+            "start_pose", None,
+            ParameterDescriptor(description="[x, y, theta] map frame; unset: the first /robot_pose",
+                                read_only=True, dynamic_typing=True)).value
+        overrides = getattr(self, "_parameter_overrides", {}) or {}
+        unknown = sorted(n for n in overrides if n not in SPECS and n not in ("start_pose", "use_sim_time")
+                         and not n.startswith("qos_overrides."))
+        if unknown:
+            self.get_logger().warning(f"ignoring unknown parameter(s): {', '.join(unknown)}")
+        return validate(values, start)
+
+    def _now(self) -> int:
+        return int(self.get_clock().now().nanoseconds)
+
+    def _warn(self, kind: str, text: str) -> None:
+        now = self._now()
+        last = self._warned.get(kind)
+        if last is None or now - last >= WARN_PERIOD_NS or now < last:
+            self._warned[kind] = now
+            self.get_logger().warning(text)
+
+    def _guard(self, name: str, fn: Callable[..., None]) -> Callable[..., None]:
+        """Nothing a callback raises reaches the executor: bad input is warned about (throttled)."""
+
+        def run(*args: Any) -> None:
+            try:
+                fn(*args)
+            except (ValueError, ProtocolError) as exc:
+                self._warn(name, f"ignored bad {name} input: {exc}")
+            except Exception as exc:
+                self._warn(f"internal_{name}", f"internal error in {name}: {type(exc).__name__}: {exc}")
+
+        return run
+
+    def _frame_ok(self, frame: str, topic: str) -> bool:
+        if frame not in (self.cfg.map_frame, ""):
+            self._warn(f"frame{topic}", f"{topic} in frame {frame!r}, expected {self.cfg.map_frame!r}: ignored")
+            return False
+        return True
+
+    # ------------------------------------------------------------------ inputs
+    def on_map(self, msg: OccupancyGrid) -> None:
+        if self._frame_ok(msg.header.frame_id, "/map"):
+            self.mission.set_map(map_grid_from_msg(msg))
+
+    def on_pose(self, msg: PoseStamped) -> None:
+        if not self._frame_ok(msg.header.frame_id, "/robot_pose"):
+            return
+        p, q = msg.pose.position, msg.pose.orientation
+        vals = (p.x, p.y, q.x, q.y, q.z, q.w)
+        if not all(math.isfinite(v) for v in vals) or abs(math.sqrt(q.x**2 + q.y**2 + q.z**2 + q.w**2) - 1) > 0.1:
+            raise ValueError("/robot_pose not finite or quaternion not normalised")
+        self.mission.on_pose(float(p.x), float(p.y), yaw_of(q), self._now())
+
+    def on_status(self, msg: String) -> None:
+        self.mission.on_driver_status(parse_driver_status(msg.data), self._now())
+
+    def on_candidates(self, msg: PoseArray) -> None:
+        if not self._frame_ok(msg.header.frame_id, "/perception/candidates"):
+            return
+        cands = [Candidate(float(p.position.x), float(p.position.y), yaw_of(p.orientation)) for p in msg.poses
+                 if math.isfinite(p.position.x) and math.isfinite(p.position.y)]
+        self.mission.on_candidates(cands)
+
+    def on_objects(self, msg: MarkerArray) -> None:
+        self.mission.on_objects(objects_from_markers(msg))
+
+    def on_executive(self, msg: String) -> None:
+        self.mission.on_executive(parse_executive_state(msg.data))
+
+    # ------------------------------------------------------------------ the clock
+    def on_timer(self) -> None:
+        now = self._now()
+        if now + 1_000_000_000 < self._last_now:
+            self.get_logger().warning("the clock jumped back: restarting timers of the goal in flight")
+            self.mission.clock_jumped()
+        self._last_now = now
+        cmd = self.mission.tick(now)
+        if cmd is not None:
+            self._publish_goal(cmd)
+        self._publish_state()
+        self._publish_coverage(now)
+        self._publish_path()
+
+    # ------------------------------------------------------------------ outputs
+    def _publish_goal(self, cmd: GoalCommand) -> None:
+        msg = PoseStamped()
+        msg.header.frame_id = self.cfg.map_frame
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(cmd.stamp_ns, 1_000_000_000)
+        x, y, th = cmd.pose
+        msg.pose.position.x, msg.pose.position.y = float(x), float(y)
+        msg.pose.orientation.z, msg.pose.orientation.w = math.sin(th / 2), math.cos(th / 2)
+        self.goal_pub.publish(msg)
+        self.get_logger().info(f"goal {cmd.kind.value} ({x:.2f}, {y:.2f}, {th:.2f})")
+
+    def _publish_state(self) -> None:
+        if self.mission.version == self._published_version:
+            return
+        self._published_version = self.mission.version
+        self.state_pub.publish(String(data=json.dumps(self.mission.state_dict())))
+
+    def _publish_coverage(self, now: int) -> None:
+        cov = self.mission.coverage
+        if cov is None or cov.version == self._coverage_version:
+            return
+        if now - self._coverage_ns < self.cfg.coverage_period_s * 1e9 and now >= self._coverage_ns:
+            return
+        self._coverage_version, self._coverage_ns = cov.version, now
+        g = cov.grid
+        msg = OccupancyGrid()
+        msg.header.frame_id = self.cfg.map_frame
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.info.resolution = float(g.cell)
+        msg.info.height, msg.info.width = g.shape
+        msg.info.origin.position.x, msg.info.origin.position.y = g.origin
+        msg.info.origin.orientation.w = 1.0
+        msg.data = cov.as_occupancy().reshape(-1).tolist()
+        self.coverage_pub.publish(msg)
+
+    def _publish_path(self) -> None:
+        m = self.mission
+        if m.start is None or len(m.points) == self._path_points or m.plan is None:
+            return
+        self._path_points = len(m.points)
+        msg = Path()
+        msg.header.frame_id = self.cfg.map_frame
+        msg.header.stamp = self.get_clock().now().to_msg()
+        for x, y, th in [m.start, *[p.point.pose for p in m.points], m.start]:
+            ps = PoseStamped()
+            ps.header = msg.header
+            ps.pose.position.x, ps.pose.position.y = float(x), float(y)
+            ps.pose.orientation.z, ps.pose.orientation.w = math.sin(th / 2), math.cos(th / 2)
+            msg.poses.append(ps)
+        self.path_pub.publish(msg)
+
+
+def main(args: list[str] | None = None) -> int:
+    """Start the explorer; exit code 2 with one error line on a bad parameter."""
+    rclpy.init(args=args)
+    node: ExplorerNode | None = None
+    try:
+        node = ExplorerNode()
+        rclpy.spin(node)
+    except ParamError as exc:
+        print(f"explorer: error: {exc}", file=sys.stderr)
+        return 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except Exception:
+        if rclpy.ok():
+            raise
+        # a signal shut the context down under the executor
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

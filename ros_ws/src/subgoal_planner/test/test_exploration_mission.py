@@ -1,0 +1,250 @@
+"""The mission state machine against a scripted driver, perception and executive (no ROS).
+
+The fake driver plans with the lead's planner and moves the robot along the path at 0.5 m/s;
+the fake perception reports a face's reflector as a candidate when the robot is within the
+sensing radius in front of it, and recognizes the object when the robot stands in front of that
+face facing it (as the camera would read the code).
+"""
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import pytest
+from subgoal_planner.core.scenario import load_scenario
+from subgoal_planner.core.world import occupancy_from_scenario
+from subgoal_planner.exploration.approach import Candidate
+from subgoal_planner.exploration.grid import KnownObject, MapGrid
+from subgoal_planner.exploration.mission import Explorer, GoalCommand, GoalKind, MissionConfig, Phase, PointStatus
+from subgoal_planner.exploration.protocol import DriverState, DriverStatus
+
+DT = 100_000_000  # tick: 0.1 s
+SPEED = 0.5  # m/s
+
+
+@dataclass
+class Box:
+    object_id: str
+    pose: tuple[float, float, float]
+    size: tuple[float, float]
+
+    def faces(self) -> list[tuple[float, float, float]]:
+        """(x, y, outward normal) of the four face centres."""
+        x, y, th = self.pose
+        out = []
+        for k, half in enumerate((self.size[0] / 2, self.size[1] / 2, self.size[0] / 2, self.size[1] / 2)):
+            n = th + k * math.pi / 2
+            out.append((x + half * math.cos(n), y + half * math.sin(n), n))
+        return out
+
+
+@dataclass
+class Sim:
+    """Driver + perception + executive stand-ins around one Explorer."""
+
+    explorer: Explorer
+    boxes: list[Box]
+    robot: np.ndarray
+    planner_world: object
+    now: int = 0
+    path: list[np.ndarray] = field(default_factory=list)
+    goal: GoalCommand | None = None
+    recognized: dict[str, Box] = field(default_factory=dict)
+    busy_ticks: int = 0
+    busy_log: list[str] = field(default_factory=list)
+    goals: list[GoalCommand] = field(default_factory=list)
+    block: set[int] = field(default_factory=set)  # indices of goals (in order sent) the driver refuses
+    distance: float = 0.0
+
+    def status(self, state: DriverState, stamp: int) -> None:
+        self.explorer.on_driver_status(DriverStatus(stamp, state, 0.0, ""), self.now)
+
+    def step(self) -> None:
+        self.now += DT
+        cmd = self.explorer.tick(self.now)
+        if cmd is not None:
+            self.goals.append(cmd)
+            if len(self.goals) - 1 in self.block:
+                self.goal = None
+                self.path = []
+                self.status(DriverState.REFUSED, cmd.stamp_ns)
+            else:
+                if self.goal is not None:
+                    self.status(DriverState.ABORTED, self.goal.stamp_ns)
+                self.goal = cmd
+                plan = self.planner_world.plan_empty(self.robot, np.array(cmd.pose), np.zeros((0, 3)))
+                assert plan.ok, (self.robot, cmd)
+                self.path = _densify(plan.poses, SPEED * DT / 1e9)
+                self.status(DriverState.ACTIVE, cmd.stamp_ns)
+        if self.path:
+            nxt = self.path.pop(0)
+            self.distance += float(np.hypot(*(nxt[:2] - self.robot[:2])))
+            self.robot = nxt
+            if not self.path and self.goal is not None:
+                self.robot = np.array(self.goal.pose)
+                self.status(DriverState.REACHED, self.goal.stamp_ns)
+                self.goal = None
+        self.explorer.on_pose(float(self.robot[0]), float(self.robot[1]), float(self.robot[2]), self.now)
+        self.perceive()
+        if self.busy_ticks > 0:
+            self.busy_ticks -= 1
+            if self.busy_ticks == 0:
+                self.explorer.on_executive("idle")
+
+    def perceive(self) -> None:
+        x, y, th = self.robot
+        cands = []
+        for box in self.boxes:
+            if box.object_id in self.recognized:
+                continue
+            for fx, fy, n in box.faces():
+                d = math.hypot(fx - x, fy - y)
+                in_front = (x - fx) * math.cos(n) + (y - fy) * math.sin(n) > 0.05
+                if d <= 0.8 and in_front:
+                    cands.append(Candidate(fx, fy, n))
+                facing = abs(math.remainder(math.atan2(fy - y, fx - x) - th, 2 * math.pi)) < math.radians(20)
+                if d <= 0.9 and in_front and facing and self.goal is None:
+                    self.recognized[box.object_id] = box
+                    self.explorer.on_objects([KnownObject(b.object_id, b.pose, b.size)
+                                              for b in self.recognized.values()])
+                    self.explorer.on_executive("busy")
+                    self.busy_log.append(box.object_id)
+                    self.busy_ticks = 20
+                    break
+        self.explorer.on_candidates([c for c in cands if not any(
+            _near_box(c, b) for b in self.recognized.values())])
+
+    def run(self, max_ticks: int = 20_000) -> None:
+        for _ in range(max_ticks):
+            self.step()
+            if self.explorer.phase is Phase.DONE and self.goal is None and self.busy_ticks == 0:
+                return
+        raise AssertionError(f"not done after {max_ticks} ticks: {self.explorer.state_dict()}")
+
+
+def _near_box(c: Candidate, b: Box) -> bool:
+    return any(math.hypot(c.x - fx, c.y - fy) < 0.05 for fx, fy, _ in b.faces())
+
+
+def _densify(poses: np.ndarray, step: float) -> list[np.ndarray]:
+    out = []
+    for a, b in itertools.pairwise(poses):
+        n = max(1, math.ceil(float(np.hypot(*(b[:2] - a[:2]))) / step))
+        out += [np.array([*(a[:2] + (b[:2] - a[:2]) * k / n), b[2]]) for k in range(1, n + 1)]
+    return out
+
+
+def make_sim(boxes: list[Box], cfg: MissionConfig | None = None) -> Sim:
+    scen = load_scenario("field3")
+    grid = MapGrid(occupancy_from_scenario(scen), scen.cell)
+    logs: list[str] = []
+    ex = Explorer(cfg or MissionConfig(), log=logs.append)
+    ex.set_map(grid)
+    assert ex.planner is not None
+    sim = Sim(ex, boxes, np.array(scen.robot_start), ex.planner.space.world)
+    sim.logs = logs  # type: ignore[attr-defined]
+    return sim
+
+
+def test_empty_field_walks_the_tour_covers_everything_and_returns() -> None:
+    sim = make_sim([])
+    sim.run()
+    ex = sim.explorer
+    st = ex.state_dict()
+    assert st["state"] == "done" and st["returned"] is True
+    assert st["coverage"] == 1.0
+    assert st["next"] == st["of"] == len(ex.points)
+    assert np.hypot(*(sim.robot[:2] - np.array(ex.start[:2]))) < 1e-6
+    assert all(p.status in (PointStatus.REACHED, PointStatus.COVERED) for p in ex.points)
+    assert ex.approached == 0
+    kinds = [g.kind for g in sim.goals]
+    assert kinds[-1] is GoalKind.RETURN and GoalKind.APPROACH not in kinds
+    # the points skipped as sensed on the way make the drive no longer than the plan
+    assert sim.distance <= ex.plan.length + 0.05
+
+
+def test_objects_interrupt_the_tour_which_resumes_and_all_are_found() -> None:
+    boxes = [Box("A", (0.55, 1.6, math.pi / 2), (0.4, 0.3)), Box("B", (1.95, 1.2, math.pi), (0.4, 0.3)),
+             Box("C", (1.45, 2.3, 0.0), (0.4, 0.3))]
+    sim = make_sim(boxes)
+    sim.run()
+    ex = sim.explorer
+    assert sorted(sim.recognized) == ["A", "B", "C"]
+    assert sorted(sim.busy_log) == ["A", "B", "C"]
+    assert ex.approached >= 3
+    st = ex.state_dict()
+    assert st["state"] == "done" and st["returned"] is True and st["coverage"] == 1.0
+    kinds = [g.kind for g in sim.goals]
+    # interrupted: approach goals between tour goals, and the tour went on after each
+    first_approach = kinds.index(GoalKind.APPROACH)
+    assert GoalKind.TOUR in kinds[first_approach:]
+    assert kinds[-1] is GoalKind.RETURN
+
+
+def test_no_goal_while_the_executive_is_busy_and_resume_after() -> None:
+    sim = make_sim([])
+    for _ in range(12):  # on the way to the first point
+        sim.step()
+    n_before = len(sim.goals)
+    assert n_before == 1 and sim.path
+    sim.explorer.on_executive("busy")
+    sim.path, sim.goal = [], None  # the executive takes the driver over (and leaves the robot there)
+    for _ in range(50):
+        sim.step()
+    assert sim.explorer.state_dict()["state"] == "waiting"
+    assert len(sim.goals) == n_before  # nothing sent while busy
+    sim.explorer.on_executive("idle")
+    sim.step()
+    assert len(sim.goals) == n_before + 1  # the interrupted goal, re-sent
+    assert sim.goals[-1].pose == sim.goals[n_before - 1].pose
+    sim.run()
+    assert sim.explorer.state_dict()["returned"] is True
+
+
+def test_refused_tour_points_are_skipped() -> None:
+    sim = make_sim([])
+    sim.block = {0, 1}
+    sim.run()
+    ex = sim.explorer
+    skipped = [p for p in ex.points if p.status is PointStatus.SKIPPED]
+    assert len(skipped) == 2 and "refused" in skipped[0].note
+    assert ex.state_dict()["returned"] is True
+
+
+def test_a_goal_without_any_status_is_resent() -> None:
+    sim = make_sim([])
+    sim.explorer.on_pose(0.4, 0.4, 0.0, 0)
+    cmd = sim.explorer.tick(DT)
+    assert cmd is not None
+    assert sim.explorer.tick(2 * DT) is None
+    again = sim.explorer.tick(DT + 6 * 1_000_000_000)
+    assert again is not None and again.pose == cmd.pose and again.stamp_ns > cmd.stamp_ns
+
+
+def test_foreign_active_goal_holds_and_old_own_status_is_ignored() -> None:
+    sim = make_sim([])
+    ex = sim.explorer
+    ex.on_pose(0.4, 0.4, 0.0, 0)
+    first = ex.tick(DT)
+    assert first is not None
+    ex.on_driver_status(DriverStatus(first.stamp_ns, DriverState.ACTIVE), 2 * DT)
+    # someone else's goal takes over: the explorer holds instead of fighting
+    ex.on_driver_status(DriverStatus(first.stamp_ns, DriverState.ABORTED, message="pre-empted"), 3 * DT)
+    ex.on_driver_status(DriverStatus(123_456_789_000, DriverState.ACTIVE), 3 * DT)
+    assert all(ex.tick(t * DT) is None for t in range(4, 40))
+    ex.on_driver_status(DriverStatus(123_456_789_000, DriverState.REACHED), 40 * DT)
+    again = ex.tick(41 * DT)
+    assert again is not None and again.pose == first.pose
+
+
+@pytest.mark.parametrize("state", ["busy", "unknown-state"])
+def test_any_non_idle_executive_state_stops_the_explorer(state: str) -> None:
+    sim = make_sim([])
+    sim.explorer.on_executive(state)
+    sim.explorer.on_pose(0.4, 0.4, 0.0, 0)
+    assert sim.explorer.tick(DT) is None
+    assert sim.explorer.state_dict()["state"] == "waiting"
+    sim.explorer.on_executive("done")
+    assert sim.explorer.tick(2 * DT) is not None
