@@ -1,0 +1,206 @@
+"""The executive's decisions, as pure logic: which object to carry where next, for the objects
+recognized so far (Section IV of the paper).
+
+One recognized object: carry it to its goal. Two or more: select, among the library's series
+whose goal state is the recognized set, the nearest intermediate goal that a direct planned
+transition reaches, and follow that series, carrying objects straight to the farthest goal of
+the series a single transition reaches. A change of the recognized set reselects. The caller
+executes one move at a time and asks again, so a new object can interrupt between any two moves.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import Enum
+
+import numpy as np
+
+from .execute import plan_transition, plan_with_detour
+from .geometry import FloatArray
+from .library import Library, LibraryError, Selection, set_key
+from .world import TransferStatus, World, same_configs
+
+
+def canonical_order(library: Library, ids: tuple[str, ...] | list[str]) -> tuple[str, ...]:
+    """`ids` sorted in the library's object order (unknown ids last, in their given order)."""
+    order = list(library.header["objects"])
+    return tuple(sorted(ids, key=lambda i: order.index(i) if i in order else len(order)))
+
+
+class Purpose(Enum):
+    """Why an object is moved."""
+
+    GOAL = "goal"
+    INTERMEDIATE = "intermediate"
+    TEMPORARY = "temporary"
+
+
+@dataclass(frozen=True)
+class Move:
+    """Carry object `obj` (index into the rearranger's objects) to `target`."""
+
+    obj: int
+    target: FloatArray
+    purpose: Purpose
+
+
+class DecisionKind(Enum):
+    """What the rearranger decided."""
+
+    DONE = "done"  # every object is at its goal
+    DIRECT = "direct"  # straight to the goals (one object, or no series for this set)
+    LIBRARY = "library"  # following a selected series
+    DETOUR = "detour"  # a temporary move first, then straight on
+    STUCK = "stuck"  # no feasible move found this time
+
+
+@dataclass(frozen=True)
+class Decision:
+    """The next move (None when done or stuck) and how it was found."""
+
+    kind: DecisionKind
+    move: Move | None
+    selection: Selection | None = None
+    reselected: bool = False
+    series_index: int | None = None  # the intermediate goal the move heads for
+    reason: str = ""
+
+
+class Rearranger:
+    """Decides moves for a fixed recognized set; build a new one when the set changes.
+
+    With a library, the world's objects must be in the library's object order (`canonical_order`).
+    """
+
+    def __init__(self, world: World, goals: FloatArray, library: Library | None, rng: np.random.Generator,
+                 candidates: int = 32) -> None:
+        self.world = world
+        self.ids = world.ids
+        self.goals = np.asarray(goals, dtype=np.float64).reshape(-1, 3)
+        self.library = library if library is not None and len(self.ids) >= 2 else None
+        if self.library is not None:
+            if tuple(self.ids) != canonical_order(self.library, self.ids):
+                raise ValueError(f"objects {self.ids} are not in the library's order {self.library.header['objects']}")
+            if set_key(self.ids) not in self.library.sets:
+                self.library = None
+        self.rng = rng
+        self.candidates = candidates
+        self.selection: Selection | None = None
+        # the transition under way: goal index, objects still to carry, the state expected now
+        self._pending: tuple[int, list[int], FloatArray] | None = None
+
+    def _purpose(self, i: int, target: FloatArray) -> Purpose:
+        return Purpose.GOAL if same_configs(target, self.goals[i]) else Purpose.INTERMEDIATE
+
+    def decide(self, state: FloatArray, robot: FloatArray) -> Decision:
+        """The next move from the believed object configurations `state` and robot pose."""
+        state = np.asarray(state, dtype=np.float64)
+        if same_configs(state, self.goals).all():
+            return Decision(DecisionKind.DONE, None, self.selection, reason="every object is at its goal")
+        if self.library is not None:
+            decision = self._follow(state, robot)
+            if decision is not None:
+                return decision
+        every = np.arange(len(state))
+        order = plan_transition(self.world, state, robot, self.goals, every)
+        if order is not None:
+            i = order[0]
+            return Decision(DecisionKind.DIRECT, Move(i, self.goals[i], Purpose.GOAL), self.selection,
+                            reason="straight to the goals")
+        return self._detour_or_stuck(state, robot, self.goals, None)
+
+    def _continue(self, state: FloatArray, robot: FloatArray) -> Decision | None:
+        """The next object of the transition under way, if the state is as expected and it is feasible."""
+        if self._pending is None or self.selection is None:
+            return None
+        b, order, expected = self._pending
+        self._pending = None
+        if not order or not same_configs(state, expected).all():
+            return None
+        i = order[0]
+        target = self.selection.series.states[b][i]
+        res = self.world.transfer(state, robot, i, target)
+        if res.status is not TransferStatus.DONE:
+            return None
+        self._pending = (b, order[1:], res.state)
+        return Decision(DecisionKind.LIBRARY, Move(i, target, self._purpose(i, target)), self.selection, False, b,
+                        reason=f"series {self.selection.series_id}: towards intermediate goal {b} "
+                               f"of {len(self.selection.series) - 1}")
+
+    def _follow(self, state: FloatArray, robot: FloatArray) -> Decision | None:
+        assert self.library is not None
+        cont = self._continue(state, robot)
+        if cont is not None:
+            return cont
+        reselected = False
+        if self.selection is None or self._position(state) is None:
+            self.selection = self._select(state, robot)
+            reselected = True
+        sel = self.selection
+        if sel is None:
+            return None
+        series = sel.series
+        at = self._position(state)
+        if at is None and not reselected:
+            self.selection = sel = self._select(state, robot)
+            reselected = True
+            if sel is None:
+                return None
+            series = sel.series
+        start = sel.index if at is None else at + 1
+        if start >= len(series):
+            return None  # at the series' goal: nothing left to follow
+        every = np.arange(len(state))
+        order = plan_transition(self.world, state, robot, series.states[start], every)
+        if order is None:
+            return self._detour_or_stuck(state, robot, series.states[start], start, reselected)
+        b = start
+        while b + 1 < len(series):
+            nxt = plan_transition(self.world, state, robot, series.states[b + 1], every)
+            if nxt is None:
+                break
+            b, order = b + 1, nxt
+        i = order[0]
+        target = series.states[b][i]
+        expected = state.copy()
+        expected[i] = target
+        self._pending = (b, order[1:], expected)
+        return Decision(DecisionKind.LIBRARY, Move(i, target, self._purpose(i, target)), sel, reselected, b,
+                        reason=f"series {sel.series_id}: towards intermediate goal {b} of {len(series) - 1}")
+
+    def _position(self, state: FloatArray) -> int | None:
+        """Index of the last goal of the selected series that the state equals (None: off the series)."""
+        if self.selection is None:
+            return None
+        hits = np.nonzero(same_configs(self.selection.series.states, state[None]).all(axis=1))[0]
+        return int(hits[-1]) if len(hits) else None
+
+    def _select(self, state: FloatArray, robot: FloatArray) -> Selection | None:
+        """The nearest intermediate goal reachable by a direct transition (else the nearest)."""
+        assert self.library is not None
+        try:
+            cands = self.library.candidates(self.ids, state, self.candidates)
+        except LibraryError:
+            return None
+        every = np.arange(len(state))
+        for cand in cands:
+            if plan_transition(self.world, state, robot, cand.series.states[cand.index], every) is not None:
+                return cand
+        return cands[0] if cands else None
+
+    def _detour_or_stuck(self, state: FloatArray, robot: FloatArray, target: FloatArray, index: int | None,
+                         reselected: bool = False) -> Decision:
+        moves = plan_with_detour(self.world, state, robot, target, self.rng)
+        if moves is not None:
+            i, conf = moves[0]
+            return Decision(DecisionKind.DETOUR, Move(i, conf, Purpose.TEMPORARY), self.selection, reselected, index,
+                            reason="a temporary move clears the way")
+        # the paper's fallback: a random feasible action of a task that is not at its target
+        todo = np.nonzero(~same_configs(state, target))[0]
+        for _ in range(64):
+            i = int(todo[self.rng.integers(len(todo))]) if len(todo) else int(self.rng.integers(len(state)))
+            conf = self.world.random_temporary(i, self.rng)
+            if self.world.transfer(state, robot, i, conf).status is TransferStatus.DONE:
+                return Decision(DecisionKind.DETOUR, Move(i, conf, Purpose.TEMPORARY), self.selection, reselected,
+                                index, reason="a random temporary move (no planned transition found)")
+        return Decision(DecisionKind.STUCK, None, self.selection, reselected, index,
+                        reason="no feasible move found")

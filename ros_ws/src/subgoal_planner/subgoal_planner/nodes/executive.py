@@ -1,0 +1,551 @@
+"""The subgoal executive: rearranges the objects recognized so far with the subgoal library.
+
+On every change of the recognized set it reselects: one object -> carry it to its goal; two or
+more -> the nearest reachable intermediate goal of the library's series for that set, followed
+one transfer at a time (`core.rearrange`). Each transfer is driver commands: go to the object's
+holding pose, lift, go to the target configuration, lower. A new object interrupts between
+transfers, or while carrying if the object can be set down where it is (free, liftable again).
+The explorer drives only while this node's state is "idle".
+
+Restart: on start it rebuilds everything from the transient-local `/objects` and `/map` and the
+current `/robot_pose`; if the robot may be carrying an object it first lowers it in place.
+"""
+from __future__ import annotations
+
+import math
+import sys
+from dataclasses import dataclass
+from enum import Enum
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import rclpy
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import OccupancyGrid
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import ColorRGBA, String
+from std_srvs.srv import SetBool, Trigger
+from visualization_msgs.msg import MarkerArray
+
+from ..core.geometry import FloatArray, compose, inverse, point_rect_distance, rect_corners, rects_overlap
+from ..core.library import Library, LibraryError, load_library
+from ..core.rearrange import Decision, DecisionKind, Move, Purpose, Rearranger, canonical_order
+from ..core.scenario import ScenarioError, load_scenario
+from ..core.world import World, same_configs
+from .conversions import (
+    ConversionError,
+    RecognizedObject,
+    delete_all,
+    grid_from_map,
+    json_msg,
+    marker_array,
+    objects_from_markers,
+    outline_marker,
+    pose_from_msg,
+    pose_stamped,
+    stamp_key,
+    text_marker,
+)
+
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+EVENTS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+WARN_PERIOD_S = 5.0
+
+
+class ParameterError(ValueError):
+    """A parameter value that cannot be used."""
+
+
+@dataclass(frozen=True)
+class ExecutiveParams:
+    """Validated parameters."""
+
+    scenario: str
+    library: str
+    robot_radius: float
+    seed: int
+    interrupt_while_carrying: bool
+    decision_period_s: float
+    goal_timeout_s: float
+    lift_retries: int
+    moved_tolerance_m: float
+
+
+DEFAULTS: dict[str, Any] = {
+    "scenario": "field3",  # scenario the library was built for (checked), and robot radius
+    "library": "",  # library file; empty: straight to the goals, no intermediate goals
+    "robot_radius": 0.0,  # 0: the scenario's
+    "seed": 1,
+    "interrupt_while_carrying": True,
+    "decision_period_s": 0.25,
+    "goal_timeout_s": 120.0,  # sim seconds without reaching a driver goal before it is given up
+    "lift_retries": 2,
+    "moved_tolerance_m": 0.10,  # perceived displacement of an object we placed that counts as "moved by others"
+}
+
+
+def read_params(node: Node) -> ExecutiveParams:
+    """Declare every parameter with its default and validate it."""
+    for name, default in DEFAULTS.items():
+        node.declare_parameter(name, default)
+    v = {name: node.get_parameter(name).value for name in DEFAULTS}
+    for name in ("decision_period_s", "goal_timeout_s", "moved_tolerance_m"):
+        if not isinstance(v[name], int | float) or not math.isfinite(v[name]) or v[name] <= 0:
+            raise ParameterError(f"parameter {name} = {v[name]!r}: must be a finite number > 0")
+    if not isinstance(v["robot_radius"], int | float) or not math.isfinite(v["robot_radius"]) or v["robot_radius"] < 0:
+        raise ParameterError(f"parameter robot_radius = {v['robot_radius']!r}: must be >= 0")
+    if not isinstance(v["lift_retries"], int) or v["lift_retries"] < 0:
+        raise ParameterError(f"parameter lift_retries = {v['lift_retries']!r}: must be an integer >= 0")
+    if v["library"] and not Path(str(v["library"])).is_file():
+        raise ParameterError(f"parameter library = {v['library']!r}: no such file")
+    return ExecutiveParams(scenario=str(v["scenario"]), library=str(v["library"]),
+                           robot_radius=float(v["robot_radius"]), seed=int(v["seed"]),
+                           interrupt_while_carrying=bool(v["interrupt_while_carrying"]),
+                           decision_period_s=float(v["decision_period_s"]), goal_timeout_s=float(v["goal_timeout_s"]),
+                           lift_retries=int(v["lift_retries"]), moved_tolerance_m=float(v["moved_tolerance_m"]))
+
+
+class Phase(Enum):
+    """Where the current transfer is."""
+
+    IDLE = "idle"
+    STARTUP = "startup"  # lowering whatever may still be on the lift after a restart
+    GO_HOLD = "go_hold"
+    LIFTING = "lifting"
+    GO_TARGET = "go_target"
+    LOWERING = "lowering"
+
+
+@dataclass
+class Task:
+    """One transfer under way."""
+
+    move: Move
+    oid: str
+    source: FloatArray
+    purpose: Purpose
+    goal_key: str = ""
+    goal_sent_at: float = 0.0
+    lift_attempts: int = 0
+
+
+class ExecutiveNode(Node):
+    """Turns recognized objects into driver commands, following the subgoal library."""
+
+    def __init__(self) -> None:
+        super().__init__("executive")
+        if not self.has_parameter("use_sim_time"):
+            self.declare_parameter("use_sim_time", False)
+        self.params = read_params(self)
+        scen = load_scenario(self.params.scenario)
+        self.scenario = scen
+        self.robot_radius = self.params.robot_radius or scen.robot_radius
+        self.library: Library | None = load_library(Path(self.params.library), scen) if self.params.library else None
+        self.rng = np.random.default_rng(self.params.seed)
+        # what the robot knows
+        self.grid: Any = None
+        self.occupied: np.ndarray | None = None
+        self.robot: FloatArray | None = None
+        self.known: dict[str, RecognizedObject] = {}
+        self.belief: dict[str, FloatArray] = {}
+        self.placed: set[str] = set()  # objects this node has moved (belief = where it put them)
+        self.world: World | None = None
+        self.rearranger: Rearranger | None = None
+        self.order: tuple[str, ...] = ()
+        self.phase = Phase.STARTUP
+        self.task: Task | None = None
+        self.carrying: str | None = None
+        self.reselect = False
+        self.pending_interrupt = False
+        self.last_decision: Decision | None = None
+        self.failures: dict[tuple[str, bytes], int] = {}
+        self._warned: dict[str, float] = {}
+        self._last_state = ""
+        self._selected_key: tuple[Any, ...] | None = None
+        self._carry_failures = 0
+        # ROS
+        self.pub_goal = self.create_publisher(PoseStamped, "/goal_pose", 10)
+        self.pub_state = self.create_publisher(String, "/executive/state", LATCHED)
+        self.pub_events = self.create_publisher(String, "/executive/events", EVENTS)
+        self.pub_markers = self.create_publisher(MarkerArray, "/executive/markers", LATCHED)
+        self.create_subscription(OccupancyGrid, "/map", self._on_map, LATCHED)
+        self.create_subscription(MarkerArray, "/objects", self._on_objects, LATCHED)
+        self.create_subscription(PoseStamped, "/robot_pose", self._on_pose, 10)
+        self.create_subscription(String, "/driver/status", self._on_status, LATCHED)
+        self.lift_client = self.create_client(SetBool, "/driver/lift")
+        self.cancel_client = self.create_client(Trigger, "/driver/cancel")
+        self.create_timer(self.params.decision_period_s, self._tick)
+        self._publish_state()
+        self.get_logger().info(
+            f"executive: scenario {scen.name}, library {self.params.library or '(none: straight to the goals)'}")
+
+    # --- helpers ----------------------------------------------------------------------------------
+    def now(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def warn(self, kind: str, text: str) -> None:
+        t = self.now()
+        if t - self._warned.get(kind, -math.inf) >= WARN_PERIOD_S or self._warned.get(kind, 0.0) > t:
+            self._warned[kind] = t
+            self.get_logger().warning(text)
+
+    def event(self, etype: str, **data: Any) -> None:
+        self.pub_events.publish(json_msg({"t": round(self.now(), 3), "type": etype, **data}))
+
+    def _publish_state(self) -> None:
+        busy = self.phase not in (Phase.IDLE,) or self.task is not None
+        sel = self.rearranger.selection if self.rearranger is not None else None
+        all_at_goal = bool(self.known) and all(
+            same_configs(self.belief[i], self.known[i].target) for i in self.known)
+        task = None
+        if self.task is not None:
+            task = {"id": self.task.oid, "to": self.task.move.target, "purpose": self.task.purpose.value,
+                    "phase": self.phase.value}
+        msg = json_msg({
+            "state": "busy" if busy else "idle",
+            "recognized": sorted(self.known),
+            "all_at_goal": all_at_goal,
+            "goal_set": list(sel.goal_set) if sel is not None else None,
+            "series": sel.series_id if sel is not None else None,
+            "index": self.last_decision.series_index if self.last_decision is not None else None,
+            "task": task,
+            "carrying": self.carrying,
+        })
+        if msg.data != self._last_state:  # latched: publish changes only
+            self._last_state = msg.data
+            self.pub_state.publish(msg)
+
+    # --- inputs -----------------------------------------------------------------------------------
+    def _on_map(self, msg: OccupancyGrid) -> None:
+        try:
+            grid, occupied = grid_from_map(msg)
+        except ConversionError as exc:
+            self.warn("map", f"map rejected: {exc}")
+            return
+        self.grid, self.occupied = grid, occupied
+        self._rebuild_world()
+
+    def _on_pose(self, msg: PoseStamped) -> None:
+        try:
+            self.robot = pose_from_msg(msg.pose)
+        except ConversionError as exc:
+            self.warn("pose", f"robot pose rejected: {exc}")
+
+    def _on_objects(self, msg: MarkerArray) -> None:
+        try:
+            objects = objects_from_markers(msg)
+        except ConversionError as exc:
+            self.warn("objects", f"/objects rejected: {exc}")
+            return
+        new = [o for o in objects if o.id not in self.known]
+        for obj in objects:
+            self.known[obj.id] = obj
+            if obj.id == self.carrying:
+                continue
+            old = self.belief.get(obj.id)
+            busy_with = self.task is not None and self.task.oid == obj.id
+            if obj.id not in self.placed:
+                if old is None or (not busy_with and (np.hypot(*(obj.pose[:2] - old[:2])) > 0.02
+                                                       or abs(float(np.remainder(obj.pose[2] - old[2] + np.pi,
+                                                                                 2 * np.pi) - np.pi)) > 0.035)):
+                    self.belief[obj.id] = obj.pose
+            elif np.hypot(*(obj.pose[:2] - self.belief[obj.id][:2])) > self.params.moved_tolerance_m:
+                self.warn("moved", f"object {obj.id} is not where it was put: using the perceived pose")
+                self.belief[obj.id] = obj.pose
+                self.placed.discard(obj.id)
+                self.reselect = True
+        for obj in new:
+            self._check_target(obj)
+            self.event("discovered", id=obj.id, pose=obj.pose, recognized=sorted(self.known))
+            self.get_logger().info(f"discovered object {obj.id} at {np.round(obj.pose, 3).tolist()}; "
+                                   f"recognized {sorted(self.known)}")
+        if new:
+            self.reselect = True
+            self.pending_interrupt = self.task is not None
+            self._rebuild_world()
+
+    def _check_target(self, obj: RecognizedObject) -> None:
+        if obj.id not in self.scenario.object_ids:
+            self.warn("unknown", f"object {obj.id} is not in scenario {self.scenario.name}: no series for it")
+            return
+        goal = np.array(self.scenario.objects[self.scenario.index(obj.id)].goal)
+        if not same_configs(goal, obj.target, tol=0.01):
+            self.warn("target", f"object {obj.id}: its code's target {np.round(obj.target, 3).tolist()} differs "
+                                f"from the scenario's goal {goal.tolist()}; following the code")
+
+    def _on_status(self, msg: String) -> None:
+        import json
+
+        try:
+            status = json.loads(msg.data)
+            goal, state = str(status["goal"]), str(status["state"])
+        except (ValueError, KeyError, TypeError):
+            self.warn("status", "driver status rejected: not the documented JSON")
+            return
+        task = self.task
+        if task is None or goal != task.goal_key:
+            return
+        if state == "reached":
+            if self.phase is Phase.GO_HOLD:
+                self._lift(True)
+            elif self.phase is Phase.GO_TARGET:
+                self._lift(False)
+        elif state in ("blocked", "refused", "aborted") and self.phase in (Phase.GO_HOLD, Phase.GO_TARGET):
+            self._task_failed(f"driver {state}: {status.get('message', '')}")
+
+    # --- world ------------------------------------------------------------------------------------
+    def _rebuild_world(self) -> None:
+        if self.grid is None or self.occupied is None or not self.known:
+            return
+        ids = canonical_order(self.library, list(self.known)) if self.library is not None else tuple(sorted(self.known))
+        objs = [self.known[i] for i in ids]
+        self.world = World(self.grid, self.occupied, self.robot_radius, ids, np.array([o.size for o in objs]),
+                           np.array([o.holding for o in objs]))
+        self.order = ids
+        goals = np.array([o.target for o in objs])
+        self.rearranger = Rearranger(self.world, goals, self.library, self.rng)
+
+    def _state(self) -> FloatArray:
+        return np.array([self.belief[i] for i in self.order])
+
+    # --- the decision loop ------------------------------------------------------------------------
+    def _tick(self) -> None:
+        try:
+            self._step()
+        finally:
+            self._publish_state()
+
+    def _step(self) -> None:
+        if self.phase is Phase.STARTUP:
+            self._startup()
+            return
+        if self.robot is None or self.world is None or self.rearranger is None:
+            return
+        if self.task is not None:
+            self._watch_task()
+            return
+        if self.reselect:
+            self._rebuild_world()
+            self.reselect = False
+        decision = self.rearranger.decide(self._state(), self.robot)
+        if decision.move is None:
+            if decision.kind is DecisionKind.STUCK:
+                self.warn("stuck", f"no feasible move: {decision.reason}")
+            elif self.last_decision is None or self.last_decision.kind is not DecisionKind.DONE:
+                self.event("finished", all_at_goal=True, recognized=sorted(self.known))
+            self.last_decision = decision
+            return
+        sel = decision.selection if decision.kind is not DecisionKind.DIRECT else None
+        key = (decision.kind is DecisionKind.DIRECT, self.order, sel.series_id if sel else None,
+               sel.index if sel else None)
+        if key != self._selected_key or decision.reselected:
+            self._selected_key = key
+            self.event("selected", goal_set=list(sel.goal_set) if sel else list(self.order),
+                       kind="library" if sel else "direct", series=sel.series_id if sel else None,
+                       index=sel.index if sel else None, distance=round(sel.distance, 4) if sel else None,
+                       remaining=len(sel.remaining) if sel else None)
+            self.get_logger().info(
+                f"selected for {list(self.order)}: " + (f"series {sel.series_id}, intermediate goal {sel.index} "
+                                                         f"(distance {sel.distance:.3f}, {len(sel.remaining)} to go)"
+                                                         if sel else "straight to the goals"))
+        self._publish_markers(decision)
+        self.last_decision = decision
+        self._start_task(decision.move)
+
+    def _publish_markers(self, decision: Decision) -> None:
+        """The selected series' current intermediate goal and the rest of the series, for RViz."""
+        stamp = self.get_clock().now().to_msg()
+        markers = [delete_all(stamp)]
+        sel = decision.selection
+        idx = decision.series_index
+        if sel is not None and idx is not None:
+            cur = ColorRGBA(r=1.0, g=0.6, b=0.0, a=1.0)
+            rest = ColorRGBA(r=0.5, g=0.5, b=1.0, a=0.5)
+            n = len(self.order)
+            for k, m in enumerate(range(idx, len(sel.series))):
+                for i, oid in enumerate(self.order):
+                    ns = "intermediate_goal" if k == 0 else "series"
+                    markers.append(outline_marker(ns, k * n + i, sel.series.states[m][i], self.known[oid].size, stamp,
+                                                  cur if k == 0 else rest, 0.03 if k == 0 else 0.01))
+        text = f"{decision.kind.value}: {decision.reason}"
+        markers.append(text_marker("executive_text", 0, text, 0.1, self.grid.height - 0.1 if self.grid else 0.0,
+                                   stamp))
+        self.pub_markers.publish(marker_array(markers))
+
+    def _startup(self) -> None:
+        """After a (re)start the lift may still hold an object: lower it where it is, once."""
+        if not self.lift_client.service_is_ready():
+            return
+        self.phase = Phase.LOWERING
+        future = self.lift_client.call_async(SetBool.Request(data=False))
+        future.add_done_callback(self._startup_lowered)
+
+    def _startup_lowered(self, future: Any) -> None:
+        res = future.result()
+        if res is not None and res.success:
+            self.get_logger().info(f"startup: the lift held an object, lowered it ({res.message})")
+            self.event("interrupted", id=None, reason="restart: lowered the object on the lift", dropped_at=None)
+            self.reselect = True
+        self.phase = Phase.IDLE
+
+    def _start_task(self, move: Move) -> None:
+        oid = self.order[move.obj]
+        self.task = Task(move=move, oid=oid, source=self.belief[oid].copy(), purpose=move.purpose)
+        self.event("task_started", id=oid, **{"from": self.task.source}, to=move.target, purpose=move.purpose.value)
+        self.get_logger().info(f"task: carry {oid} to {np.round(move.target, 3).tolist()} ({move.purpose.value})")
+        self._go(self._holding(oid, self.belief[oid]), Phase.GO_HOLD)
+
+    def _holding(self, oid: str, obj_pose: FloatArray) -> FloatArray:
+        return compose(obj_pose, self.known[oid].holding)
+
+    def _go(self, pose: FloatArray, phase: Phase) -> None:
+        assert self.task is not None
+        stamp = self.get_clock().now().to_msg()
+        self.task.goal_key = stamp_key(stamp)
+        self.task.goal_sent_at = self.now()
+        self.phase = phase
+        self.pub_goal.publish(pose_stamped(pose, stamp))
+
+    def _watch_task(self) -> None:
+        task = self.task
+        assert task is not None
+        moving = self.phase in (Phase.GO_HOLD, Phase.GO_TARGET)
+        if moving and self.now() - task.goal_sent_at > self.params.goal_timeout_s:
+            self._task_failed("the driver did not reach the goal in time")
+            return
+        if self.pending_interrupt and self.phase is Phase.GO_HOLD:
+            self.pending_interrupt = False
+            self._cancel("a new object was recognized: reselecting")
+            self.event("interrupted", id=task.oid, reason="new object before lifting", dropped_at=None)
+            self.task = None
+            self.phase = Phase.IDLE
+        elif self.pending_interrupt and self.phase is Phase.GO_TARGET and self.params.interrupt_while_carrying:
+            self.pending_interrupt = False
+            here = self._carried_pose()
+            if here is not None and self._free_placement(task.oid, here):
+                self._cancel("a new object was recognized: setting the carried object down to reselect")
+                task.move = Move(task.move.obj, here, Purpose.TEMPORARY)
+                self.event("interrupted", id=task.oid, reason="new object while carrying", dropped_at=here)
+                self._lift(False)
+            else:
+                self.get_logger().info("new object while carrying: no free place here, going on to the target")
+
+    def _carried_pose(self) -> FloatArray | None:
+        if self.robot is None or self.task is None:
+            return None
+        return compose(self.robot, inverse(self.known[self.task.oid].holding))
+
+    def _free_placement(self, oid: str, pose: FloatArray) -> bool:
+        """The object can stand at `pose`: inside the field, off walls and other objects, liftable again."""
+        assert self.world is not None
+        i = self.order.index(oid)
+        corners = rect_corners(pose, np.array(self.known[oid].size))
+        w, h = self.world.grid.width, self.world.grid.height
+        if (corners[:, 0] < 0).any() or (corners[:, 0] > w).any() or (corners[:, 1] < 0).any() or (
+                corners[:, 1] > h).any():
+            return False
+        others = [j for j in self.order if j != oid]
+        if others:
+            oc = rect_corners(np.array([self.belief[j] for j in others]),
+                              np.array([self.known[j].size for j in others]))
+            if rects_overlap(corners[None], oc).any():
+                return False
+            robot_here = self._holding(oid, pose)
+            if (point_rect_distance(robot_here[None, :2], oc) < self.robot_radius).any():
+                return False
+        return self.world.liftable(i, pose)
+
+    def _reachable_temporary(self, oid: str) -> FloatArray:
+        """A random free configuration the robot can carry `oid` to from where it is now."""
+        assert self.world is not None and self.robot is not None
+        i = self.order.index(oid)
+        state = self._state()
+        for _ in range(200):
+            conf = self.world.random_temporary(i, self.rng)
+            if self.world.plan_carry(i, self.robot, self._holding(oid, conf), state, smooth=False).ok:
+                return conf
+        return self.world.random_temporary(i, self.rng)
+
+    def _cancel(self, why: str) -> None:
+        self.get_logger().info(why)
+        if self.cancel_client.service_is_ready():
+            self.cancel_client.call_async(Trigger.Request())
+
+    def _lift(self, up: bool) -> None:
+        self.phase = Phase.LIFTING if up else Phase.LOWERING
+        future = self.lift_client.call_async(SetBool.Request(data=up))
+        future.add_done_callback(lambda f, up=up: self._lift_done(up, f))
+
+    def _lift_done(self, up: bool, future: Any) -> None:
+        task = self.task
+        res = future.result()
+        if task is None:
+            return
+        if res is None or not res.success:
+            msg = "no answer" if res is None else res.message
+            if up and task.lift_attempts < self.params.lift_retries:
+                task.lift_attempts += 1
+                self.get_logger().info(f"lift refused ({msg}); approaching again")
+                latest = self.known[task.oid].pose if task.oid not in self.placed else self.belief[task.oid]
+                self.belief[task.oid] = latest
+                self._go(self._holding(task.oid, latest), Phase.GO_HOLD)
+                return
+            self._task_failed(f"{'lift' if up else 'lower'} refused: {msg}")
+            return
+        if up:
+            self.carrying = task.oid
+            self._go(self._holding(task.oid, task.move.target), Phase.GO_TARGET)
+            return
+        # lowered: the object is where the target says (the driver brought the robot there)
+        self.carrying = None
+        self._carry_failures = 0
+        self.belief[task.oid] = np.asarray(task.move.target, dtype=np.float64)
+        self.placed.add(task.oid)
+        self.event("task_done", id=task.oid, to=task.move.target, ok=True, purpose=task.purpose.value, message="")
+        self.task = None
+        self.phase = Phase.IDLE
+
+    def _task_failed(self, why: str) -> None:
+        task = self.task
+        assert task is not None
+        self.get_logger().warning(f"task {task.oid} -> {np.round(task.move.target, 3).tolist()} failed: {why}")
+        self.event("task_done", id=task.oid, to=task.move.target, ok=False, purpose=task.purpose.value, message=why)
+        if self.carrying is not None:
+            # never leave an object on the lift, never drop it where it is not free: set it down here if
+            # that is a free placement, else carry it to another free place the planner can reach
+            here = self._carried_pose()
+            if here is not None and self._free_placement(task.oid, here):
+                task.move = Move(task.move.obj, here, Purpose.TEMPORARY)
+                self._lift(False)
+                return
+            self._carry_failures += 1
+            target = self._reachable_temporary(task.oid) if self._carry_failures > 1 else task.move.target
+            task.move = Move(task.move.obj, target, Purpose.TEMPORARY if self._carry_failures > 1 else task.purpose)
+            self._go(self._holding(task.oid, task.move.target), Phase.GO_TARGET)
+            return
+        self.task = None
+        self.phase = Phase.IDLE
+        self.reselect = True
+
+
+def main(args: list[str] | None = None) -> int:
+    rclpy.init(args=args)
+    node: ExecutiveNode | None = None
+    try:
+        node = ExecutiveNode()
+        rclpy.spin(node)
+    except (ParameterError, ScenarioError, LibraryError) as exc:
+        print(f"executive: error: {exc}", file=sys.stderr)
+        return 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
