@@ -179,20 +179,43 @@ def _paint(
     """Per pixel: the nearest hit of its column whose surface spans the pixel's height, textured and shaded.
 
     t_k, q_k, s_k (K x W): depth, surface and position along it (0..1) of each column's hits,
-    nearest first, t = inf after the last one."""
+    nearest first, t = inf after the last one. A hit at depth t covers the rows whose height
+    z(r) = cam_h + (cy - r) t / f lies in [0, h]: one run of rows that contains the horizon
+    (every surface is taller than the camera, checked by SimConfig), so the runs of a column,
+    taken nearest first, grow one filled run [lo, hi]; each pixel is written once."""
     n_layers, width = t_k.shape
     rows = image.shape[0]
-    for r in range(rows):
-        for c in range(width):
-            for k in range(n_layers):
-                t = t_k[k, c]
-                if not t < np.inf:
-                    break
-                q = q_k[k, c]
-                z = cam_h + (cy - r) * t / focal
-                if z >= 0.0 and z <= height[q]:
-                    tr = min(max(int(np.floor((height[q] - z) / texel[q])), 0), nrows[q] - 1)
-                    tc = min(max(int(np.floor(s_k[k, c] * length[q] / texel[q])), 0), ncols[q] - 1)
-                    for ch in range(3):
-                        image[r, c, ch] = np.uint8(np.float32(atlas[row0[q] + tr, tc, ch]) * intensity[q])
-                    break
+    for c in range(width):
+        lo, hi = rows, -1  # filled rows so far (empty)
+        for k in range(n_layers):
+            t = t_k[k, c]
+            if not t < np.inf:
+                break
+            q = q_k[k, c]
+            h = height[q]
+            step = t / focal
+            # first and last row with 0 <= z <= h, found from the formula and nudged by the exact test
+            a = max(int(np.ceil(cy - (h - cam_h) / step)), 0)
+            while a < rows and cam_h + (cy - a) * step > h:
+                a += 1
+            while a > 0 and cam_h + (cy - (a - 1)) * step <= h:
+                a -= 1
+            b = min(int(np.floor(cy + cam_h / step)), rows - 1)
+            while b >= 0 and cam_h + (cy - b) * step < 0.0:
+                b -= 1
+            while b < rows - 1 and cam_h + (cy - (b + 1)) * step >= 0.0:
+                b += 1
+            if a > b:
+                continue
+            tc = min(max(int(np.floor(s_k[k, c] * length[q] / texel[q])), 0), ncols[q] - 1)
+            base = row0[q]
+            last = nrows[q] - 1
+            shade = intensity[q]
+            for r in range(a, b + 1):
+                if lo <= r <= hi:
+                    continue
+                z = cam_h + (cy - r) * step
+                tr = min(max(int(np.floor((h - z) / texel[q])), 0), last)
+                for ch in range(3):
+                    image[r, c, ch] = np.uint8(np.float32(atlas[base + tr, tc, ch]) * shade)
+            lo, hi = min(lo, a), max(hi, b)
