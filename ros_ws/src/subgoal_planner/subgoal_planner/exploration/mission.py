@@ -161,7 +161,6 @@ class Explorer:
         self._target: tuple[GoalKind, tuple[float, float, float]] | None = None
         self._aborts = 0  # aborts of the current target in a row
         self._ours: deque[int] = deque(maxlen=64)
-        self.version = 0  # bumped on every change worth publishing
 
     # ------------------------------------------------------------------ inputs
     def set_map(self, grid: MapGrid) -> bool:
@@ -185,8 +184,8 @@ class Explorer:
             self._log(f"start pose = first /robot_pose ({x:.3f}, {y:.3f}, {yaw:.3f})")
         if self.plan is None:
             self._try_plan()
-        if self.coverage is not None and self.coverage.mark(x, y):
-            self.version += 1
+        if self.coverage is not None:
+            self.coverage.mark(x, y)
 
     def on_objects(self, objects: Sequence[KnownObject]) -> None:
         self.objects = list(objects)
@@ -235,15 +234,8 @@ class Explorer:
         self._hold_until = self._foreign_until = self._dwell_until = 0
         self._last_stamp = 0
 
-    def tick(self, now_ns: int) -> GoalCommand | None:
-        """Advance the mission; a goal to publish, or None."""
-        before = (self.phase, self.index, len(self.points), self.task is not None)
-        cmd = self._tick(now_ns)
-        if cmd is not None or before != (self.phase, self.index, len(self.points), self.task is not None):
-            self.version += 1
-        return cmd
-
-    def _tick(self, now: int) -> GoalCommand | None:
+    def tick(self, now: int) -> GoalCommand | None:
+        """Advance the mission (now: ns of the node's clock); a goal to publish, or None."""
         if self.plan is None or self.coverage is None or self.robot is None:
             self.phase = Phase.STARTING
             self.reason = "no map yet" if self.grid is None else "no robot pose yet"
@@ -426,7 +418,6 @@ class Explorer:
         self.coverage = CoverageGrid(self.grid, self.cfg.sensing_radius, plan.target)
         self.points = [_Point(p) for p in plan.points]
         self.index = 0
-        self.version += 1
         self._log(f"tour: {len(plan.points)} points, {plan.length:.2f} m (grid: nearest neighbour "
                   f"{plan.grid_length_nn:.2f} m, 2-opt {plan.grid_length:.2f} m), {plan.n_target} of {plan.n_free} "
                   f"free cells to sense, planned in {plan.seconds * 1000:.0f} ms")

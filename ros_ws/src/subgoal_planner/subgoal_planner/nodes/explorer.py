@@ -88,7 +88,7 @@ class ExplorerNode(Node):
         self.cfg: NodeConfig = self._load_parameters()
         self.mission = Explorer(self.cfg.mission, self.cfg.start_pose, log=self.get_logger().info)
         self._warned: dict[str, int] = {}
-        self._published_version = -1
+        self._published_state = ""
         self._coverage_version = -1
         self._coverage_ns = -(1 << 62)
         self._path_points = -1
@@ -211,10 +211,10 @@ class ExplorerNode(Node):
         self.get_logger().info(f"goal {cmd.kind.value} ({x:.2f}, {y:.2f}, {th:.2f})")
 
     def _publish_state(self) -> None:
-        if self.mission.version == self._published_version:
-            return
-        self._published_version = self.mission.version
-        self.state_pub.publish(String(data=json.dumps(self.mission.state_dict())))
+        text = json.dumps(self.mission.state_dict())
+        if text != self._published_state:
+            self._published_state = text
+            self.state_pub.publish(String(data=text))
 
     def _publish_coverage(self, now: int) -> None:
         cov = self.mission.coverage
