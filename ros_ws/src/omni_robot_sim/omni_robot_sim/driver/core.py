@@ -1,0 +1,397 @@
+"""The driver's behaviour without ROS: inputs in, commands and reports out.
+
+`DriverCore` owns the localiser, the known objects, the planner and the path follower, and runs
+the goal life cycle:
+
+- a goal is planned at once (or as soon as the map and the planner's World are ready: state
+  active, "waiting for the map"); a refused plan gives state "refused" with the planner's reason;
+- while active, `tick` (the control timer) follows the path. It replans when the known objects
+  change (an object appears or moves more than `object_move_threshold`, at most every
+  `replan_interval`) or a new World was built; a failed replan gives "blocked". It watches
+  progress: no progress for `stall_timeout` replans once, then gives "blocked";
+- "reached" when the follower is within tolerance; "aborted" on cancel or a newer goal;
+- lift/lower results switch planning between the empty and the carrying footprint.
+
+The node feeds it messages already converted (driver_conversions) and publishes what it returns;
+the closed-loop tests feed it a SimWorld directly, so both run this same code. Times are integer
+nanoseconds of the (sim) clock.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+from numpy.typing import NDArray
+from subgoal_planner.core.geometry import compose, rect_corners
+from subgoal_planner.core.world import World
+
+from .control import Command, ControlSettings, HeadingMode, PathFollower, Phase
+from .goals import Goal, GoalState, ProgressMonitor, Status
+from .localization import Localizer, LocalizerSettings, MatchSettings, ScanMatcher, ScanOutcome, ScanUpdate
+from .localization import SignedDistanceField as Sdf
+from .maps import MapGrid
+from .params import DriverParams
+from .planning import DriverPlan, DriverPlanner, KnownObject, ObjectBook, PlanOutcome, moved_objects, world_key
+
+FloatArray = NDArray[np.float64]
+STOP_TICKS = 3  # zero commands sent after a goal ends (then silence: the sim's watchdog holds the base)
+MAX_SCAN_WAIT_NS = 500_000_000  # a scan waiting this long for its odometry is dropped
+
+
+@dataclass(frozen=True)
+class CoreConfig:
+    """Everything DriverCore needs, derived from the parameters and the scenario."""
+
+    robot_radius: float
+    initial_pose: tuple[float, float, float]
+    control: ControlSettings
+    carry_control: ControlSettings
+    match: MatchSettings
+    localizer: LocalizerSettings
+    stall_timeout_ns: int
+    stall_distance: float
+    replan_interval_ns: int
+    object_move_threshold: float
+    rescue_radius: float
+    pose_timeout_ns: int
+    status_period_ns: int
+
+    @classmethod
+    def from_params(cls, p: DriverParams, robot_radius: float, initial_pose: Sequence[float]) -> CoreConfig:
+        control = ControlSettings(
+            max_speed=p.max_speed, max_angular_speed=p.max_angular_speed, max_accel=p.max_accel,
+            max_angular_accel=p.max_angular_accel, position_gain=p.position_gain, heading_gain=p.heading_gain,
+            cross_track_gain=p.cross_track_gain, corner_deviation=p.corner_deviation, min_speed=p.min_speed,
+            goal_tolerance_xy=p.goal_tolerance_xy, goal_tolerance_yaw=p.goal_tolerance_yaw,
+            period=1.0 / p.control_rate)
+        return cls(
+            robot_radius=robot_radius,
+            initial_pose=(float(initial_pose[0]), float(initial_pose[1]), float(initial_pose[2])),
+            control=control,
+            carry_control=replace(control, max_speed=p.carry_max_speed,
+                                  corner_deviation=min(p.corner_deviation, 0.01)),
+            match=MatchSettings(sigma=p.scan_sigma, gate=p.scan_gate, min_points=p.scan_min_points,
+                                effective_points=p.scan_effective_points, max_correction=p.scan_max_correction),
+            localizer=LocalizerSettings(odom_noise_per_m=p.odom_noise_per_m, odom_noise_per_rad=p.odom_noise_per_rad,
+                                        object_margin=p.scan_object_margin, init_search_xy=p.init_search_xy,
+                                        init_search_yaw=p.init_search_yaw),
+            stall_timeout_ns=round(p.stall_timeout * 1e9),
+            stall_distance=p.stall_distance,
+            replan_interval_ns=round(p.replan_interval * 1e9),
+            object_move_threshold=p.object_move_threshold,
+            rescue_radius=p.rescue_radius,
+            pose_timeout_ns=round(p.pose_timeout * 1e9),
+            status_period_ns=round(1e9 / p.status_rate),
+        )
+
+
+@dataclass(frozen=True)
+class WorldRequest:
+    """The World the core wants built: map, robot radius and objects; `key` identifies it."""
+
+    key: tuple[object, ...]
+    grid: MapGrid
+    robot_radius: float
+    objects: tuple[KnownObject, ...]
+
+
+@dataclass
+class Output:
+    """What to publish after an input: a command (None: nothing), reports, a new path."""
+
+    cmd: tuple[float, float, float] | None = None
+    statuses: list[Status] = field(default_factory=list)
+    path: FloatArray | None = None
+    log: list[str] = field(default_factory=list)
+
+    def merge(self, other: Output) -> Output:
+        self.cmd = other.cmd if other.cmd is not None else self.cmd
+        self.statuses += other.statuses
+        self.path = other.path if other.path is not None else self.path
+        self.log += other.log
+        return self
+
+
+@dataclass
+class _Active:
+    """The goal being driven to."""
+
+    goal: Goal
+    plan: DriverPlan | None = None
+    follower: PathFollower | None = None
+    plan_objects: dict[str, KnownObject] = field(default_factory=dict)
+    planned_ns: int = 0
+    stall_replanned: bool = False
+    last_status_ns: int = -(10**18)
+    last_cmd: Command | None = None
+    stall: ProgressMonitor | None = None
+
+
+class DriverCore:
+    """The driver's state machine (see the module docstring)."""
+
+    def __init__(self, cfg: CoreConfig) -> None:
+        self.cfg = cfg
+        self.grid: MapGrid | None = None
+        self.localizer: Localizer | None = None
+        self.book = ObjectBook()
+        self.planner: DriverPlanner | None = None
+        self._world_key: tuple[object, ...] | None = None
+        self._world_fresh = False
+        self.active: _Active | None = None
+        self._stop_ticks = 0
+        self._pending_scan: tuple[int, FloatArray] | None = None
+        self._early_odom: list[tuple[int, FloatArray]] = []
+        self.last_scan: ScanUpdate | None = None
+        self.now_ns = 0
+        self._twist = (0.0, 0.0, 0.0)  # measured body velocity of the newest odometry
+
+    # ------------------------------------------------------------------ map and world
+    def set_map(self, grid: MapGrid) -> None:
+        """A (new) static map: localise and plan on it (the map->odom correction is kept)."""
+        first = self.localizer is None
+        matcher = ScanMatcher(Sdf(grid), self.cfg.match)
+        if first:
+            self.localizer = Localizer(matcher, np.array(self.cfg.initial_pose), self.cfg.localizer)
+            for stamp, pose in self._early_odom:
+                self.localizer.add_odometry(stamp, pose)
+            self._early_odom.clear()
+        else:
+            assert self.localizer is not None
+            self.localizer.matcher = matcher
+        self.grid = grid
+        self.planner = None
+        self._world_key = None
+
+    def world_request(self) -> WorldRequest | None:
+        """The World to build for the map and the known object set, if the current one is not it."""
+        if self.grid is None:
+            return None
+        objects = tuple(sorted(self.book.perceived.values(), key=lambda o: o.id))
+        key = (id(self.grid), world_key(objects))
+        if key == self._world_key:
+            return None
+        return WorldRequest(key, self.grid, self.cfg.robot_radius, objects)
+
+    def set_world(self, request: WorldRequest, world: World) -> Output:
+        """Install a World built for `request` (ignored if the map changed since)."""
+        if self.grid is None or request.grid is not self.grid:
+            return Output()
+        self.planner = DriverPlanner(self.grid, self.cfg.robot_radius, world, self.cfg.rescue_radius)
+        self._world_key = request.key
+        self._world_fresh = True
+        return Output(log=[f"planner ready: {len(world.ids)} objects ({', '.join(world.ids) or 'none'})"])
+
+    # ------------------------------------------------------------------ sensors
+    def on_odom(self, stamp_ns: int, odom_pose: FloatArray, twist: Sequence[float] = (0.0, 0.0, 0.0),
+                ) -> tuple[FloatArray | None, ScanUpdate | None]:
+        """An odometry pose and measured body twist: returns the localised pose at its stamp (None
+        before the map) and the result of a waiting scan that could now be matched."""
+        self._twist = (float(twist[0]), float(twist[1]), float(twist[2]))
+        if self.localizer is None:
+            self._early_odom = [*self._early_odom[-199:], (stamp_ns, np.asarray(odom_pose, dtype=np.float64))]
+            return None, None
+        pose = self.localizer.add_odometry(stamp_ns, odom_pose)
+        update = None
+        if self._pending_scan is not None and self._pending_scan[0] <= stamp_ns:
+            t, pts = self._pending_scan
+            self._pending_scan = None
+            update = self.on_scan(t, pts)
+        return pose, update
+
+    def on_scan(self, stamp_ns: int, points: FloatArray) -> ScanUpdate:
+        """A scan (points (N, 2) in base_link): correct the localisation (or wait for its odometry)."""
+        if self.localizer is None:
+            return ScanUpdate(ScanOutcome.STALE)
+        update = self.localizer.add_scan(stamp_ns, points, self._obstacle_corners())
+        if update.outcome is ScanOutcome.WAIT:
+            latest = self.localizer.latest
+            if latest is None or stamp_ns - latest[0] < MAX_SCAN_WAIT_NS:
+                self._pending_scan = (stamp_ns, points)
+            else:
+                update = ScanUpdate(ScanOutcome.STALE)
+        else:
+            self.last_scan = update
+        return update
+
+    def _obstacle_corners(self) -> FloatArray | None:
+        objs = list(self.book.current(self.pose()).values())
+        if not objs:
+            return None
+        return rect_corners(np.array([o.pose for o in objs]), np.array([o.size for o in objs]))
+
+    def pose(self) -> FloatArray | None:
+        """The newest localised pose, or None before odometry and map."""
+        if self.localizer is None:
+            return None
+        latest = self.localizer.latest
+        return None if latest is None else latest[1]
+
+    def pose_stamp(self) -> int | None:
+        if self.localizer is None or self.localizer.latest is None:
+            return None
+        return self.localizer.latest[0]
+
+    def on_objects(self, objects: Sequence[KnownObject], now_ns: int) -> None:
+        """Perception's full object set (one /objects message)."""
+        self.book.set_perceived(objects, now_ns)
+
+    # ------------------------------------------------------------------ goals
+    def on_goal(self, goal: Goal, now_ns: int) -> Output:
+        """A new goal: pre-empt the current one, plan (or wait for the planner)."""
+        self.now_ns = now_ns
+        out = Output()
+        if self.active is not None:
+            out.merge(self._finish(GoalState.ABORTED, f"pre-empted by goal {goal.stamp}"))
+        self.active = _Active(goal)
+        if self.planner is None or self.pose() is None:
+            what = "the map" if self.grid is None else ("odometry" if self.pose() is None else "the planner")
+            out.statuses.append(Status(goal.stamp, GoalState.ACTIVE, math.nan, f"waiting for {what}"))
+            return out
+        return out.merge(self._plan_active(initial=True))
+
+    def refuse(self, stamp: str, reason: str) -> Output:
+        """A goal message that could not be read: report it refused (the current goal goes on)."""
+        return Output(statuses=[Status(stamp, GoalState.REFUSED, 0.0, reason)])
+
+    def cancel(self, now_ns: int) -> tuple[bool, str, Output]:
+        """Drop the current goal (aborted) and stop."""
+        self.now_ns = now_ns
+        if self.active is None:
+            return False, "no active goal", Output()
+        stamp = self.active.goal.stamp
+        return True, f"cancelled goal {stamp}", self._finish(GoalState.ABORTED, "cancelled")
+
+    def _plan_active(self, initial: bool, why: str = "") -> Output:
+        """(Re)plan the active goal from the current pose; refuse/block it on failure."""
+        act = self.active
+        assert act is not None and self.planner is not None
+        pose = self.pose()
+        assert pose is not None
+        objects = self.book.current(pose)
+        plan = self.planner.plan(pose, act.goal.pose, objects, self.book.carried)
+        self._world_fresh = False
+        act.planned_ns = self.now_ns
+        act.plan_objects = objects
+        if not plan.ok:
+            if not initial and plan.outcome is PlanOutcome.START_BLOCKED and act.follower is not None:
+                return Output(log=[f"replanning ({why}) failed at the start, following the old path: {plan.message}"])
+            state = GoalState.REFUSED if initial else GoalState.BLOCKED
+            prefix = "" if initial else f"replanning after {why} failed: "
+            return self._finish(state, prefix + plan.message, remaining=0.0 if initial else None)
+        carrying = self.book.carried is not None
+        velocity = act.follower.velocity if act.follower is not None else (0.0, 0.0, 0.0)
+        act.plan = plan
+        act.follower = PathFollower(plan.poses, HeadingMode.PATH if carrying else HeadingMode.FREE,
+                                    self.cfg.carry_control if carrying else self.cfg.control, velocity)
+        act.stall = ProgressMonitor(self.cfg.stall_timeout_ns, self.cfg.stall_distance)
+        load = f" carrying object {self.book.carried}" if carrying else ""
+        text = f"following a {plan.length:.2f} m path{load}" + (f" (replanned: {why})" if why else "")
+        status = Status(act.goal.stamp, GoalState.ACTIVE, plan.length, text)
+        act.last_status_ns = self.now_ns
+        return Output(statuses=[status], path=plan.poses, log=[text] if why else [])
+
+    def _finish(self, state: GoalState, message: str, remaining: float | None = None) -> Output:
+        act = self.active
+        assert act is not None
+        if remaining is None:
+            remaining = act.last_cmd.remaining if act.last_cmd is not None else (
+                act.plan.length if act.plan is not None else 0.0)
+        self.active = None
+        self._stop_ticks = STOP_TICKS
+        return Output(cmd=(0.0, 0.0, 0.0), statuses=[Status(act.goal.stamp, state, remaining, message)])
+
+    # ------------------------------------------------------------------ lift
+    def lift_refusal(self, lift: bool) -> str | None:
+        """Why the driver refuses a lift/lower request itself (None: pass it to the simulator)."""
+        if self.active is not None:
+            return (f"refused by the driver: goal {self.active.goal.stamp} is active (wait for it or cancel it "
+                    f"before {'lifting' if lift else 'lowering'})")
+        return None
+
+    def lift_done(self, lift: bool, success: bool, message: str, now_ns: int) -> list[str]:
+        """The simulator answered a lift (message = object id) or lower request."""
+        self.now_ns = now_ns
+        if not success:
+            return []
+        if lift:
+            self.book.lifted(message)
+            if message not in self.book.perceived:
+                return [f"lifted object {message}, which /objects has not reported: goals are refused until it "
+                        "is lowered or reported (its footprint is unknown)"]
+            return [f"lifted object {message}: planning with its footprint"]
+        pose = self.pose()
+        placed = self.book.lowered(pose if pose is not None else np.array(self.cfg.initial_pose), now_ns)
+        if placed is None:
+            return ["lowered: planning with the empty footprint"]
+        return [f"lowered: planning with the empty footprint, the object set down at "
+                f"({placed[0]:.3f}, {placed[1]:.3f}, {math.degrees(placed[2]):.1f} deg)"]
+
+    # ------------------------------------------------------------------ control
+    def tick(self, now_ns: int) -> Output:
+        """The control timer: follow, replan, watch progress, report."""
+        self.now_ns = now_ns
+        act = self.active
+        if act is None:
+            if self._stop_ticks > 0:
+                self._stop_ticks -= 1
+                return Output(cmd=(0.0, 0.0, 0.0))
+            return Output()
+        pose = self.pose()
+        stamp = self.pose_stamp()
+        if act.follower is None:  # waiting for the map / planner / odometry
+            if self.planner is None or pose is None:
+                return Output()
+            self._world_fresh = False
+            return self._plan_active(initial=True)
+        assert pose is not None and stamp is not None
+        out = Output()
+        why = ""
+        if self._world_fresh:
+            self._world_fresh = False
+            why = "new object set"
+        elif now_ns - act.planned_ns >= self.cfg.replan_interval_ns:
+            changed = moved_objects(act.plan_objects, self.book.current(pose), self.cfg.object_move_threshold,
+                                    skip=self.book.carried)
+            if changed:
+                why = f"object{'s' if len(changed) > 1 else ''} {', '.join(changed)} moved or appeared"
+        if why:
+            out.merge(self._plan_active(initial=False, why=why))
+            if self.active is None:
+                return out
+        assert act.follower is not None
+        if now_ns - stamp > self.cfg.pose_timeout_ns:
+            out.cmd = (0.0, 0.0, 0.0)
+            out.log.append(f"no odometry for {(now_ns - stamp) * 1e-9:.2f} s: holding the base")
+            return out
+        # the pose is as old as its odometry: predict it to now with the measured velocity
+        lag = min(max(0, now_ns - stamp), self.cfg.pose_timeout_ns) * 1e-9
+        vx, vy, wz = self._twist
+        pose = compose(pose, np.array([vx * lag, vy * lag, wz * lag]))
+        cmd = act.follower.step(pose, now_ns * 1e-9, self._twist)
+        act.last_cmd = cmd
+        if cmd.phase is Phase.REACHED:
+            g = act.goal.pose
+            d = math.hypot(g[0] - pose[0], g[1] - pose[1])
+            yaw = abs(math.remainder(float(g[2] - pose[2]), 2 * math.pi))
+            return out.merge(self._finish(GoalState.REACHED, f"reached within {d:.3f} m and "
+                                          f"{math.degrees(yaw):.2f} deg", remaining=d))
+        stall = act.stall
+        assert stall is not None
+        if stall.stalled(now_ns, cmd.progress):
+            idle = stall.idle_s(now_ns)
+            if not act.stall_replanned:
+                act.stall_replanned = True
+                out.merge(self._plan_active(initial=False, why=f"no progress for {idle:.1f} s"))
+                return out if self.active is None else out.merge(Output(cmd=(cmd.vx, cmd.vy, cmd.wz)))
+            return out.merge(self._finish(GoalState.BLOCKED, f"no progress for {idle:.1f} s ({cmd.remaining:.2f} m "
+                                          "left): something the driver does not know blocks the way"))
+        out.cmd = (cmd.vx, cmd.vy, cmd.wz)
+        if now_ns - act.last_status_ns >= self.cfg.status_period_ns:
+            act.last_status_ns = now_ns
+            text = f"{cmd.phase.value}: {cmd.remaining:.2f} m left"
+            out.statuses.append(Status(act.goal.stamp, GoalState.ACTIVE, cmd.remaining, text))
+        return out

@@ -1,0 +1,87 @@
+"""Goals and their reports: the goal record, the status of /driver/status, progress (stall) watching.
+
+/driver/status carries JSON `{"goal": "<sec>.<nanosec>", "state": ..., "remaining_m": float,
+"message": str}`: `goal` is the goal's header stamp (nanoseconds zero-padded to 9 digits), the
+state one of `GoalState`. No rclpy here.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from enum import Enum
+
+import numpy as np
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+
+
+class GoalState(Enum):
+    """The states a goal's report can have."""
+
+    ACTIVE = "active"
+    REACHED = "reached"
+    BLOCKED = "blocked"
+    ABORTED = "aborted"
+    REFUSED = "refused"
+
+    @property
+    def final(self) -> bool:
+        return self is not GoalState.ACTIVE
+
+
+def stamp_text(sec: int, nanosec: int) -> str:
+    """A header stamp as the status's goal key: "<sec>.<nanosec, 9 digits>"."""
+    return f"{int(sec)}.{int(nanosec):09d}"
+
+
+@dataclass(frozen=True)
+class Goal:
+    """A goal pose in map, keyed by its header stamp."""
+
+    stamp: str
+    pose: FloatArray
+
+
+@dataclass(frozen=True)
+class Status:
+    """One report on /driver/status."""
+
+    goal: str
+    state: GoalState
+    remaining_m: float
+    message: str
+
+    def to_json(self) -> str:
+        remaining = float(self.remaining_m) if math.isfinite(self.remaining_m) else -1.0
+        return json.dumps({"goal": self.goal, "state": self.state.value, "remaining_m": round(remaining, 4),
+                           "message": self.message}, separators=(",", ":"))
+
+
+class ProgressMonitor:
+    """Flags a stall: the progress measure has not dropped by `distance` for `timeout_ns`."""
+
+    def __init__(self, timeout_ns: int, distance: float) -> None:
+        self.timeout_ns = timeout_ns
+        self.distance = distance
+        self._best = math.inf
+        self._since: int | None = None
+
+    def reset(self, now_ns: int) -> None:
+        self._best = math.inf
+        self._since = now_ns
+
+    def stalled(self, now_ns: int, progress: float) -> bool:
+        """Feed the current remaining amount; True once it has not improved for the timeout."""
+        if self._since is None:
+            self._since = now_ns
+        if progress < self._best - self.distance:
+            self._best = progress
+            self._since = now_ns
+            return False
+        return now_ns - self._since > self.timeout_ns
+
+    def idle_s(self, now_ns: int) -> float:
+        return 0.0 if self._since is None else (now_ns - self._since) * 1e-9
