@@ -1,0 +1,75 @@
+"""The explorer's JSON inputs and its parameters (no ROS)."""
+from __future__ import annotations
+
+import json
+import math
+
+import pytest
+from subgoal_planner.exploration.params import ParamError, defaults, parse_start_pose, validate
+from subgoal_planner.exploration.planner import CoverMethod
+from subgoal_planner.exploration.protocol import (
+    DriverState,
+    ProtocolError,
+    ns_to_stamp_text,
+    parse_driver_status,
+    parse_executive_state,
+    same_stamp,
+    stamp_to_ns,
+)
+
+
+@pytest.mark.parametrize(("value", "ns"), [
+    ("12.000000345", 12_000_000_345), ("0.500000000", 500_000_000), ("12.5", 12_500_000_000), (12.5, 12_500_000_000),
+    (3, 3_000_000_000), ({"sec": 4, "nanosec": 7}, 4_000_000_007), ("x", None), (None, None), (True, None),
+    (float("nan"), None), ({"sec": "4"}, None),
+])
+def test_goal_stamps_in_every_form_the_driver_may_write(value: object, ns: int | None) -> None:
+    assert stamp_to_ns(value) == ns
+
+
+def test_stamp_text_round_trips_and_matches_within_a_microsecond() -> None:
+    ns = 1_797_162_024_623_456_789
+    assert ns_to_stamp_text(ns) == "1797162024.623456789"
+    assert stamp_to_ns(ns_to_stamp_text(ns)) == ns
+    assert same_stamp(ns, ns + 999) and not same_stamp(ns, ns + 2000) and not same_stamp(None, ns)
+
+
+def test_driver_status_parsing() -> None:
+    st = parse_driver_status(json.dumps({"goal": "5.000000001", "state": "blocked", "remaining_m": 1.5,
+                                         "message": "no path"}))
+    assert (st.goal_ns, st.state, st.remaining_m, st.message) == (5_000_000_001, DriverState.BLOCKED, 1.5, "no path")
+    st = parse_driver_status('{"state": "active"}')
+    assert st.goal_ns is None and math.isnan(st.remaining_m)
+    for bad in ("", "[1]", "{", '{"state": "flying"}', '{"goal": "1.0"}'):
+        with pytest.raises(ProtocolError):
+            parse_driver_status(bad)
+
+
+def test_executive_state_parsing() -> None:
+    assert parse_executive_state('{"state": "busy", "recognized": ["A"]}') == "busy"
+    for bad in ("busy", '{"state": ""}', '{"state": 3}', "[]"):
+        with pytest.raises(ProtocolError):
+            parse_executive_state(bad)
+
+
+def test_parameters_defaults_and_errors() -> None:
+    cfg = validate(defaults())
+    assert cfg.start_pose is None and cfg.mission.sensing_radius == 0.8 and cfg.mission.approach_distance == 0.6
+    assert cfg.mission.cover_method is CoverMethod.LATTICE
+    cfg = validate({"sensing_radius": 1, "cover_method": "greedy"}, [0, 1])
+    assert cfg.mission.sensing_radius == 1.0 and cfg.start_pose == (0.0, 1.0, 0.0)
+    assert cfg.mission.cover_method is CoverMethod.GREEDY
+    for values, start, msg in [
+        ({"sensing_radius": 0.0}, None, "sensing_radius"),
+        ({"dwell_s": "1"}, None, "dwell_s must be a number"),
+        ({"approach_attempts": 1.5}, None, "approach_attempts must be an integer"),
+        ({"prune_along_path": 1}, None, "prune_along_path must be true or false"),
+        ({"plan_margin": 0.9}, None, "plan_margin"),
+        ({"goal_timeout_s": math.inf}, None, "finite"),
+        ({"bogus": 1}, None, "unknown parameter"),
+        ({}, [1.0, math.nan, 0.0], "start_pose"),
+        ({}, "0,0,0", "start_pose"),
+    ]:
+        with pytest.raises(ParamError, match=msg):
+            validate(values, start)
+    assert parse_start_pose(None) is None
