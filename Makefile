@@ -25,7 +25,12 @@ build: $(STAMP)
 	cd ros_ws && VIRTUAL_ENV=$(VENV) flock .build.lock colcon --log-base log build --symlink-install --event-handlers console_cohesion- summary+ >/dev/null
 	$(PY) tools/venv_wrappers.py --workspace ros_ws --venv $(VENV)
 
+# the whole node graph on $(SCENARIO); subgoal-demo claims its own ROS domain, output in runs/<UTC timestamp>/
 demo: setup
+	$(VENV)/bin/subgoal-demo --scenario $(SCENARIO)
+
+# the paper's Table II on paper3 (no ROS): 100 trials with and without intermediate goals
+experiment: setup
 	$(PY) tools/with_domain.py -- $(VENV)/bin/subgoal-experiment --scenario paper3 --trials 100 --seed 1 --json runs/experiment_paper3.json --plot runs/series_paper3.png
 
 test: setup

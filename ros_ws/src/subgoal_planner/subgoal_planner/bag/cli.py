@@ -4,6 +4,7 @@
     subgoal-bag play BAG [--rate R] [--topics T ...] [--clock [HZ]] [--loop] [--start-offset S]
     subgoal-bag info BAG [--json]
     subgoal-bag recover BAG -o DIR
+    subgoal-bag analyse BAG [-o DIR] [--at TIME ...] [--scenario S]
 
 Each subcommand is a ``Command`` (arguments + run function) in ``COMMANDS``; a new one (e.g. an
 analysis command) is one more entry. Bad input prints one ``subgoal-bag: error: ...`` line and
@@ -242,12 +243,29 @@ def _recover_run(ns: argparse.Namespace, _ros_args: list[str]) -> int:
     return 0
 
 
+# -- analyse --------------------------------------------------------------------------------------
+
+
+def _analyse_args(p: argparse.ArgumentParser) -> None:
+    from .analyse import add_arguments
+
+    add_arguments(p)
+
+
+def _analyse_run(ns: argparse.Namespace, ros_args: list[str]) -> int:
+    from .analyse import run
+
+    return run(ns, ros_args)
+
+
 COMMANDS: tuple[Command, ...] = (
     Command("record", "record topics into a rosbag2 (MCAP) bag", _record_args, _record_run),
     Command("play", "publish a bag's messages with their original timing", _play_args, _play_run),
     Command("info", "topics, types, counts and duration of a bag", _info_args, _info_run),
     Command("recover", "rewrite a bag (e.g. a killed recording) as a complete bag", _recover_args,
             _recover_run),
+    Command("analyse", "recompute a run's summary.json, trajectory.png and --at snapshots from its bag",
+            _analyse_args, _analyse_run),
 )
 
 
