@@ -51,7 +51,11 @@ class ClosedLoop:
     """SimWorld + DriverCore; `run_until` steps physics and feeds odometry, scans and ticks."""
 
     def __init__(self, scenario: Scenario, sim: dict[str, Any] | None = None, params: dict[str, Any] | None = None,
-                 known: tuple[str, ...] | None = None, cmd_delay_steps: int = 3) -> None:
+                 known: tuple[str, ...] | None = None, cmd_delay_steps: int = 3, tick_skips: tuple[int, ...] = (1,),
+                 seed: int = 0) -> None:
+        """`known`: the objects the core is told about (default all); `cmd_delay_steps`: physics steps
+        between a command and its effect; `tick_skips`: control periods between two ticks, drawn at
+        random from this tuple (sim time advancing in jumps)."""
         self.world = SimWorld(scenario, SimConfig(**(sim or {})))
         self.cfg = self.world.cfg
         p = parse_params(params or {})
@@ -66,6 +70,9 @@ class ClosedLoop:
         self.delay_ns = cmd_delay_steps * round(self.cfg.physics_dt * 1e9)
         self.build_world()
         self._stamp = 0
+        self._rng = np.random.default_rng(seed)
+        self._skips = tick_skips
+        self._next_tick = 0
 
     def set_objects(self, ids: list[str]) -> None:
         """Tell the core these objects, at their true poses (a perfect perception)."""
@@ -142,8 +149,21 @@ class ClosedLoop:
             pts = scan_points(scan.angle_min, scan.angle_increment, scan.ranges, self.cfg.laser_range_min,
                               self.cfg.laser_range_max)
             self.core.on_scan(t, pts)
-        if t % self.period_ns == 0:
+        if t >= self._next_tick:
+            self._next_tick = t + self.period_ns * int(self._rng.choice(self._skips))
             self._take(self.core.tick(t))
+
+    def travelled(self) -> float:
+        """Metres the robot really moved so far."""
+        if len(self.rec.truth) < 2:
+            return 0.0
+        tr = np.array(self.rec.truth)[:, :2]
+        return float(np.linalg.norm(np.diff(tr, axis=0), axis=1).sum())
+
+    def truth_to(self, goal: tuple[float, float, float]) -> tuple[float, float]:
+        """(m, rad) from the true pose to a goal."""
+        p = self.world.robot_pose
+        return math.hypot(p[0] - goal[0], p[1] - goal[1]), abs(math.remainder(float(p[2] - goal[2]), 2 * math.pi))
 
     def truth_error(self) -> tuple[float, float]:
         """(m, rad) between the localised and the true pose now."""

@@ -22,7 +22,10 @@ Heading: `HeadingMode.FREE` (empty robot, a disk: turn to the goal heading right
 heading error grows, since the load's far corner swings with it).
 
 Commands are limited in acceleration using the *measured* time since the previous command (sim
-time may advance in jumps), converted to base_link with the heading at mid-period.
+time may advance in jumps), the component across the leg first (so a corner's sideways velocity
+is braked at full deceleration), and converted to base_link with the heading at mid-period. Ahead
+of a corner, braking and the switch to the next leg start `latency` seconds early (the pose is a
+little old and the command acts a little late).
 """
 
 from __future__ import annotations
@@ -83,6 +86,7 @@ class ControlSettings:
     settle_speed: float = 0.015  # m/s: the goal is reached only when the measured speed is below this
     settle_rate: float = 0.03  # rad/s: and the measured turn rate below this
     settle_time: float = 0.15  # s: all of it, on every command for this long (a late pose can mislead once)
+    latency: float = 0.1  # s from a pose to its command taking effect: braking and corners start this early
 
 
 @dataclass(frozen=True)
@@ -212,7 +216,7 @@ class PathFollower:
             if leg.is_turn:
                 if abs(wrap(leg.b[2] - pose[2])) > st.turn_tolerance:
                     break
-            elif float(np.dot(pose[:2] - leg.a[:2], leg.u)) < leg.length - 0.002:
+            elif float(np.dot(pose[:2] - leg.a[:2], leg.u)) < leg.length - 0.002 - self._lead(leg):
                 break
             self.leg += 1
         to_goal = self.goal[:2] - pose[:2]
@@ -250,7 +254,9 @@ class PathFollower:
         s = float(np.dot(rel, leg.u))
         e = rel - s * leg.u
         r = leg.length - s
-        v_along = max(_profile(r, leg.v_max, st.max_accel, st.position_gain, leg.v_end), min(st.min_speed, leg.v_max))
+        r_eff = r - self._lead(leg)  # where the robot will be when this command acts
+        v_along = max(_profile(r_eff, leg.v_max, st.max_accel, st.position_gain, leg.v_end),
+                      min(st.min_speed, leg.v_max) if r > 0.0 else 0.0)
         v_cross = -st.cross_track_gain * e
         norm = float(math.hypot(v_cross[0], v_cross[1]))
         if norm > 0.5 * st.max_speed:
@@ -266,10 +272,19 @@ class PathFollower:
         else:
             err = wrap(self.goal[2] - pose[2])
             w = math.copysign(_profile(abs(err), st.max_angular_speed, st.max_angular_accel, st.heading_gain), err)
-        return self._out(v_along * leg.u + v_cross, w, pose, dt)
+        return self._out(v_along * leg.u + v_cross, w, pose, dt, along=leg.u)
 
-    def _out(self, v: FloatArray, w: float, pose: FloatArray, dt: float, stop: bool = False) -> Command:
-        """Limit speed and acceleration, convert to base_link, package with the progress."""
+    def _lead(self, leg: Leg) -> float:
+        """Metres the robot moves along a leg during the latency, at the current commanded speed
+        (only ahead of a corner: before a stop the P law is left to do its job)."""
+        if leg.v_end <= 0.0:
+            return 0.0
+        return max(0.0, float(np.dot(self._v, leg.u))) * self.st.latency
+
+    def _out(self, v: FloatArray, w: float, pose: FloatArray, dt: float, stop: bool = False,
+             along: FloatArray | None = None) -> Command:
+        """Limit speed and acceleration (across the leg first: staying on the path beats speed),
+        convert to base_link, package with the progress."""
         st = self.st
         if stop:
             self._v[:] = 0.0
@@ -282,7 +297,18 @@ class PathFollower:
             dv = v - self._v
             lim = st.max_accel * dt
             n = float(math.hypot(dv[0], dv[1]))
-            if n > lim:
+            if lim <= 0.0:
+                dv = np.zeros(2)
+            elif n > lim and along is not None:
+                dv_along = float(np.dot(dv, along))
+                dv_cross = dv - dv_along * along
+                nc = float(math.hypot(dv_cross[0], dv_cross[1]))
+                if nc >= lim:
+                    dv = dv_cross * (lim / nc)
+                else:
+                    rest = math.sqrt(lim * lim - nc * nc)
+                    dv = dv_cross + max(-rest, min(rest, dv_along)) * along
+            elif n > lim:
                 dv *= lim / n
             self._v = self._v + dv
             lim_w = st.max_angular_accel * dt

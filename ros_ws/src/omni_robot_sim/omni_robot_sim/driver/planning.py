@@ -263,9 +263,12 @@ class DriverPlanner:
 
     def _rescue(self, fp: Footprint, pose: FloatArray, objects: Mapping[str, KnownObject], carried: str | None,
                 query: Callable[[FloatArray, FloatArray], PlanStatus]) -> FloatArray | None:
-        """The nearest pose (same heading, within rescue_radius) that the grid connects, reached by a free hop."""
+        """The nearest pose (same heading, within rescue_radius) that the grid connects, reached by a hop
+        that keeps MIN_CLEARANCE (or, from a pose already closer than that, gets no closer)."""
         step = 0.01
         rings = math.floor(self.rescue_radius / step + 1e-9)
+        # the hop may start in contact (a robot stopped against something) but must not get closer
+        need = min(MIN_CLEARANCE, self.pose_clearance(fp, pose, objects, carried)[0] - 1e-4)
         for k in range(1, rings + 1):
             r = k * step
             n = max(8, math.ceil(2.0 * math.pi * r / 0.006))
@@ -276,7 +279,7 @@ class DriverPlanner:
                     continue
                 if query(cand, cand) is not PlanStatus.OK:
                     continue
-                if self.hop_clearance(fp, pose, cand, objects, carried) >= MIN_CLEARANCE:
+                if self.hop_clearance(fp, pose, cand, objects, carried) >= need:
                     return cand
         return None
 

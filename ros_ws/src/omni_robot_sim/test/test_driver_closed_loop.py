@@ -1,0 +1,151 @@
+"""The driver's logic (DriverCore: localisation, planning, following, goals, lift) closing the loop on
+the simulator's world (SimWorld: physics, drifting odometry, noisy laser), in-process, no ROS."""
+
+from __future__ import annotations
+
+import copy
+import math
+from collections.abc import Iterator
+from typing import Any
+
+import numpy as np
+import pytest
+from driver_harness import ClosedLoop
+from omni_robot_sim.driver.goals import GoalState
+from subgoal_planner.core.scenario import Scenario, load_scenario, scenario_from_mapping
+
+
+@pytest.fixture
+def loops() -> Iterator[list[ClosedLoop]]:
+    made: list[ClosedLoop] = []
+    yield made
+    for loop in made:
+        loop.close()
+
+
+def make(loops: list[ClosedLoop], scenario: Scenario | None = None, **kw: Any) -> ClosedLoop:
+    loop = ClosedLoop(scenario if scenario is not None else load_scenario("field3"), **kw)
+    loops.append(loop)
+    return loop
+
+
+TOUR = [(2.3, 0.4, 0.0), (2.4, 2.45, math.pi / 2), (0.4, 2.5, math.pi), (0.4, 0.45, -math.pi / 2)]
+
+
+@pytest.mark.parametrize("drift", ["default", "doubled"])
+def test_scan_matching_keeps_the_pose_within_3_cm_over_a_10_m_drive(loops: list[ClosedLoop], drift: str) -> None:
+    sim: dict[str, Any] = {}
+    if drift == "doubled":
+        sim = {"odom_linear_scale_error": 0.03, "odom_angular_scale_error": 0.02, "odom_heading_noise": 0.02,
+               "odom_position_noise": 0.004, "seed": 3}
+    loop = make(loops, sim=sim)
+    k = 0
+    while loop.travelled() < 10.0:
+        goal = TOUR[k % len(TOUR)]
+        assert loop.run_until_final(loop.goal(*goal), 60.0).state is GoalState.REACHED
+        k += 1
+    loc, odo = loop.rec.errors()
+    print(f"\n[{drift} drift] {loop.travelled():.1f} m in {loop.world.time:.0f} s sim: localised error max "
+          f"{loc.max() * 1000:.1f} mm, mean {loc.mean() * 1000:.1f} mm; raw odometry error max "
+          f"{odo.max() * 1000:.0f} mm")
+    assert loc.max() < 0.03
+    assert odo.max() > 3 * loc.max() and odo.max() > 0.05  # the odometry alone did drift
+
+
+def test_goals_are_reached_within_a_centimetre_of_the_truth(loops: list[ClosedLoop]) -> None:
+    loop = make(loops)
+    for goal in [(2.3, 0.5, math.pi), (0.4, 2.4, 0.5), (1.2, 1.1, -1.0)]:
+        st = loop.run_until_final(loop.goal(*goal), 60.0)
+        assert st.state is GoalState.REACHED, st
+        d, yaw = loop.truth_to(goal)
+        assert d < 0.01 and yaw < math.radians(1.0)
+
+
+def test_sim_time_in_jumps_still_reaches_the_goal(loops: list[ClosedLoop]) -> None:
+    """Control ticks 1 to 4 periods apart (0.05-0.2 s of sim time between commands)."""
+    loop = make(loops, tick_skips=(1, 1, 2, 3, 4), seed=5)
+    goal = (2.3, 2.4, math.pi / 2)
+    st = loop.run_until_final(loop.goal(*goal), 90.0)
+    assert st.state is GoalState.REACHED, st
+    d, yaw = loop.truth_to(goal)
+    assert d < 0.015 and yaw < math.radians(1.5)
+    assert loop.world.watchdog_stops == 0
+
+
+def test_lifting_carrying_and_lowering_moves_the_object(loops: list[ClosedLoop]) -> None:
+    loop = make(loops)
+    ok, msg = loop.lift(True)
+    assert not ok and "not at a holding pose" in msg  # the simulator refuses away from a holding pose
+    hold = (0.55, 1.15, math.pi / 2)  # A at (0.55, 1.6, pi/2), holding (-0.45, 0, 0)
+    assert loop.run_until_final(loop.goal(*hold), 60.0).state is GoalState.REACHED
+    assert loop.lift(True) == (True, "A")
+    a0 = loop.world.object_pose("A")
+    goal = (0.55, 2.15, math.pi / 2)
+    stamp = loop.goal(*goal)
+    ok, msg = loop.lift(False)
+    assert not ok and "refused by the driver" in msg and "is active" in msg  # no lowering while driving
+    st = loop.run_until_final(stamp, 60.0)
+    assert st.state is GoalState.REACHED and "carrying object A" in loop.rec.statuses[-3].message + "".join(
+        s.message for s in loop.rec.statuses if s.goal == stamp)
+    ok, msg = loop.lift(False)
+    assert ok and "lowered object A" in msg
+    a1 = loop.world.object_pose("A")
+    assert math.hypot(a1[0] - a0[0], a1[1] - a0[1]) == pytest.approx(1.0, abs=0.02)
+    # the driver now plans with A where it set it down: a goal on it is refused
+    st = loop.run_until_final(loop.goal(float(a1[0]), float(a1[1]), 0.0), 5.0)
+    assert st.state is GoalState.REFUSED and "object A" in st.message
+
+
+def _blocked_bay() -> Scenario:
+    """field3 plus an object D closing the bay's entrance (x = 1.0 .. 1.3, 2.5 cm from either wall)."""
+    data = load_scenario("field3").to_dict()
+    data = copy.deepcopy(data)
+    data["objects"].append({"id": "D", "size": [0.3, 0.6], "start": [1.15, 3.175, 0.0], "goal": [1.0, 0.6, 0.0],
+                            "holding": [-0.4, 0.0, 0.0]})
+    return scenario_from_mapping(data, source="test:blocked_bay")
+
+
+def test_an_object_the_driver_does_not_know_blocks_the_goal(loops: list[ClosedLoop]) -> None:
+    loop = make(loops, _blocked_bay(), known=("A", "B", "C"), params={"stall_timeout": 3.0})
+    st = loop.run_until_final(loop.goal(2.3, 3.175, 0.0), 120.0)
+    assert st.state is GoalState.BLOCKED and "no progress" in st.message
+    assert any("replanned: no progress" in s.message for s in loop.rec.statuses)
+    # told about D, the driver refuses the same goal at once
+    loop.set_objects(["A", "B", "C", "D"])
+    loop.build_world()
+    st = loop.run_until_final(loop.goal(2.3, 3.175, 0.0), 5.0)
+    assert st.state is GoalState.REFUSED and "no collision-free path" in st.message
+
+
+def test_objects_the_driver_does_not_know_do_not_spoil_localisation(loops: list[ClosedLoop]) -> None:
+    """Nothing told about A, B, C: their laser returns are outliers to the map matching."""
+    loop = make(loops, known=(), params={"stall_timeout": 3.0})
+    for goal in [(1.3, 0.6, 0.0), (1.3, 1.9, 0.0), (2.3, 1.9, math.pi / 2)]:
+        loop.run_until_final(loop.goal(*goal), 60.0)  # may bump into objects: the pose is what counts
+    loc, _ = loop.rec.errors()
+    assert loc.max() < 0.03
+
+
+def test_a_new_goal_preempts_and_cancel_aborts_and_stops(loops: list[ClosedLoop]) -> None:
+    loop = make(loops)
+    first = loop.goal(2.3, 0.4, 0.0)
+    loop.run_for(2.0)
+    second = loop.goal(0.4, 2.4, 0.0)
+    old = loop.last_status(first)
+    assert old is not None and old.state is GoalState.ABORTED and old.message == f"pre-empted by goal {second}"
+    assert old.remaining_m > 0.3
+    loop.run_for(2.0)
+    ok, text, out = loop.core.cancel(loop.world.time_ns)
+    loop._take(out)
+    assert ok and text == f"cancelled goal {second}"
+    st = loop.last_status(second)
+    assert st is not None and st.state is GoalState.ABORTED and st.message == "cancelled"
+    loop.run_for(1.0)
+    assert np.abs(loop.world.velocity).max() < 1e-9  # stopped (zero commands, then the watchdog)
+    assert loop.core.cancel(loop.world.time_ns)[:2] == (False, "no active goal")
+
+
+def test_a_goal_inside_the_bay_wall_is_refused(loops: list[ClosedLoop]) -> None:
+    loop = make(loops)
+    st = loop.run_until_final(loop.goal(1.5, 2.8, 0.0), 5.0)
+    assert st.state is GoalState.REFUSED and "inside a wall or static obstacle" in st.message
