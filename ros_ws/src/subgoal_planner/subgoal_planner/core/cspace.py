@@ -70,12 +70,13 @@ class Footprint:
         corners = rect_corners(np.array(self.rect_pose), np.array(self.rect_size))
         return max(self.radius, float(np.linalg.norm(corners, axis=-1).max()))
 
-    def rect_corners_at(self, heading: float) -> FloatArray:
-        """Attached rectangle's corners (4, 2) relative to the robot centre at this heading."""
+    def rect_corners_at(self, heading: float | FloatArray) -> FloatArray:
+        """Attached rectangle's corners (..., 4, 2) relative to the robot centre at the heading(s)."""
         assert self.rect_pose is not None and self.rect_size is not None
         x, y, th = self.rect_pose
-        c, s = math.cos(heading), math.sin(heading)
-        pose = np.array([c * x - s * y, s * x + c * y, heading + th])
+        h = np.asarray(heading, dtype=np.float64)
+        c, s = np.cos(h), np.sin(h)
+        pose = np.stack([c * x - s * y, s * x + c * y, h + th], axis=-1)
         return rect_corners(pose, np.array(self.rect_size))
 
 
@@ -98,13 +99,18 @@ def footprint_hits_rect(
     if fp.rect_pose is None:
         return np.asarray(hit)
     b_normals = _normals(obstacle)
-    for heading in headings:
-        f = fp.rect_corners_at(float(heading))
-        normals = np.concatenate([b_normals, _normals(f)])
-        normals = np.concatenate([normals, -normals])  # (8, 2)
-        # p collides iff for every axis n: n.p < max_b n.b - min_f n.f + clearance
-        h = (obstacle @ normals.T).max(axis=0) - (f @ normals.T).min(axis=0) + clearance
-        hit |= ((points @ normals.T) < h).all(axis=1)
+    heads = np.atleast_1d(np.asarray(headings, dtype=np.float64))
+    f = fp.rect_corners_at(heads)  # (Hd, 4, 2)
+    e = np.stack([f[:, 1] - f[:, 0], f[:, 3] - f[:, 0]], axis=1)
+    f_normals = e / np.linalg.norm(e, axis=-1, keepdims=True)  # (Hd, 2, 2)
+    normals = np.concatenate([np.broadcast_to(b_normals, (len(heads), 2, 2)), f_normals], axis=1)
+    normals = np.concatenate([normals, -normals], axis=1)  # (Hd, 8, 2)
+    # p collides at heading h iff for every axis n: n.p < max_b n.b - min_f n.f + clearance
+    h_lim = (np.einsum("ck,hak->hac", obstacle, normals).max(axis=2)
+             - np.einsum("hck,hak->hac", f, normals).min(axis=2) + clearance)  # (Hd, 8)
+    proj = points @ normals.reshape(-1, 2).T  # (M, Hd * 8)
+    inside = (proj < h_lim.reshape(1, -1)).reshape(len(points), len(heads), 8)
+    hit |= inside.all(axis=2).any(axis=1)
     return np.asarray(hit)
 
 
@@ -205,8 +211,10 @@ class CSpace:
         c = self.grid.cell
         fx, fy = pose[0] / c, pose[1] / c
         bq, br = math.floor(fx), math.floor(fy)
-        key = (round(fx - bq, 9), round(fy - br, 9), round(float(pose[2]) % (2 * math.pi), 9),
-               round(float(size[0]), 9), round(float(size[1]), 9))
+        # keys (and the template's geometry) at 1e-5 cell and 1e-7 rad: poses that differ by float
+        # rounding share a template; the geometric error is far below the clearance
+        key = (round(fx - bq, 5), round(fy - br, 5), round(float(pose[2]) % (2 * math.pi), 7),
+               round(float(size[0]), 6), round(float(size[1]), 6))
         hit = self._templates.get(key)
         if hit is not None:
             self._templates.move_to_end(key)
@@ -218,8 +226,8 @@ class CSpace:
         dq, dr = np.meshgrid(off, off)
         # local frame: base cell's lower-left corner at the origin
         pts = np.stack([(dq.ravel() + 0.5) * c, (dr.ravel() + 0.5) * c], axis=1)
-        local_pose = np.array([(fx - bq) * c, (fy - br) * c, pose[2]])
-        corners = rect_corners(local_pose, size)
+        local_pose = np.array([key[0] * c, key[1] * c, key[2]])
+        corners = rect_corners(local_pose, np.array([key[3], key[4]]))
         blocked = np.zeros((2, self.n_layers, 2 * p + 1, 2 * p + 1), dtype=bool)
         for k in range(self.n_layers):
             blocked[0, k] = footprint_hits_rect(pts, self.footprint, self.headings[k : k + 1], corners,

@@ -64,29 +64,41 @@ def plan_transition(
     robot: FloatArray,
     target: FloatArray,
     movable: np.ndarray,
+    first: bool = False,
 ) -> list[int] | None:
     """Cheapest order in which to carry the objects that differ from `target` straight to their
-    target configurations (every permutation is tried, each transfer planned on the grid).
-    Returns the order, or None when no order works without temporary moves."""
-    from itertools import permutations
+    target configurations, each once (each transfer planned on the grid); with `first`, the first
+    feasible order found. None when no order works without temporary moves.
 
+    A depth-first search over orders: orders sharing a prefix share its planning, and a transfer
+    that fails cuts every order that starts with it."""
     from .world import TransferStatus, same_configs
 
     diff = [int(i) for i in np.nonzero(~same_configs(state, target))[0]]
-    if any(i not in set(movable.tolist()) for i in diff):
+    allowed = set(np.asarray(movable).tolist())
+    if any(i not in allowed for i in diff):
         return None
-    best: tuple[float, list[int]] | None = None
-    for order in permutations(diff):
-        s, r, total = state, robot, 0.0
-        for i in order:
+    if not diff:
+        return []
+    best: list[tuple[float, list[int]]] = []
+
+    def dfs(s: FloatArray, r: FloatArray, total: float, done: list[int], left: list[int]) -> bool:
+        if not left:
+            if not best or total < best[0][0]:
+                best[:] = [(total, list(done))]
+            return first
+        for i in left:
+            if best and total >= best[0][0]:
+                return False
             res = world.transfer(s, r, i, target[i])
             if res.status is not TransferStatus.DONE:
-                break
-            s, r, total = res.state, res.robot, total + res.distance
-        else:
-            if best is None or total < best[0]:
-                best = (total, list(order))
-    return None if best is None else best[1]
+                continue
+            if dfs(res.state, res.robot, total + res.distance, [*done, i], [j for j in left if j != i]):
+                return True
+        return False
+
+    dfs(state, robot, 0.0, [], diff)
+    return best[0][1] if best else None
 
 
 def plan_with_detour(

@@ -241,7 +241,7 @@ class Library:
             p = f"set{k}_"
             arrays[p + "initial"] = gs.initial
             arrays[p + "offsets"] = gs.offsets
-            arrays[p + "states"] = gs.states.astype(np.float32)
+            arrays[p + "states"] = gs.states
             arrays[p + "allowed"] = gs.allowed
             arrays[p + "task"] = gs.task.astype(np.int8)
             arrays[p + "no_ig_distance"] = gs.no_ig_distance
@@ -414,9 +414,11 @@ def run_from_library(
     if planned:
         cands = lib.candidates(world.ids, state, candidates)
         every = np.arange(world.n_objects)
-        direct = [c for c in cands if plan_transition(world, state, robot, c.series.states[c.index], every) is not None]
-        if direct:
-            sel = direct[0]
+        reachable = (c for c in cands
+                     if plan_transition(world, state, robot, c.series.states[c.index], every, first=True) is not None)
+        direct = next(reachable, None)
+        if direct is not None:
+            sel = direct
             return sel, follow_series_planned(world, state, robot, sel.series, rng, start=sel.index,
                                               max_steps=max_steps)
         # no goal nearby is reachable directly: one temporary move first, for the nearest few goals

@@ -183,7 +183,7 @@ class Rearranger:
             return None
         every = np.arange(len(state))
         for cand in cands:
-            if plan_transition(self.world, state, robot, cand.series.states[cand.index], every) is not None:
+            if plan_transition(self.world, state, robot, cand.series.states[cand.index], every, first=True) is not None:
                 return cand
         return cands[0] if cands else None
 

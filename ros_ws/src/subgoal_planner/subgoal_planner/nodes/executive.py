@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 import sys
+import time
 from dataclasses import dataclass
 from enum import Enum
 from pathlib import Path
@@ -53,6 +54,7 @@ from .conversions import (
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 EVENTS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
 WARN_PERIOD_S = 5.0
+ACK_WALL_S = 2.0  # wall seconds without a driver status for a goal before it is sent again
 
 
 class ParameterError(ValueError):
@@ -129,6 +131,9 @@ class Task:
     purpose: Purpose
     goal_key: str = ""
     goal_sent_at: float = 0.0
+    goal_msg: PoseStamped | None = None
+    acked: bool = False
+    sent_wall: float = 0.0
     lift_attempts: int = 0
 
 
@@ -288,6 +293,7 @@ class ExecutiveNode(Node):
         task = self.task
         if task is None or goal != task.goal_key:
             return
+        task.acked = True
         if state == "reached":
             if self.phase is Phase.GO_HOLD:
                 self._lift(True)
@@ -323,6 +329,9 @@ class ExecutiveNode(Node):
             self._startup()
             return
         if self.robot is None or self.world is None or self.rearranger is None:
+            return
+        if self.pub_goal.get_subscription_count() == 0 or not self.lift_client.service_is_ready():
+            self.warn("driver", "waiting for the driver (/goal_pose subscriber, /driver/lift service)")
             return
         if self.task is not None:
             self._watch_task()
@@ -406,13 +415,20 @@ class ExecutiveNode(Node):
         stamp = self.get_clock().now().to_msg()
         self.task.goal_key = stamp_key(stamp)
         self.task.goal_sent_at = self.now()
+        self.task.goal_msg = pose_stamped(pose, stamp)
+        self.task.acked = False
+        self.task.sent_wall = time.monotonic()
         self.phase = phase
-        self.pub_goal.publish(pose_stamped(pose, stamp))
+        self.pub_goal.publish(self.task.goal_msg)
 
     def _watch_task(self) -> None:
         task = self.task
         assert task is not None
         moving = self.phase in (Phase.GO_HOLD, Phase.GO_TARGET)
+        if moving and not task.acked and task.goal_msg is not None and time.monotonic() - task.sent_wall > ACK_WALL_S:
+            # no status for this goal yet (the driver may not have been matched when it was sent): send it again
+            task.sent_wall = time.monotonic()
+            self.pub_goal.publish(task.goal_msg)
         if moving and self.now() - task.goal_sent_at > self.params.goal_timeout_s:
             self._task_failed("the driver did not reach the goal in time")
             return

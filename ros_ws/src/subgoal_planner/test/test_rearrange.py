@@ -1,0 +1,75 @@
+"""The executive's decisions (core.rearrange) on field3: one object, the library, reselection."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from subgoal_planner.core.library import Library, build_library, fresh_initial_states
+from subgoal_planner.core.rearrange import DecisionKind, Purpose, Rearranger
+from subgoal_planner.core.scenario import load_scenario
+from subgoal_planner.core.world import TransferStatus, World, same_configs
+
+
+@pytest.fixture(scope="module")
+def lib() -> Library:
+    return build_library(load_scenario("field3"), initial_states=6, seed=2, workers=1)
+
+
+def run(rearranger: Rearranger, world: World, state: np.ndarray, robot: np.ndarray, limit: int = 40) -> tuple:
+    decisions = []
+    for _ in range(limit):
+        d = rearranger.decide(state, robot)
+        decisions.append(d)
+        if d.move is None:
+            break
+        res = world.transfer(state, robot, d.move.obj, d.move.target)
+        assert res.status is TransferStatus.DONE, (d, res.status)
+        state, robot = res.state, res.robot
+    return decisions, state
+
+
+def test_one_object_goes_straight_to_its_goal(lib: Library) -> None:
+    scen = load_scenario("field3")
+    world = World.from_scenario(scen).subset([0])
+    r = Rearranger(world, scen.goal_state()[:1], lib, np.random.default_rng(0))
+    decisions, state = run(r, world, scen.start_state()[:1], np.array(scen.robot_start))
+    assert [d.kind for d in decisions] == [DecisionKind.DIRECT, DecisionKind.DONE]
+    assert decisions[0].move is not None and decisions[0].move.purpose is Purpose.GOAL
+    assert same_configs(state, scen.goal_state()[:1]).all()
+
+
+def test_library_series_is_selected_once_and_followed_to_the_goal(lib: Library) -> None:
+    scen = load_scenario("field3")
+    world = World.from_scenario(scen)
+    for state, robot in fresh_initial_states(world, scen, lib, seed=9, count=3):
+        r = Rearranger(world, scen.goal_state(), lib, np.random.default_rng(1))
+        decisions, final = run(r, world, state, robot)
+        assert decisions[-1].kind is DecisionKind.DONE
+        assert same_configs(final, scen.goal_state()).all()
+        moves = [d for d in decisions if d.move is not None]
+        assert moves[0].kind is DecisionKind.LIBRARY and moves[0].reselected
+        assert sum(d.reselected for d in moves) == 1  # no reselection while the state follows the plan
+        assert len({d.selection.series_id for d in moves if d.selection is not None}) == 1
+
+
+def test_objects_must_be_in_library_order(lib: Library) -> None:
+    scen = load_scenario("field3")
+    world = World.from_scenario(scen).subset([1, 0])  # B, A
+    with pytest.raises(ValueError, match="library's order"):
+        Rearranger(world, scen.goal_state()[[1, 0]], lib, np.random.default_rng(0))
+
+
+def test_external_change_leads_to_reselection(lib: Library) -> None:
+    scen = load_scenario("field3")
+    world = World.from_scenario(scen)
+    state, robot = fresh_initial_states(world, scen, lib, seed=4, count=1)[0]
+    r = Rearranger(world, scen.goal_state(), lib, np.random.default_rng(1))
+    first = r.decide(state, robot)
+    assert first.reselected and first.move is not None
+    res = world.transfer(state, robot, first.move.obj, first.move.target)
+    moved = res.state.copy()
+    # someone displaces another object: the plan under way no longer applies
+    other = (first.move.obj + 1) % 3
+    moved[other] = world.random_temporary(other, np.random.default_rng(5))
+    nxt = r.decide(moved, res.robot)
+    assert nxt.reselected and nxt.kind in (DecisionKind.LIBRARY, DecisionKind.DETOUR)

@@ -1,0 +1,190 @@
+"""Topic-level tests of the real `executive` process. The test plays driver and perception
+(a test double in the probe): goals are 'reached' at once, lifting succeeds only at a holding
+pose, and a lowered object is reported where the robot put it."""
+from __future__ import annotations
+
+import json
+import math
+import threading
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import OccupancyGrid
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import String
+from std_srvs.srv import SetBool, Trigger
+from visualization_msgs.msg import Marker, MarkerArray
+
+from subgoal_planner.core.geometry import compose, inverse
+from subgoal_planner.core.library import build_library
+from subgoal_planner.core.scenario import load_scenario
+from subgoal_planner.core.world import occupancy_from_scenario
+from subgoal_planner.nodes.conversions import pose_msg, pose_stamped, stamp_key
+
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+pytestmark = pytest.mark.topic
+
+
+class FakeRobot:
+    """Driver + perception stand-in: exact poses, instant motion."""
+
+    def __init__(self, probe: Any, scenario: str, known: list[str]) -> None:
+        self.scen = load_scenario(scenario)
+        self.node = probe.node
+        self.lock = threading.Lock()
+        self.robot = np.array(self.scen.robot_start)
+        self.poses = {o.id: np.array(o.start) for o in self.scen.objects}
+        self.known = list(known)
+        self.carrying: str | None = None
+        self.lift_calls: list[bool] = []
+        self.pub_map = self.node.create_publisher(OccupancyGrid, "/map", LATCHED)
+        self.pub_objects = self.node.create_publisher(MarkerArray, "/objects", LATCHED)
+        self.pub_pose = self.node.create_publisher(PoseStamped, "/robot_pose", 10)
+        self.pub_status = self.node.create_publisher(String, "/driver/status", LATCHED)
+        self.node.create_subscription(PoseStamped, "/goal_pose", self.on_goal, 10)
+        self.node.create_service(SetBool, "/driver/lift", self.on_lift)
+        self.node.create_service(Trigger, "/driver/cancel", lambda req, res: res)
+        self.node.create_timer(0.1, self.tick)
+        self.publish_map()
+        self.publish_objects()
+
+    def publish_map(self) -> None:
+        occ = occupancy_from_scenario(self.scen)
+        msg = OccupancyGrid()
+        msg.header.frame_id = "map"
+        msg.info.resolution = self.scen.cell
+        msg.info.width, msg.info.height = occ.shape[1], occ.shape[0]
+        msg.info.origin.orientation.w = 1.0
+        msg.data = [100 if v else 0 for v in occ.ravel()]
+        self.pub_map.publish(msg)
+
+    def publish_objects(self) -> None:
+        out = MarkerArray()
+        for k, oid in enumerate(self.known):
+            obj = self.scen.objects[self.scen.index(oid)]
+            p = self.poses[oid]
+            cube = Marker(ns="objects", id=k, type=Marker.CUBE, action=Marker.ADD, text=oid)
+            cube.header.frame_id = "map"
+            cube.pose = pose_msg(p[0], p[1], p[2], 0.125)
+            cube.scale.x, cube.scale.y, cube.scale.z = obj.size[0], obj.size[1], 0.25
+            text = Marker(ns="objects_info", id=k, type=Marker.TEXT_VIEW_FACING, action=Marker.ADD)
+            text.header.frame_id = "map"
+            text.text = json.dumps({"id": oid, "target": list(obj.goal), "holding": list(obj.holding),
+                                    "size": list(obj.size), "faces": [0], "seen": 1})
+            out.markers += [cube, text]
+        self.pub_objects.publish(out)
+
+    def tick(self) -> None:
+        with self.lock:
+            self.pub_pose.publish(pose_stamped(self.robot, self.node.get_clock().now().to_msg()))
+
+    def on_goal(self, msg: PoseStamped) -> None:
+        from subgoal_planner.nodes.conversions import pose_from_msg
+
+        with self.lock:
+            self.robot = pose_from_msg(msg.pose)
+            if self.carrying is not None:
+                obj = self.scen.objects[self.scen.index(self.carrying)]
+                self.poses[self.carrying] = compose(self.robot, inverse(np.array(obj.holding)))
+        self.pub_status.publish(String(data=json.dumps({"goal": stamp_key(msg.header.stamp), "state": "reached",
+                                                        "remaining_m": 0.0, "message": ""})))
+
+    def on_lift(self, req: SetBool.Request, res: SetBool.Response) -> SetBool.Response:
+        with self.lock:
+            self.lift_calls.append(bool(req.data))
+            if req.data:
+                for o in self.scen.objects:
+                    hold = compose(self.poses[o.id], np.array(o.holding))
+                    if math.hypot(*(hold[:2] - self.robot[:2])) < 0.01:
+                        self.carrying = o.id
+                        res.success, res.message = True, o.id
+                        return res
+                res.success, res.message = False, "refused: not at a holding pose"
+                return res
+            if self.carrying is None:
+                res.success, res.message = False, "refused: nothing is lifted"
+                return res
+            oid, self.carrying = self.carrying, None
+            res.success, res.message = True, f"lowered object {oid}"
+        self.publish_objects()
+        return res
+
+    def recognize(self, oid: str) -> None:
+        self.known.append(oid)
+        self.publish_objects()
+
+    def at_goal(self, oid: str) -> bool:
+        g = np.array(self.scen.objects[self.scen.index(oid)].goal)
+        return bool(np.abs(self.poses[oid] - g).max() < 1e-6)
+
+
+@pytest.fixture(scope="module")
+def library(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    path = tmp_path_factory.mktemp("lib") / "field3.npz"
+    build_library(load_scenario("field3"), initial_states=4, seed=3, workers=2).save(path)
+    return path
+
+
+def events(probe: Any) -> list[dict[str, Any]]:
+    return [json.loads(m.data) for m in list(probe.messages["/executive/events"])]
+
+
+def state(probe: Any) -> dict[str, Any] | None:
+    msg = probe.latest("/executive/state")
+    return None if msg is None else json.loads(msg.data)
+
+
+def test_one_object_then_reselection_for_three(launch: Any, probe: Any, library: Path) -> None:
+    probe.subscribe("/executive/events", String, QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
+    probe.subscribe("/executive/state", String, LATCHED)
+    probe.subscribe("/executive/markers", MarkerArray, LATCHED)
+    fake = FakeRobot(probe, "field3", ["A"])
+    exe = launch("subgoal_planner", "executive", params={"scenario": "field3", "library": str(library)})
+    # one recognized object: carried straight to its goal, then idle
+    probe.wait_for(lambda: fake.at_goal("A") and (state(probe) or {}).get("state") == "idle", 120,
+                   "A carried to its goal")
+    assert exe.alive()
+    sel = [e for e in events(probe) if e["type"] == "selected"]
+    assert sel and sel[0]["kind"] == "direct" and sel[0]["goal_set"] == ["A"]
+    # two more objects appear: the library's series for {A, B, C} is selected and followed
+    fake.recognize("B")
+    fake.recognize("C")
+    probe.wait_for(lambda: all(fake.at_goal(o) for o in "ABC") and (state(probe) or {}).get("all_at_goal"), 180,
+                   "all objects at their goals")
+    ev = events(probe)
+    kinds = [e["type"] for e in ev]
+    assert kinds.count("discovered") == 3
+    lib_sel = [e for e in ev if e["type"] == "selected" and e["kind"] == "library"]
+    assert lib_sel and lib_sel[-1]["goal_set"] == ["A", "B", "C"] and lib_sel[-1]["series"] is not None
+    done = [e for e in ev if e["type"] == "task_done"]
+    assert done and all(e["ok"] for e in done)
+    assert "finished" in kinds
+    assert probe.count("/executive/markers") > 0
+    assert fake.carrying is None
+
+
+def test_restart_resumes_from_transient_local_topics(launch: Any, probe: Any, library: Path) -> None:
+    probe.subscribe("/executive/events", String, QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
+    probe.subscribe("/executive/state", String, LATCHED)
+    fake = FakeRobot(probe, "field3", ["A", "B", "C"])
+    exe = launch("subgoal_planner", "executive", params={"scenario": "field3", "library": str(library)})
+    probe.wait_for(lambda: fake.carrying is not None, 120, "the executive to lift an object")
+    exe.kill()  # SIGKILL while carrying
+    carried = fake.carrying
+    n_lifts = len(fake.lift_calls)
+    exe2 = launch("subgoal_planner", "executive", params={"scenario": "field3", "library": str(library)})
+    # the new process first lowers what is on the lift, then finishes the job with no object lost
+    probe.wait_for(lambda: len(fake.lift_calls) > n_lifts, 60, "the restarted executive to use the lift")
+    assert fake.lift_calls[n_lifts] is False and carried is not None
+    probe.wait_for(lambda: all(fake.at_goal(o) for o in "ABC"), 180, "all objects at their goals after restart")
+    assert exe2.alive() and fake.carrying is None
+
+
+def test_bad_parameter_exits_2_with_one_line(launch: Any, tmp_path: Path) -> None:
+    proc = launch("subgoal_planner", "executive", params={"library": str(tmp_path / "missing.npz")})
+    assert proc.proc.wait(60) == 2
+    lines = [x for x in proc.log().splitlines() if x.strip()]
+    assert lines[-1].startswith("executive: error: parameter library") and "Traceback" not in proc.log()
