@@ -34,7 +34,7 @@ def test_node_table(tmp_path: Path) -> None:
     for name in ("driver", "perception", "explorer", "executive"):
         assert specs[name].params["use_sim_time"] is True
     assert specs["executive"].params["library"] == str(tmp_path / "lib.npz")
-    assert specs["executive"].params["scenario"] == "field3"
+    assert specs["executive"].params["scenario"] == "field3" and specs["executive"].params["seed"] == 3
     assert (specs["sim"].pkg, specs["perception"].pkg, specs["explorer"].pkg) == (
         "omni_robot_sim", "qr_perception", "subgoal_planner")
     cmd = specs["sim"].command(ROOT / "ros_ws" / "install")
@@ -104,6 +104,8 @@ def test_stop_processes_signals_then_kills(tmp_path: Path) -> None:
     t0 = time.monotonic()
     ended = stop_processes(procs, timeout_s=1.5, sig=signal.SIGINT)
     assert time.monotonic() - t0 < 10
-    assert ended == {"stubborn": "killed (SIGKILL after 1.5 s)", "polite": f"exit {-signal.SIGINT}"}
+    assert {k: v["end"] for k, v in ended.items()} == {"stubborn": "killed (SIGKILL after 1.5 s)",
+                                                       "polite": f"exit {-signal.SIGINT}"}
+    assert ended["polite"]["pid"] == procs[1].pid
     assert not any(p.alive() for p in procs)
     assert (tmp_path / "logs" / "polite.log").read_text().startswith("$ ")

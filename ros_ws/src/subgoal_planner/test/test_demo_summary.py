@@ -169,6 +169,7 @@ def test_interrupted_or_stopped_runs_say_so_first() -> None:
     rec.robot.append(PoseRecord(99.0, (2.0, 2.0, 0.0)))
     s = build_summary(rec, SCEN, stopped_by="timeout after 300 s wall")
     assert s["reason"].startswith("timeout after 300 s wall; robot ")
+    assert build_summary(rec, SCEN, stopped_by="finished")["reason"].startswith("robot ")
     # a run that reached everything is a success whatever stopped it
     assert build_summary(finished_run(), SCEN, stopped_by="timeout after 300 s wall")["success"]
 

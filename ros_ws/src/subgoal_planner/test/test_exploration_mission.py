@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pytest
 from subgoal_planner.core.scenario import load_scenario
-from subgoal_planner.core.world import occupancy_from_scenario
+from subgoal_planner.core.world import World, occupancy_from_scenario
 from subgoal_planner.exploration.approach import Candidate
 from subgoal_planner.exploration.grid import KnownObject, MapGrid
 from subgoal_planner.exploration.mission import Explorer, GoalCommand, GoalKind, MissionConfig, Phase, PointStatus
@@ -47,7 +47,7 @@ class Sim:
     explorer: Explorer
     boxes: list[Box]
     robot: np.ndarray
-    planner_world: object
+    planner_world: World
     now: int = 0
     path: list[np.ndarray] = field(default_factory=list)
     goal: GoalCommand | None = None
@@ -74,7 +74,12 @@ class Sim:
                 if self.goal is not None:
                     self.status(DriverState.ABORTED, self.goal.stamp_ns)
                 self.goal = cmd
-                plan = self.planner_world.plan_empty(self.robot, np.array(cmd.pose), np.zeros((0, 3)))
+                known = list(self.recognized.values())
+                world = World(self.planner_world.grid, self.planner_world.occupied, self.planner_world.robot_radius,
+                              [b.object_id for b in known], np.array([b.size for b in known]).reshape(-1, 2),
+                              np.zeros((len(known), 3)))
+                state = np.array([b.pose for b in known]).reshape(-1, 3)
+                plan = world.plan_empty(self.robot, np.array(cmd.pose), state)
                 assert plan.ok, (self.robot, cmd)
                 self.path = _densify(plan.poses, SPEED * DT / 1e9)
                 self.status(DriverState.ACTIVE, cmd.stamp_ns)
@@ -108,7 +113,7 @@ class Sim:
                 if d <= 0.9 and in_front and facing and self.goal is None:
                     self.recognized[box.object_id] = box
                     self.explorer.on_objects([KnownObject(b.object_id, b.pose, b.size)
-                                              for b in self.recognized.values()])
+                                              for b in self.recognized.values()], self.now)
                     self.explorer.on_executive("busy")
                     self.busy_log.append(box.object_id)
                     self.busy_ticks = 20

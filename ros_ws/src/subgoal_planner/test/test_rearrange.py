@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from subgoal_planner.core.library import Library, build_library, fresh_initial_states
 from subgoal_planner.core.rearrange import DecisionKind, Purpose, Rearranger
 from subgoal_planner.core.scenario import load_scenario

@@ -180,7 +180,7 @@ class ExplorerNode(Node):
         self.mission.on_candidates(cands)
 
     def on_objects(self, msg: MarkerArray) -> None:
-        self.mission.on_objects(objects_from_markers(msg))
+        self.mission.on_objects(objects_from_markers(msg), self._now())
 
     def on_executive(self, msg: String) -> None:
         self.mission.on_executive(parse_executive_state(msg.data))
