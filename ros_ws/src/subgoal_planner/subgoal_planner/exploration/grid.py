@@ -108,9 +108,10 @@ class DiskSpace:
         free, _ = self.world.disk.masks(poses, sizes)
         return np.ascontiguousarray(free[0])
 
-    def reachable(self, free: BoolArray, x: float, y: float) -> BoolArray:
-        """The 8-connected component of `free` the robot at (x, y) is in (all False if it stands nowhere)."""
-        seed = self.nearest_free(free, x, y)
+    def reachable(self, free: BoolArray, x: float, y: float, max_cells: int = 3) -> BoolArray:
+        """The 8-connected component of `free` the robot at (x, y) is in, through the free cell
+        nearest to it within max_cells (all False if there is none)."""
+        seed = self.nearest_free(free, x, y, max_cells)
         out = np.zeros_like(free)
         if seed is None:
             return out

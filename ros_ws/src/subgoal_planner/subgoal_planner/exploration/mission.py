@@ -87,6 +87,7 @@ class MissionConfig:
     status_timeout_s: float = 5.0
     retry_delay_s: float = 1.0
     max_aborts: int = 2
+    object_settle_s: float = 2.0
     foreign_hold_s: float = 5.0
     candidate_merge_dist: float = 0.3
     object_margin: float = 0.15
@@ -100,6 +101,7 @@ class _Point:
     point: TourPoint
     status: PointStatus = PointStatus.PENDING
     note: str = ""
+    retried: bool = False
 
 
 @dataclass
@@ -157,6 +159,8 @@ class Explorer:
         self._dwell_until = 0
         self._hold_until = 0  # retry delay after an abort / a failed return
         self._foreign_until = 0
+        self._settle_until = 0
+        self._streak = 0  # goals failed in a row
         self._last_stamp = 0
         self._target: tuple[GoalKind, tuple[float, float, float]] | None = None
         self._aborts = 0  # aborts of the current target in a row
@@ -187,8 +191,13 @@ class Explorer:
         if self.coverage is not None:
             self.coverage.mark(x, y)
 
-    def on_objects(self, objects: Sequence[KnownObject]) -> None:
-        self.objects = list(objects)
+    def on_objects(self, objects: Sequence[KnownObject], now_ns: int) -> None:
+        """The recognized set. When it changes the driver rebuilds its planner: no goal for
+        `object_settle_s`, so the next one is planned with the new objects."""
+        new = list(objects)
+        if sorted(o.object_id for o in new) != sorted(o.object_id for o in self.objects):
+            self._settle_until = now_ns + round(self.cfg.object_settle_s * NS)
+        self.objects = new
 
     def on_candidates(self, candidates: Sequence[Candidate]) -> None:
         self.candidates = list(candidates)
@@ -231,7 +240,7 @@ class Explorer:
     def clock_jumped(self) -> None:
         """The clock went back (a restarted simulation): drop timers, re-send the current goal."""
         self.goal = None
-        self._hold_until = self._foreign_until = self._dwell_until = 0
+        self._hold_until = self._foreign_until = self._dwell_until = self._settle_until = 0
         self._last_stamp = 0
 
     def tick(self, now: int) -> GoalCommand | None:
@@ -258,7 +267,7 @@ class Explorer:
         if now < self._foreign_until:
             self.reason = "another goal is active on the driver"
             return None
-        if now < self._hold_until:
+        if now < self._hold_until or now < self._settle_until:
             return None
         self.reason = ""
         # the candidate being approached: read meanwhile, or done dwelling
@@ -304,6 +313,8 @@ class Explorer:
             while self.index < len(self.points) and self._point_covered(self.index):
                 self._mark(self.index, PointStatus.COVERED, "sensed on the way")
                 self.index += 1
+            while self.index < len(self.points) and not self._still_usable(self.index):
+                self.index += 1
             if self.index >= len(self.points) and not self._mop_up():
                 self.phase = Phase.RETURNING
                 self._log(f"tour done, coverage {self.coverage_fraction:.1%}: returning to the start")
@@ -319,6 +330,7 @@ class Explorer:
         assert self.goal is not None
         kind = self.goal.cmd.kind
         self.goal = None
+        self._streak = 0
         if kind is GoalKind.TOUR and self.phase is Phase.EXPLORING:
             self._mark(self.index, PointStatus.REACHED)
             self.index += 1
@@ -334,7 +346,14 @@ class Explorer:
         assert self.goal is not None
         kind = self.goal.cmd.kind
         self.goal = None
+        self._streak += 1
+        if self._streak >= 2:  # failing everywhere: the robot's own situation, give it time
+            backoff = self.cfg.retry_delay_s * 2 ** min(self._streak - 2, 2)
+            self._hold_until = max(self._hold_until, now + round(backoff * NS))
+            self._log(f"{self._streak} goals failed in a row: next one in {backoff:g} s")
         if kind is GoalKind.TOUR and self.phase is Phase.EXPLORING:
+            if self._moved_off_objects(self.index):  # an object recognized meanwhile: once more, moved
+                return
             self._log(f"tour point {self.index} skipped ({why})")
             self._mark(self.index, PointStatus.SKIPPED, why)
             self.index += 1
@@ -421,6 +440,37 @@ class Explorer:
         self._log(f"tour: {len(plan.points)} points, {plan.length:.2f} m (grid: nearest neighbour "
                   f"{plan.grid_length_nn:.2f} m, 2-opt {plan.grid_length:.2f} m), {plan.n_target} of {plan.n_free} "
                   f"free cells to sense, planned in {plan.seconds * 1000:.0f} ms")
+
+    def _moved_off_objects(self, i: int) -> bool:
+        """After a failure: move point i off the recognized objects if it stands on one (once)."""
+        if self.planner is None or self.robot is None or self.coverage is None or not 0 <= i < len(self.points):
+            return False
+        entry = self.points[i]
+        if entry.retried:
+            return False
+        moved = self.planner.relocate(entry.point, self.robot, self.objects, self.coverage.uncovered.reshape(-1))
+        if moved is None or moved is entry.point:
+            return False
+        self._log(f"tour point {i} moved off a recognized object after a failure: {_fmt(entry.point.pose)} -> "
+                  f"{_fmt(moved.pose)}")
+        entry.point = moved
+        entry.retried = True
+        return True
+
+    def _still_usable(self, i: int) -> bool:
+        """Point i, moved off a recognized object if need be (False: nowhere senses its cells)."""
+        if self.planner is None or self.robot is None or self.coverage is None:
+            return True
+        entry = self.points[i]
+        moved = self.planner.relocate(entry.point, self.robot, self.objects, self.coverage.uncovered.reshape(-1))
+        if moved is None:
+            self._mark(i, PointStatus.SKIPPED, "no free position senses its cells")
+            self._log(f"tour point {i} skipped: a recognized object leaves no free position sensing its cells")
+            return False
+        if moved is not entry.point:
+            self._log(f"tour point {i} moved off a recognized object: {_fmt(entry.point.pose)} -> {_fmt(moved.pose)}")
+            entry.point = moved
+        return True
 
     def _point_covered(self, i: int) -> bool:
         if self.coverage is None or not 0 <= i < len(self.points):

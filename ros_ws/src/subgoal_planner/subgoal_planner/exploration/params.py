@@ -43,6 +43,8 @@ SPECS: dict[str, Spec] = {
     "status_timeout_s": Spec(5.0, 0.0, 600.0, True, doc="s, a goal with no /driver/status by then is re-sent"),
     "retry_delay_s": Spec(1.0, 0.0, 60.0, doc="s, wait before re-sending an aborted goal"),
     "max_aborts": Spec(2, 0, 100, doc="aborts of one goal in a row before it is given up"),
+    "object_settle_s": Spec(2.0, 0.0, 60.0, doc="s, no goal for this long after the recognized set changes "
+                                                 "(the driver rebuilds its planner)"),
     "foreign_hold_s": Spec(5.0, 0.0, 600.0, doc="s, no goal is sent while another commander's goal is active, "
                                                 "for at most this long after its last status"),
     "candidate_merge_dist": Spec(0.3, 0.0, 5.0, True, doc="m, a candidate this close to one approached is not new"),

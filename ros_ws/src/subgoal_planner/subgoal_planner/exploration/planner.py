@@ -105,6 +105,40 @@ class ExplorationPlanner:
         usable = self._usable(free, start)
         return self._union(usable)
 
+    def relocate(self, point: TourPoint, robot: Sequence[float], objects: Sequence[KnownObject],
+                 wanted: BoolArray, max_shift: float = 0.75) -> TourPoint | None:
+        """`point` if the robot can still stand there (among `objects`) and get there from `robot`;
+        else the standing position within max_shift of it that senses most of its `wanted` cells
+        (flat mask), with only those cells; None if no position senses any."""
+        free = self.free_mask(objects)
+        g = self.grid
+        # a robot pressed against an object (its pose is not free) still gets out through the free
+        # cell nearest to it; with none within 0.4 m, standing room is all that is asked
+        reach = self.space.reachable(free, float(robot[0]), float(robot[1]), max(3, math.ceil(0.4 / g.cell)))
+        if not reach.any():
+            reach = free
+        here = g.cell_of(point.pose[0], point.pose[1])
+        if here is not None and reach[here]:
+            return point
+        usable = np.flatnonzero(reach[self.candidates[:, 0], self.candidates[:, 1]])
+        pos = g.centre(self.candidates[usable, 0], self.candidates[usable, 1]).reshape(-1, 2)
+        d = np.hypot(pos[:, 0] - point.pose[0], pos[:, 1] - point.pose[1])
+        near = np.flatnonzero(d <= max_shift)
+        if not len(near):
+            return None
+        mine = np.zeros(g.shape[0] * g.shape[1], dtype=np.float32)
+        mine[point.cells[wanted[point.cells]]] = 1.0
+        gains = self._vis_f[usable[near]] @ mine
+        if gains.max() <= 0:
+            return None
+        best = near[np.lexsort((d[near], -gains))[0]]
+        j = int(usable[best])
+        row = _row(self.vis, j)
+        cells = np.intersect1d(row, point.cells[wanted[point.cells]])
+        x, y = pos[best]
+        return TourPoint((float(x), float(y), point.pose[2]), (int(self.candidates[j, 0]), int(self.candidates[j, 1])),
+                         cells)
+
     def plan(self, start: Sequence[float], *, objects: Sequence[KnownObject] = (), target: BoolArray | None = None,
              covered: BoolArray | None = None, closed: bool = True,
              method: CoverMethod = CoverMethod.LATTICE, plan_legs: bool = True,
