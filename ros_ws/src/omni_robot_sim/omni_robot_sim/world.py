@@ -42,6 +42,7 @@ Image = NDArray[np.uint8]
 WALL_THICKNESS = 0.1
 PANEL = 0.25  # m, edge length of the visual panels of walls and obstacles
 PENETRATION_TOLERANCE = 1e-4  # m; resting contact (distance 0) is allowed
+BOX_MARGIN = 1e-5  # m, collision margin of every box (see _sharp)
 RAY_GROUP = 1  # everything the laser can see
 ROBOT_GROUP = 2  # the robot's own body: invisible to its laser
 WALL_RGBA = (0.82, 0.82, 0.80, 1.0)
@@ -159,6 +160,7 @@ class SimWorld:
             0.0, col, -1, basePosition=(0.5 * (x0 + x1), 0.5 * (y0 + y1), 0.5 * height), physicsClientId=c
         )
         pb.setCollisionFilterGroupMask(body, -1, RAY_GROUP, RAY_GROUP, physicsClientId=c)
+        _sharp(body, c)
         _hide(body, c)
         self._statics.append(_Static(body, name, (x0, y0, x1, y1)))
 
@@ -252,6 +254,7 @@ class SimWorld:
                     raise RuntimeError(f"pybullet cannot build object {obj.id}")
                 pb.changeVisualShape(body, -1, textureUniqueId=texture, physicsClientId=c)
                 pb.setCollisionFilterGroupMask(body, -1, RAY_GROUP, RAY_GROUP, physicsClientId=c)
+                _sharp(body, c)
                 self._object_body[obj.id] = body
                 self._body_object[body] = index
 
@@ -681,6 +684,13 @@ class SimWorld:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def _sharp(body: int, client: int) -> None:
+    """A 10 um collision margin on a box instead of pybullet's 1 mm: the margin rounds the box's
+    edges, so distances near a corner came out up to 0.41 mm too large (a disk could sink that far
+    into a corner); with 10 um the error is below 0.01 mm. (A zero margin breaks ray tests.)"""
+    pb.changeDynamics(body, -1, collisionMargin=BOX_MARGIN, physicsClientId=client)
 
 
 def _hide(body: int, client: int) -> None:
