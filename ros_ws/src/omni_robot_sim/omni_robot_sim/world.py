@@ -5,14 +5,16 @@ Physical model (kinematic, honest about collisions rather than dynamics):
   (vx, vy, wz), limited in speed and acceleration; each physics step the new pose is tested with
   `getClosestPoints` against walls, static boxes and objects (and, when carrying, the carried
   object is tested too); a colliding step is shortened or reduced to the component that is
-  free (sliding along a wall), otherwise refused. Nothing ever interpenetrates.
+  free (sliding along a wall), otherwise refused. Nothing interpenetrates by more than 0.1 mm
+  (boxes get a 10 um collision margin, see `_sharp`; a property test checks it independently).
 - `lift()` attaches the object whose holding pose (object pose ∘ holding) the robot is at,
   within tolerance; the carried object then moves rigidly with the robot and collides as part
   of it; `lower()` leaves it where it is.
 - command watchdog: a command older than `cmd_timeout` (sim time) is replaced by zero.
 Sensors: `scan()` (rayTestBatch, reflector strips detected from the hit point on an object's
-face), `camera()` (getCameraImage with TinyRenderer; identical poses give the identical image,
-so an unchanged view is not rendered again), drifting odometry, ground truth.
+face), `camera()` (the configured renderer: `render_tiny` = getCameraImage with TinyRenderer,
+`render_columns` = columns.py, the same images ~25x faster, the default; identical poses give
+the identical image, so an unchanged view is not rendered again), drifting odometry, ground truth.
 No rclpy here.
 """
 
