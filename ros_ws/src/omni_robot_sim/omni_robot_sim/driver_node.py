@@ -30,6 +30,7 @@ import rclpy
 from geometry_msgs.msg import PoseStamped, TwistStamped
 from nav_msgs.msg import OccupancyGrid, Odometry, Path
 from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -96,8 +97,12 @@ class DriverNode(Node):
         self.create_subscription(MarkerArray, "/objects", self._on_objects, LATCHED)
         self.create_subscription(PoseStamped, "/goal_pose", self._on_goal, RELIABLE)
         self.create_service(Trigger, "/driver/cancel", self._on_cancel)
-        self.create_service(SetBool, "/driver/lift", self._on_lift)
-        self._lift_client = self.create_client(SetBool, "/lift")
+        # the lift pass-through awaits the simulator's answer inside its callback: it, its client and
+        # its timeout timer share a reentrant group (in the default mutually exclusive group the
+        # suspended callback would keep the client's response from ever being handled)
+        self._lift_group = ReentrantCallbackGroup()
+        self.create_service(SetBool, "/driver/lift", self._on_lift, callback_group=self._lift_group)
+        self._lift_client = self.create_client(SetBool, "/lift", callback_group=self._lift_group)
         self.create_timer(1.0 / self.params.control_rate, self._on_tick)
         self.create_timer(HOUSEKEEPING_PERIOD, self._housekeeping, clock=self._steady)
         self.get_logger().info(
@@ -237,7 +242,7 @@ class DriverNode(Node):
                 done.set_result(None)
 
         call.add_done_callback(finish)
-        timer = self.create_timer(timeout, finish, clock=self._steady)
+        timer = self.create_timer(timeout, finish, clock=self._steady, callback_group=self._lift_group)
         try:
             await done
         finally:
