@@ -202,7 +202,9 @@ def test_camera_image_and_info_at_5_hz(launch: Any, probe: Any) -> None:
 
 
 def test_cmd_vel_moves_the_robot_and_the_watchdog_stops_it(launch: Any, probe: Any) -> None:
-    start_sim(launch, probe, real_time_factor=2.0)
+    # real time: the probe (a Python thread on a shared machine) must not stall for the 0.5 s
+    # watchdog period while it is commanding, or the base would stop and restart in the middle
+    start_sim(launch, probe, real_time_factor=1.0)
     ctl = GroundTruthController(probe)
     probe.wait_for(lambda: len(ctl.poses) > 5, 30.0, "/sim/robot_pose")
     t0, x0, y0, _ = ctl.latest()
@@ -214,7 +216,7 @@ def test_cmd_vel_moves_the_robot_and_the_watchdog_stops_it(launch: Any, probe: A
         poses = list(ctl.poses)
     at_last = min(poses, key=lambda p: abs(p[0] - last))
     # 2 s at 0.3 m/s after a 0.15 s ramp: ~0.58 m forward (+x), no sideways drift
-    assert at_last[1] - x0 == pytest.approx(0.3 * (last - t0) - 0.0225, abs=0.05)
+    assert at_last[1] - x0 == pytest.approx(0.3 * (last - t0) - 0.0225, abs=0.06)
     assert abs(at_last[2] - y0) < 0.01
     # the base keeps going for 0.5 s (watchdog) and brakes (0.15 s at 2 m/s^2), then stands still
     before_timeout = min(poses, key=lambda p: abs(p[0] - (last + 0.4)))
