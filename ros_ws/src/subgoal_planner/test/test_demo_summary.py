@@ -170,8 +170,18 @@ def test_interrupted_or_stopped_runs_say_so_first() -> None:
     s = build_summary(rec, SCEN, stopped_by="timeout after 300 s wall")
     assert s["reason"].startswith("timeout after 300 s wall; robot ")
     assert build_summary(rec, SCEN, stopped_by="finished")["reason"].startswith("robot ")
-    # a run that reached everything is a success whatever stopped it
-    assert build_summary(finished_run(), SCEN, stopped_by="timeout after 300 s wall")["success"]
+    # the ground truth is right, but the run did not end as a finished one
+    s = build_summary(finished_run(), SCEN, stopped_by="sim exited with code -9")
+    assert not s["success"] and s["reason"] == "sim exited with code -9"
+    assert build_summary(finished_run(), SCEN, stopped_by="finished")["success"]
+    rec = finished_run()
+    rec.exploration.append(JsonRecord(99.0, {"state": "approaching", "coverage": 1.0}))
+    assert build_summary(rec, SCEN)["reason"] == "the explorer did not finish (last state approaching)"
+    rec.exploration.append(JsonRecord(99.5, {"state": "done", "coverage": 1.0}))
+    rec.executive.append(JsonRecord(99.5, {"state": "busy"}))
+    assert build_summary(rec, SCEN)["reason"] == "the executive was still busy"
+    rec.executive.append(JsonRecord(99.6, {"state": "done"}))
+    assert build_summary(rec, SCEN)["success"]
 
 
 def test_exploration_milestones_are_transitions() -> None:

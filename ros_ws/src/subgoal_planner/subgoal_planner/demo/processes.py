@@ -158,23 +158,24 @@ class ManagedProcess:
         return "\n".join(text.rstrip().splitlines()[-lines:])
 
 
-def stop_processes(procs: Iterable[ManagedProcess], timeout_s: float, sig: int = signal.SIGINT) -> dict[str, str]:
+def stop_processes(procs: Iterable[ManagedProcess], timeout_s: float, sig: int = signal.SIGINT
+                   ) -> dict[str, dict[str, Any]]:
     """Signal all at once, wait up to `timeout_s` for all, SIGKILL the stragglers.
 
-    Returns name -> how it ended ("exit 0", "exit 1", "killed (SIGKILL after 10 s)", ...)."""
+    Returns name -> {"pid", "end"}: how it ended ("exit 0", "exit 1", "killed (SIGKILL after 10 s)")."""
     procs = list(procs)
     for p in procs:
         p.signal(sig)
     end = time.monotonic() + timeout_s
     while time.monotonic() < end and any(p.alive() for p in procs):
         time.sleep(0.05)
-    out: dict[str, str] = {}
+    out: dict[str, dict[str, Any]] = {}
     for p in procs:
         if p.alive():
             p.kill()
-            out[p.name] = f"killed (SIGKILL after {timeout_s:g} s)"
+            how = f"killed (SIGKILL after {timeout_s:g} s)"
         else:
-            rc = p.returncode()
-            out[p.name] = "killed" if p.killed else f"exit {rc}"
+            how = "killed" if p.killed else f"exit {p.returncode()}"
+        out[p.name] = {"pid": p.pid, "end": how}
         p.close_log()
     return out

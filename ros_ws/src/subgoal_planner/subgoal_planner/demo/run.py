@@ -42,6 +42,8 @@ FINISH_HOLD_S = 2.0  # wall s the end condition must hold (the last messages arr
 STOP_GRACE_S = 15.0  # wall s a node gets after SIGINT before SIGKILL
 RECORDER_GRACE_S = 60.0  # the recorder writes its cache and metadata.yaml
 RECORDER_READY_S = 30.0
+RECORDER_NODE = "subgoal_bag_recorder"
+SIM_TOPICS = ("/sim/robot_pose", "/clock", "/sim/objects")  # in the bag before anything moves the robot
 STATUS_PERIOD_S = 0.5  # progress line on a terminal
 LOG_PERIOD_S = 15.0  # progress line when stderr is not a terminal
 
@@ -79,7 +81,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--timeout-s", type=_positive, default=300.0, help="wall seconds before giving up (default 300)")
     p.add_argument("--real-time-factor", type=_non_negative, default=0.0,
                    help="sim speed / wall speed for the simulator; 0 = as fast as possible (default)")
-    p.add_argument("--seed", type=int, default=0, help="simulator seed (odometry drift, sensor noise), default 0")
+    p.add_argument("--seed", type=int, default=1,
+                   help="seed of the simulator (odometry drift, sensor noise) and the executive (random actions "
+                        "between intermediate goals), default 1")
     p.add_argument("--no-bag", action="store_true", help="do not record a bag")
     p.add_argument("--external", nargs="+", default=[], choices=NODE_NAMES, metavar="NODE",
                    help="do not start these nodes: you start them yourself on the printed ROS_DOMAIN_ID "
@@ -121,7 +125,7 @@ def node_specs(opts: RunOptions) -> list[NodeSpec]:
         NodeSpec("explorer", "subgoal_planner", "explorer", {"use_sim_time": True,
                                                              "robot_radius": float(scen.robot_radius)}),
         NodeSpec("executive", "subgoal_planner", "executive", {
-            "use_sim_time": True, "scenario": opts.scenario_param,
+            "use_sim_time": True, "scenario": opts.scenario_param, "seed": opts.seed,
             "library": str(opts.library) if opts.library is not None else ""}),
     ]
     specs += [n for n in nodes if n.name not in opts.external]
@@ -215,6 +219,17 @@ def _wait_recorder(rec: ManagedProcess, timeout_s: float) -> None:
         time.sleep(0.1)
 
 
+def _wait_recorded(watcher: Any, rec: ManagedProcess, topics: Sequence[str], timeout_s: float) -> bool:
+    """Wait until the recorder subscribes to `topics` (it finds new topics by re-scanning the graph),
+    so nothing published on them later is missing from the bag. False after `timeout_s`."""
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end and rec.alive():
+        if all(RECORDER_NODE in watcher.subscribers(t) for t in topics):
+            return True
+        time.sleep(0.1)
+    return False
+
+
 def run_demo(opts: RunOptions) -> int:
     """Start, watch, stop and evaluate one run (see the module docstring). Returns the exit code."""
     from .plotting import plot_trajectory
@@ -270,8 +285,12 @@ def _supervise(opts: RunOptions, specs: Sequence[NodeSpec], install: Path, env: 
                 if spec.name == "recorder":
                     recorder = proc
                     _wait_recorder(proc, RECORDER_READY_S)
-                else:
-                    procs.append(proc)
+                    continue
+                procs.append(proc)
+                if spec.name == "sim" and recorder is not None and not _wait_recorded(
+                        watcher, recorder, SIM_TOPICS, RECORDER_READY_S):
+                    print(f"[{PROG}] warning: the recorder did not subscribe to {', '.join(SIM_TOPICS)} in "
+                          f"{RECORDER_READY_S:g} s; the bag may miss the start", file=sys.stderr, flush=True)
             hold_since: float | None = None
             last_status = 0.0
             while True:

@@ -8,7 +8,9 @@ Times are seconds of simulated time. A record's `t` is the message's header stam
 one (poses, markers) and its receive time (on the sim clock) otherwise; executive events carry
 their own `t`, which is used. Success is judged on ground truth (`/sim/robot_pose`,
 `/sim/objects`): every object of the scenario within `AT_GOAL_POSITION_M` and
-`AT_GOAL_ANGLE_DEG` of its goal, and the robot within `RETURN_TOLERANCE_M` of where it started.
+`AT_GOAL_ANGLE_DEG` of its goal, and the robot within `RETURN_TOLERANCE_M` of where it started;
+and the run must have ended as a finished one (the explorer `done`, the executive not busy; not
+stopped by a timeout, a dead node or a signal).
 """
 from __future__ import annotations
 
@@ -278,10 +280,33 @@ def final_objects(records: RunRecords) -> tuple[dict[str, Pose], str | None]:
     return {}, None
 
 
+def unfinished(records: RunRecords) -> str | None:
+    """Why the recorded run did not end as a finished run does (the explorer `done`, the executive
+    not busy), or None. A run without any /exploration/state is not judged on this."""
+    rec = records.sorted()
+    if not rec.exploration:
+        return None
+    xp = _state_of(rec.exploration[-1])
+    ex = _state_of(rec.executive[-1]) if rec.executive else None
+    if xp != "done":
+        return f"the explorer did not finish (last state {xp})"
+    if ex == "busy":
+        return "the executive was still busy"
+    return None
+
+
 def verdict(objects: Mapping[str, Mapping[str, Any]], robot_start: Pose | None, robot_final: Pose | None,
-            ground_truth: bool, interrupted: bool = False, stopped_by: str | None = None) -> tuple[bool, str]:
-    """(success, one-line reason) from the per-object errors and the robot's return."""
+            ground_truth: bool, interrupted: bool = False, stopped_by: str | None = None,
+            not_finished: str | None = None) -> tuple[bool, str]:
+    """(success, one-line reason) from the per-object errors, the robot's return and how the run
+    ended: `stopped_by` other than "finished" (a timeout, a dead node) or `not_finished` fail it."""
     problems: list[str] = []
+    if interrupted:
+        problems.append(f"interrupted ({stopped_by or 'signal'})")
+    elif stopped_by not in (None, "finished"):
+        problems.append(str(stopped_by))
+    elif not_finished:
+        problems.append(not_finished)
     if not ground_truth:
         problems.append("no ground truth of the objects (/sim/objects) was received")
     for oid, o in objects.items():
@@ -297,10 +322,6 @@ def verdict(objects: Mapping[str, Mapping[str, Any]], robot_start: Pose | None, 
         back = math.hypot(robot_final[0] - robot_start[0], robot_final[1] - robot_start[1])
         if back > RETURN_TOLERANCE_M:
             problems.append(f"robot {back:.2f} m from its start (tolerance {RETURN_TOLERANCE_M:g} m)")
-    if interrupted:
-        problems.insert(0, f"interrupted ({stopped_by or 'signal'})")
-    elif problems and stopped_by:
-        problems.insert(0, stopped_by)
     if problems:
         return False, "; ".join(problems)
     return True, (f"all {len(objects)} objects within {AT_GOAL_POSITION_M * 100:g} cm / {AT_GOAL_ANGLE_DEG:g} deg "
@@ -316,7 +337,8 @@ def build_summary(records: RunRecords, scen: Scenario, wall_time_s: float | None
     final = robot[-1].pose if robot else None
     poses, source = final_objects(rec)
     objects = object_errors(poses, {o.id: o.goal for o in scen.objects})
-    success, reason = verdict(objects, start, final, source == "ground truth", interrupted, stopped_by)
+    success, reason = verdict(objects, start, final, source == "ground truth", interrupted, stopped_by,
+                              unfinished(rec))
     coverage = next((c for c in (_coverage(r) for r in reversed(rec.exploration)) if c is not None), None)
     end = rec.end_time()
     return {

@@ -94,6 +94,13 @@ class Watcher:
                 if rec is not None:
                     self._latest[field] = rec.data
 
+    def subscribers(self, topic: str) -> set[str]:
+        """Names of the nodes subscribed to `topic` (from the ROS graph)."""
+        try:
+            return {info.node_name for info in self.node.get_subscriptions_info_by_topic(topic)}
+        except Exception:  # the context is shutting down
+            return set()
+
     def latest(self, field: str) -> Mapping[str, Any] | None:
         """The newest JSON of `executive`, `exploration` or `events`, or None."""
         with self._lock:
