@@ -71,6 +71,9 @@ def test_progress_monitor_flags_a_stall_after_the_timeout() -> None:
     assert not m.stalled(2_500_000_000, 0.94)  # 1 cm is no progress, but only 1.5 s
     assert m.stalled(3_100_000_000, 0.94)
     assert m.idle_s(3_100_000_000) == pytest.approx(2.1)
+    starved = ProgressMonitor(timeout_ns=2_000_000_000, distance=0.02, min_updates=10)
+    assert not starved.stalled(0, 1.0)
+    assert not starved.stalled(30_000_000_000, 1.0)  # 30 s of sim time, but only one look at it
 
 
 def _goal(frame: str = "map", x: float = 1.0, qz: float = 0.0, qw: float = 1.0, qx: float = 0.0) -> PoseStamped:

@@ -58,6 +58,7 @@ class CoreConfig:
     rescue_radius: float
     pose_timeout_ns: int
     status_period_ns: int
+    stall_ticks: int  # control ticks without progress a stall needs besides the time (half the nominal)
 
     @classmethod
     def from_params(cls, p: DriverParams, robot_radius: float, initial_pose: Sequence[float]) -> CoreConfig:
@@ -85,6 +86,7 @@ class CoreConfig:
             rescue_radius=p.rescue_radius,
             pose_timeout_ns=round(p.pose_timeout * 1e9),
             status_period_ns=round(1e9 / p.status_rate),
+            stall_ticks=max(1, round(0.5 * p.stall_timeout * p.control_rate)),
         )
 
 
@@ -287,12 +289,12 @@ class DriverCore:
         act.plan = plan
         act.follower = PathFollower(plan.poses, HeadingMode.PATH if carrying else HeadingMode.FREE,
                                     self.cfg.carry_control if carrying else self.cfg.control, velocity)
-        act.stall = ProgressMonitor(self.cfg.stall_timeout_ns, self.cfg.stall_distance)
+        act.stall = ProgressMonitor(self.cfg.stall_timeout_ns, self.cfg.stall_distance, self.cfg.stall_ticks)
         load = f" carrying object {self.book.carried}" if carrying else ""
         text = f"following a {plan.length:.2f} m path{load}" + (f" (replanned: {why})" if why else "")
         status = Status(act.goal.stamp, GoalState.ACTIVE, plan.length, text)
         act.last_status_ns = self.now_ns
-        return Output(statuses=[status], path=plan.poses, log=[text] if why else [])
+        return Output(statuses=[status], path=plan.poses)
 
     def _finish(self, state: GoalState, message: str, remaining: float | None = None) -> Output:
         act = self.active

@@ -61,17 +61,21 @@ class Status:
 
 
 class ProgressMonitor:
-    """Flags a stall: the progress measure has not dropped by `distance` for `timeout_ns`."""
+    """Flags a stall: the progress measure has not dropped by `distance` for `timeout_ns`, over at
+    least `min_updates` updates (a driver starved of CPU while sim time runs on is not stalled)."""
 
-    def __init__(self, timeout_ns: int, distance: float) -> None:
+    def __init__(self, timeout_ns: int, distance: float, min_updates: int = 1) -> None:
         self.timeout_ns = timeout_ns
         self.distance = distance
+        self.min_updates = min_updates
         self._best = math.inf
         self._since: int | None = None
+        self._updates = 0
 
     def reset(self, now_ns: int) -> None:
         self._best = math.inf
         self._since = now_ns
+        self._updates = 0
 
     def stalled(self, now_ns: int, progress: float) -> bool:
         """Feed the current remaining amount; True once it has not improved for the timeout."""
@@ -80,8 +84,10 @@ class ProgressMonitor:
         if progress < self._best - self.distance:
             self._best = progress
             self._since = now_ns
+            self._updates = 0
             return False
-        return now_ns - self._since > self.timeout_ns
+        self._updates += 1
+        return now_ns - self._since > self.timeout_ns and self._updates >= self.min_updates
 
     def idle_s(self, now_ns: int) -> float:
         return 0.0 if self._since is None else (now_ns - self._since) * 1e-9

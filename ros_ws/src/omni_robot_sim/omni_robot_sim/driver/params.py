@@ -48,7 +48,7 @@ SPECS: Mapping[str, Spec] = MappingProxyType({
     "position_gain": Spec(2.0, 0.0, 20.0, True, doc="1/s, P gain on position near stops and the goal"),
     "heading_gain": Spec(2.5, 0.0, 20.0, True, doc="1/s, P gain on heading"),
     "cross_track_gain": Spec(3.0, 0.0, 20.0, True, doc="1/s, P gain on the distance from the path"),
-    "corner_deviation": Spec(0.015, 0.001, 0.2, doc="m, allowed overshoot when cutting no corner: sets corner speeds"),
+    "corner_deviation": Spec(0.015, 0.001, 0.2, doc="m, overshoot allowed past a corner: sets the corner speeds"),
     "min_speed": Spec(0.02, 0.0, 0.2, doc="m/s, floor of the along-path speed before a stop (no creeping)"),
     "pose_timeout": Spec(0.5, 0.05, 10.0, doc="s (sim), the base is stopped when the pose is older than this"),
     # planning and supervision
