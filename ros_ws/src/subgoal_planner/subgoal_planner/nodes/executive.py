@@ -55,6 +55,7 @@ LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability
 EVENTS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
 WARN_PERIOD_S = 5.0
 ACK_WALL_S = 2.0  # wall seconds without a driver status for a goal before it is sent again
+STARTUP_WALL_S = 10.0  # wall seconds to wait for the answer to the start-up lower request
 
 
 class ParameterError(ValueError):
@@ -171,6 +172,7 @@ class ExecutiveNode(Node):
         self._last_state = ""
         self._selected_key: tuple[Any, ...] | None = None
         self._carry_failures = 0
+        self._startup_sent: float | None = None
         # ROS
         self.pub_goal = self.create_publisher(PoseStamped, "/goal_pose", 10)
         self.pub_state = self.create_publisher(String, "/executive/state", LATCHED)
@@ -385,14 +387,22 @@ class ExecutiveNode(Node):
         self.pub_markers.publish(marker_array(markers))
 
     def _startup(self) -> None:
-        """After a (re)start the lift may still hold an object: lower it where it is, once."""
+        """After a (re)start the lift may still hold an object: lower it where it is, once. Without an
+        answer in STARTUP_WALL_S the node goes on (the driver answers a later lift request then)."""
+        if self._startup_sent is not None:
+            if time.monotonic() - self._startup_sent > STARTUP_WALL_S:
+                self.warn("startup", "no answer to the start-up lower request: going on")
+                self.phase = Phase.IDLE
+            return
         if not self.lift_client.service_is_ready():
             return
-        self.phase = Phase.LOWERING
+        self._startup_sent = time.monotonic()
         future = self.lift_client.call_async(SetBool.Request(data=False))
         future.add_done_callback(self._startup_lowered)
 
     def _startup_lowered(self, future: Any) -> None:
+        if self.phase is not Phase.STARTUP:
+            return
         res = future.result()
         if res is not None and res.success:
             self.get_logger().info(f"startup: the lift held an object, lowered it ({res.message})")
