@@ -149,6 +149,8 @@ class DriverNode(Node):
                 self.get_logger().info(text)
         for line in out.log:
             self.get_logger().info(line)
+        for kind, text in out.warnings:
+            self._warn(kind, text)
 
     # ------------------------------------------------------------------ inputs
     def _on_odom(self, msg: Odometry) -> None:

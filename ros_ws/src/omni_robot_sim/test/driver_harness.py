@@ -94,7 +94,7 @@ class ClosedLoop:
         self.rec.statuses += out.statuses
         if out.path is not None:
             self.rec.paths.append(out.path)
-        self.rec.log += out.log
+        self.rec.log += out.log + [text for _, text in out.warnings]
 
     def goal(self, x: float, y: float, theta: float) -> str:
         self._stamp += 1

@@ -108,12 +108,14 @@ class Output:
     statuses: list[Status] = field(default_factory=list)
     path: FloatArray | None = None
     log: list[str] = field(default_factory=list)
+    warnings: list[tuple[str, str]] = field(default_factory=list)  # (kind, text): the node throttles per kind
 
     def merge(self, other: Output) -> Output:
         self.cmd = other.cmd if other.cmd is not None else self.cmd
         self.statuses += other.statuses
         self.path = other.path if other.path is not None else self.path
         self.log += other.log
+        self.warnings += other.warnings
         return self
 
 
@@ -280,7 +282,8 @@ class DriverCore:
         act.plan_objects = objects
         if not plan.ok:
             if not initial and plan.outcome is PlanOutcome.START_BLOCKED and act.follower is not None:
-                return Output(log=[f"replanning ({why}) failed at the start, following the old path: {plan.message}"])
+                return Output(warnings=[("replan_start", f"replanning ({why}) failed at the start, following the "
+                                         f"old path: {plan.message}")])
             state = GoalState.REFUSED if initial else GoalState.BLOCKED
             prefix = "" if initial else f"replanning after {why} failed: "
             return self._finish(state, prefix + plan.message, remaining=0.0 if initial else None)
@@ -367,7 +370,7 @@ class DriverCore:
         assert act.follower is not None
         if now_ns - stamp > self.cfg.pose_timeout_ns:
             out.cmd = (0.0, 0.0, 0.0)
-            out.log.append(f"no odometry for {(now_ns - stamp) * 1e-9:.2f} s: holding the base")
+            out.warnings.append(("pose_stale", f"no odometry for {(now_ns - stamp) * 1e-9:.2f} s: holding the base"))
             return out
         # the pose is as old as its odometry: predict it to now with the measured velocity
         lag = min(max(0, now_ns - stamp), self.cfg.pose_timeout_ns) * 1e-9
