@@ -14,20 +14,16 @@ import json
 import math
 import os
 import signal
-import subprocess
 import threading
 import time
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import pytest
-from rosnodes import ROOT
+from demo_support import Runner, analyse, pids_gone, wait_for
 
 pytestmark = pytest.mark.topic
 
-DEMO = ROOT / ".venv" / "bin" / "subgoal-demo"
-BAG_CLI = ROOT / ".venv" / "bin" / "subgoal-bag"  # the wrapper sources the workspace
 START = (0.4, 0.4)
 SQUARE = [(1.2, 0.4), (1.2, 1.0), (0.4, 1.0), START]  # 2.8 m, clear of the test scenario's object
 
@@ -46,49 +42,6 @@ def scenario_file(tmp_path: Path, tag: str, goal_x: float = 2.1) -> Path:
     path = tmp_path / f"scenario_{tag}.yaml"
     path.write_text(SCENARIO.format(tag=tag, goal_x=goal_x), encoding="utf-8")
     return path
-
-
-class Runner:
-    """`subgoal-demo` started as a user would; stderr collected in a thread."""
-
-    def __init__(self, *args: str) -> None:
-        env = dict(os.environ)
-        env.pop("ROS_DOMAIN_ID", None)
-        self.proc = subprocess.Popen([str(DEMO), *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                                     env=env)
-        self.err: list[str] = []
-        self.out: list[str] = []
-        self._threads = [threading.Thread(target=self._read, args=(self.proc.stderr, self.err), daemon=True),
-                         threading.Thread(target=self._read, args=(self.proc.stdout, self.out), daemon=True)]
-        for t in self._threads:
-            t.start()
-
-    @staticmethod
-    def _read(stream: Any, into: list[str]) -> None:
-        for line in stream:
-            into.append(line.rstrip("\n"))
-
-    def domain(self, timeout: float = 120.0) -> int:
-        end = time.monotonic() + timeout
-        while time.monotonic() < end:
-            for line in list(self.err):
-                if "ROS_DOMAIN_ID=" in line:
-                    return int(line.split("ROS_DOMAIN_ID=")[1].split()[0])
-            if self.proc.poll() is not None:
-                break
-            time.sleep(0.1)
-        raise AssertionError(f"no domain line from subgoal-demo: {self.err}")
-
-    def wait(self, timeout: float) -> int:
-        try:
-            rc = self.proc.wait(timeout)
-        except subprocess.TimeoutExpired:
-            self.proc.send_signal(signal.SIGINT)
-            self.proc.wait(90)
-            raise AssertionError(f"subgoal-demo did not end in {timeout} s: {self.err[-10:]}") from None
-        for t in self._threads:
-            t.join(5)
-        return rc
 
 
 class FakeMission:
@@ -233,40 +186,12 @@ class FakeMission:
         self.context.try_shutdown()
 
 
-def wait_for(predicate: Callable[[], bool], timeout: float, what: str) -> None:
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if predicate():
-            return
-        time.sleep(0.1)
-    raise AssertionError(f"timed out after {timeout:.0f} s waiting for {what}")
-
-
 EXTERNAL = ["--external", "driver", "perception", "explorer", "executive"]
 
 
 def run_args(scenario: Path, out: Path, *extra: str) -> list[str]:
     return ["--scenario", str(scenario), "--out", str(out), "--real-time-factor", "2", "--no-progress",
             *EXTERNAL, *extra]
-
-
-def analyse(bag: Path, *args: str) -> dict[str, Any]:
-    proc = subprocess.run([str(BAG_CLI), "analyse", str(bag), *args], capture_output=True, text=True, timeout=300,
-                          check=False)
-    assert proc.returncode == 0, proc.stderr
-    return json.loads((bag.parent / "analysis" / "summary.json").read_text())
-
-
-def pids_gone(summary: dict[str, Any]) -> bool:
-    return all(not Path(f"/proc/{p['pid']}").exists() or "zombie" in _status(p["pid"])
-               for p in summary["processes"].values())
-
-
-def _status(pid: int) -> str:
-    try:
-        return Path(f"/proc/{pid}/status").read_text().lower()
-    except OSError:
-        return "zombie"
 
 
 def test_successful_run_summary_and_round_trip_through_the_bag(tmp_path: Path) -> None:

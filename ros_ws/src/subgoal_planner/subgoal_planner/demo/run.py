@@ -370,16 +370,15 @@ def resolve_options(ns: argparse.Namespace) -> RunOptions:
     out = ns.out or root / "runs" / datetime.now(UTC).strftime("%Y%m%dT%H%M%SZ")
     if out.exists() and (not out.is_dir() or any(out.iterdir())):
         raise UsageError(f"--out {out}: exists and is not an empty directory")
-    library: Path | None
+    library: Path | None = None
+    starts_executive = "executive" not in ns.external  # the library is only the executive's
     if ns.library is not None:
         library = ns.library.resolve()
         if not library.is_file():
             raise UsageError(f"--library {ns.library}: no such file")
-    elif needs_library(scen):
+    elif needs_library(scen) and starts_executive:
         library = default_library_path(root, scen)
-    else:
-        library = None
-    if library is not None:
+    if library is not None and starts_executive:
         try:
             ensure_library(library, scen, progress=not ns.no_progress)
         except LibraryError as exc:

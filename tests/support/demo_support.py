@@ -1,0 +1,91 @@
+"""Helpers for the demo-runner and bag-analysis topic tests: the installed CLIs as processes."""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import threading
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from rosnodes import ROOT
+
+DEMO = ROOT / ".venv" / "bin" / "subgoal-demo"  # the wrappers source the workspace, as a user's shell
+BAG_CLI = ROOT / ".venv" / "bin" / "subgoal-bag"
+
+
+class Runner:
+    """`subgoal-demo ARGS` started as a user would; stdout and stderr collected in threads."""
+
+    def __init__(self, *args: str) -> None:
+        env = dict(os.environ)
+        env.pop("ROS_DOMAIN_ID", None)
+        self.proc = subprocess.Popen([str(DEMO), *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                     env=env)
+        self.err: list[str] = []
+        self.out: list[str] = []
+        self._threads = [threading.Thread(target=self._read, args=(self.proc.stderr, self.err), daemon=True),
+                         threading.Thread(target=self._read, args=(self.proc.stdout, self.out), daemon=True)]
+        for t in self._threads:
+            t.start()
+
+    @staticmethod
+    def _read(stream: Any, into: list[str]) -> None:
+        for line in stream:
+            into.append(line.rstrip("\n"))
+
+    def domain(self, timeout: float = 120.0) -> int:
+        """The ROS_DOMAIN_ID the runner claimed (from its first stderr line)."""
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            for line in list(self.err):
+                if "ROS_DOMAIN_ID=" in line:
+                    return int(line.split("ROS_DOMAIN_ID=")[1].split()[0])
+            if self.proc.poll() is not None:
+                break
+            time.sleep(0.1)
+        raise AssertionError(f"no domain line from subgoal-demo: {self.err}")
+
+    def wait(self, timeout: float) -> int:
+        try:
+            rc = self.proc.wait(timeout)
+        except subprocess.TimeoutExpired:
+            self.proc.send_signal(signal.SIGINT)
+            self.proc.wait(120)
+            raise AssertionError(f"subgoal-demo did not end in {timeout} s: {self.err[-10:]}") from None
+        for t in self._threads:
+            t.join(5)
+        return rc
+
+
+def wait_for(predicate: Callable[[], bool], timeout: float, what: str) -> None:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if predicate():
+            return
+        time.sleep(0.1)
+    raise AssertionError(f"timed out after {timeout:.0f} s waiting for {what}")
+
+
+def analyse(bag: Path, *args: str, out: Path | None = None) -> dict[str, Any]:
+    """`subgoal-bag analyse BAG ARGS` (installed CLI); the summary it wrote."""
+    extra = ["-o", str(out)] if out is not None else []
+    proc = subprocess.run([str(BAG_CLI), "analyse", str(bag), *args, *extra], capture_output=True, text=True,
+                          timeout=600, check=False)
+    assert proc.returncode == 0, proc.stderr
+    where = out if out is not None else bag.parent / "analysis"
+    return dict(json.loads((where / "summary.json").read_text()))
+
+
+def pids_gone(summary: dict[str, Any]) -> bool:
+    """Every process the runner reports has exited (no process, or a zombie of another parent)."""
+    def gone(pid: int) -> bool:
+        try:
+            return "zombie" in Path(f"/proc/{pid}/status").read_text().lower()
+        except OSError:
+            return True
+
+    return all(gone(int(p["pid"])) for p in summary["processes"].values())
