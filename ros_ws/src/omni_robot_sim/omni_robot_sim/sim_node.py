@@ -101,7 +101,10 @@ class SimNode(Node):
             scenario = load_scenario(self.cfg.scenario)
         except ScenarioError as exc:
             raise ConfigError(f"parameter scenario: {exc}") from None
-        self.world = SimWorld(scenario, self.cfg)
+        try:
+            self.world = SimWorld(scenario, self.cfg)
+        except ValueError as exc:  # e.g. a face too small for its QR label
+            raise ConfigError(f"parameter scenario = {self.cfg.scenario!r}: {exc}") from None
         self._sizes = {o.id: o.size for o in scenario.objects}
         self._step_ns = round(self.cfg.physics_dt * 1e9)
         self._rejected = 0
