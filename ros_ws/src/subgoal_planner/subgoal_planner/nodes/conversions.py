@@ -64,8 +64,8 @@ def pose_from_msg(msg: Pose) -> FloatArray:
 
 
 def stamp_key(stamp: Time) -> str:
-    """The goal id the driver reports in /driver/status: '<sec>.<nanosec>'."""
-    return f"{stamp.sec}.{stamp.nanosec}"
+    """The goal id the driver reports in /driver/status: '<sec>.<nanosec zero-padded to 9 digits>'."""
+    return f"{int(stamp.sec)}.{int(stamp.nanosec):09d}"
 
 
 def grid_from_map(msg: OccupancyGrid) -> tuple[GridSpec, np.ndarray]:
