@@ -109,3 +109,17 @@ def test_stop_processes_signals_then_kills(tmp_path: Path) -> None:
     assert ended["polite"]["pid"] == procs[1].pid
     assert not any(p.alive() for p in procs)
     assert (tmp_path / "logs" / "polite.log").read_text().startswith("$ ")
+
+
+@pytest.mark.parametrize(("exploration", "executive", "over"), [
+    (None, None, False),
+    ({"state": "returning"}, {"state": "done"}, False),
+    ({"state": "done"}, None, True),  # no executive in the graph
+    ({"state": "done"}, {"state": "done", "recognized": ["A"]}, True),
+    ({"state": "done"}, {"state": "idle", "recognized": []}, True),  # nothing found
+    ({"state": "done"}, {"state": "idle", "recognized": ["A"]}, False),  # between a failure and a retry
+    ({"state": "done"}, {"state": "busy", "recognized": ["A"]}, False),
+])
+def test_end_condition(exploration: dict[str, object] | None, executive: dict[str, object] | None,
+                       over: bool) -> None:
+    assert run.finished(exploration, executive) is over

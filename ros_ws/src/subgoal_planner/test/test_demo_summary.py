@@ -179,8 +179,10 @@ def test_interrupted_or_stopped_runs_say_so_first() -> None:
     assert build_summary(rec, SCEN)["reason"] == "the explorer did not finish (last state approaching)"
     rec.exploration.append(JsonRecord(99.5, {"state": "done", "coverage": 1.0}))
     rec.executive.append(JsonRecord(99.5, {"state": "busy"}))
-    assert build_summary(rec, SCEN)["reason"] == "the executive was still busy"
-    rec.executive.append(JsonRecord(99.6, {"state": "done"}))
+    assert build_summary(rec, SCEN)["reason"] == "the executive did not finish (last state busy)"
+    rec.executive.append(JsonRecord(99.6, {"state": "idle", "recognized": ["A"]}))  # may retry
+    assert build_summary(rec, SCEN)["reason"] == "the executive did not finish (last state idle)"
+    rec.executive.append(JsonRecord(99.7, {"state": "done", "recognized": ["A"]}))
     assert build_summary(rec, SCEN)["success"]
 
 

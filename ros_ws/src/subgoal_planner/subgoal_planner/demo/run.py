@@ -7,10 +7,10 @@
 Claims a free ROS_DOMAIN_ID (loopback-only DDS), builds the scenario's subgoal library on first
 use, starts the recorder (`subgoal-bag record --all --use-sim-time -o <out>/bag`), `sim`,
 `driver`, `perception`, `explorer` and `executive`, and watches the run from its own node. The
-run ends when the explorer is `done` (field covered, back at the start) with the executive not
-busy, when a node dies, at `--timeout-s` (wall seconds) or on Ctrl-C / SIGTERM; then every node
-gets SIGINT (SIGKILL after a grace period), the recorder last, and `<out>/` receives
-`summary.json`, `trajectory.png`, the bag and `logs/<node>.log`.
+run ends when the explorer is `done` (field covered, back at the start) and the executive is
+`done` (or idle with nothing recognized), when a node dies, at `--timeout-s` (wall seconds) or
+on Ctrl-C / SIGTERM; then every node gets SIGINT (SIGKILL after a grace period), the recorder
+last, and `<out>/` receives `summary.json`, `trajectory.png`, the bag and `logs/<node>.log`.
 
 Exit code 0 only when the rearrangement succeeded (ground truth: every object within 5 cm and
 5 deg of its goal, the robot back within 0.15 m of its start); 1 when it did not (one line says
@@ -201,12 +201,16 @@ def _brief(watcher: Any) -> str:
         f"explorer {xp.get('state', 'silent')}, executive {ex.get('state', 'silent')}"
 
 
-def _finished(watcher: Any) -> bool:
-    xp = watcher.latest("exploration")
-    ex = watcher.latest("executive")
-    explorer_done = xp is not None and xp.get("state") == "done"
-    executive_free = ex is None or ex.get("state") in ("done", "idle")
-    return explorer_done and executive_free
+def finished(exploration: Mapping[str, Any] | None, executive: Mapping[str, Any] | None) -> bool:
+    """The run is over: the explorer is `done` (field covered, back at the start) and the executive
+    is `done` (every recognized object at its goal), or idle with nothing recognized, or absent.
+    An idle executive with objects may still act (a retry): not over."""
+    if exploration is None or exploration.get("state") != "done":
+        return False
+    if executive is None:
+        return True
+    state = executive.get("state")
+    return state == "done" or (state == "idle" and not executive.get("recognized"))
 
 
 def _wait_recorder(rec: ManagedProcess, timeout_s: float) -> None:
@@ -304,7 +308,7 @@ def _supervise(opts: RunOptions, specs: Sequence[NodeSpec], install: Path, env: 
                     last = p.tail(1).strip()
                     stopped_by = f"{p.name} exited with code {p.returncode()} ({last[:160]}; see {p.log_path})"
                     break
-                if _finished(watcher):
+                if finished(watcher.latest("exploration"), watcher.latest("executive")):
                     hold_since = hold_since if hold_since is not None else now
                     if now - hold_since >= FINISH_HOLD_S:
                         stopped_by = "finished"

@@ -9,7 +9,7 @@ one (poses, markers) and its receive time (on the sim clock) otherwise; executiv
 their own `t`, which is used. Success is judged on ground truth (`/sim/robot_pose`,
 `/sim/objects`): every object of the scenario within `AT_GOAL_POSITION_M` and
 `AT_GOAL_ANGLE_DEG` of its goal, and the robot within `RETURN_TOLERANCE_M` of where it started;
-and the run must have ended as a finished one (the explorer `done`, the executive not busy; not
+and the run must have ended as a finished one (the explorer `done`, the executive `done`; not
 stopped by a timeout, a dead node or a signal).
 """
 from __future__ import annotations
@@ -282,7 +282,8 @@ def final_objects(records: RunRecords) -> tuple[dict[str, Pose], str | None]:
 
 def unfinished(records: RunRecords) -> str | None:
     """Why the recorded run did not end as a finished run does (the explorer `done`, the executive
-    not busy), or None. A run without any /exploration/state is not judged on this."""
+    `done` or idle with nothing recognized: `run.finished`), or None. A run without any
+    /exploration/state is not judged on this."""
     rec = records.sorted()
     if not rec.exploration:
         return None
@@ -290,8 +291,8 @@ def unfinished(records: RunRecords) -> str | None:
     ex = _state_of(rec.executive[-1]) if rec.executive else None
     if xp != "done":
         return f"the explorer did not finish (last state {xp})"
-    if ex == "busy":
-        return "the executive was still busy"
+    if ex is not None and ex != "done" and (ex != "idle" or rec.executive[-1].data.get("recognized")):
+        return f"the executive did not finish (last state {ex})"
     return None
 
 
