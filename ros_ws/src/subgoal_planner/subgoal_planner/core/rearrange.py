@@ -43,6 +43,11 @@ class Move:
     purpose: Purpose
 
 
+def move_key(move: Move) -> tuple[int, bytes]:
+    """Identity of a move for failure bookkeeping."""
+    return move.obj, np.round(np.asarray(move.target, dtype=np.float64), 6).tobytes()
+
+
 class DecisionKind(Enum):
     """What the rearranger decided."""
 
@@ -91,9 +96,21 @@ class Rearranger:
     def _purpose(self, i: int, target: FloatArray) -> Purpose:
         return Purpose.GOAL if same_configs(target, self.goals[i]) else Purpose.INTERMEDIATE
 
-    def decide(self, state: FloatArray, robot: FloatArray) -> Decision:
-        """The next move from the believed object configurations `state` and robot pose."""
-        state = np.asarray(state, dtype=np.float64)
+    def decide(self, state: FloatArray, robot: FloatArray,
+               banned: set[tuple[int, bytes]] | None = None) -> Decision:
+        """The next move from the believed object configurations `state` and robot pose.
+
+        `banned` holds moves (object, target rounded to 1e-6 as bytes: `move_key`) that failed in
+        reality: a decision that would repeat one becomes a temporary move of another kind."""
+        decision = self._decide(np.asarray(state, dtype=np.float64), robot)
+        if banned and decision.move is not None and move_key(decision.move) in banned:
+            self._pending = None
+            alt = self._detour_or_stuck(np.asarray(state, dtype=np.float64), robot, self.goals, None,
+                                        avoid=decision.move.obj)
+            return alt
+        return decision
+
+    def _decide(self, state: FloatArray, robot: FloatArray) -> Decision:
         if same_configs(state, self.goals).all():
             return Decision(DecisionKind.DONE, None, self.selection, reason="every object is at its goal")
         if self.library is not None:
@@ -188,14 +205,16 @@ class Rearranger:
         return cands[0] if cands else None
 
     def _detour_or_stuck(self, state: FloatArray, robot: FloatArray, target: FloatArray, index: int | None,
-                         reselected: bool = False) -> Decision:
-        moves = plan_with_detour(self.world, state, robot, target, self.rng)
+                         reselected: bool = False, avoid: int | None = None) -> Decision:
+        moves = plan_with_detour(self.world, state, robot, target, self.rng) if avoid is None else None
         if moves is not None:
             i, conf = moves[0]
             return Decision(DecisionKind.DETOUR, Move(i, conf, Purpose.TEMPORARY), self.selection, reselected, index,
                             reason="a temporary move clears the way")
         # the paper's fallback: a random feasible action of a task that is not at its target
         todo = np.nonzero(~same_configs(state, target))[0]
+        if avoid is not None:  # a move of this object failed in reality: move another one out of its way
+            todo = np.array([i for i in range(len(state)) if i != avoid], dtype=np.int64)
         for _ in range(64):
             i = int(todo[self.rng.integers(len(todo))]) if len(todo) else int(self.rng.integers(len(state)))
             conf = self.world.random_temporary(i, self.rng)

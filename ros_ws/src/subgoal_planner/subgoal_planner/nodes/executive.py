@@ -75,6 +75,7 @@ class ExecutiveParams:
     goal_timeout_s: float
     lift_retries: int
     moved_tolerance_m: float
+    object_settle_s: float
 
 
 DEFAULTS: dict[str, Any] = {
@@ -87,6 +88,7 @@ DEFAULTS: dict[str, Any] = {
     "goal_timeout_s": 120.0,  # sim seconds without reaching a driver goal before it is given up
     "lift_retries": 2,
     "moved_tolerance_m": 0.10,  # perceived displacement of an object we placed that counts as "moved by others"
+    "object_settle_s": 2.0,  # sim seconds a newly recognized object's estimate settles before it is used
 }
 
 
@@ -95,7 +97,7 @@ def read_params(node: Node) -> ExecutiveParams:
     for name, default in DEFAULTS.items():
         node.declare_parameter(name, default)
     v = {name: node.get_parameter(name).value for name in DEFAULTS}
-    for name in ("decision_period_s", "goal_timeout_s", "moved_tolerance_m"):
+    for name in ("decision_period_s", "goal_timeout_s", "moved_tolerance_m", "object_settle_s"):
         if not isinstance(v[name], int | float) or not math.isfinite(v[name]) or v[name] <= 0:
             raise ParameterError(f"parameter {name} = {v[name]!r}: must be a finite number > 0")
     if not isinstance(v["robot_radius"], int | float) or not math.isfinite(v["robot_radius"]) or v["robot_radius"] < 0:
@@ -108,7 +110,8 @@ def read_params(node: Node) -> ExecutiveParams:
                            robot_radius=float(v["robot_radius"]), seed=int(v["seed"]),
                            interrupt_while_carrying=bool(v["interrupt_while_carrying"]),
                            decision_period_s=float(v["decision_period_s"]), goal_timeout_s=float(v["goal_timeout_s"]),
-                           lift_retries=int(v["lift_retries"]), moved_tolerance_m=float(v["moved_tolerance_m"]))
+                           lift_retries=int(v["lift_retries"]), moved_tolerance_m=float(v["moved_tolerance_m"]),
+                           object_settle_s=float(v["object_settle_s"]))
 
 
 class Phase(Enum):
@@ -168,6 +171,7 @@ class ExecutiveNode(Node):
         self.pending_interrupt = False
         self.last_decision: Decision | None = None
         self.failures: dict[tuple[str, bytes], int] = {}
+        self.discovered_at: dict[str, float] = {}
         self._warned: dict[str, float] = {}
         self._last_state = ""
         self._selected_key: tuple[Any, ...] | None = None
@@ -252,19 +256,17 @@ class ExecutiveNode(Node):
             self.known[obj.id] = obj
             if obj.id == self.carrying:
                 continue
-            old = self.belief.get(obj.id)
-            busy_with = self.task is not None and self.task.oid == obj.id
             if obj.id not in self.placed:
-                if old is None or (not busy_with and (np.hypot(*(obj.pose[:2] - old[:2])) > 0.02
-                                                       or abs(float(np.remainder(obj.pose[2] - old[2] + np.pi,
-                                                                                 2 * np.pi) - np.pi)) > 0.035)):
+                if obj.id not in self.belief:
                     self.belief[obj.id] = obj.pose
+                # otherwise refreshed from perception between tasks (_refresh_beliefs)
             elif np.hypot(*(obj.pose[:2] - self.belief[obj.id][:2])) > self.params.moved_tolerance_m:
                 self.warn("moved", f"object {obj.id} is not where it was put: using the perceived pose")
                 self.belief[obj.id] = obj.pose
                 self.placed.discard(obj.id)
                 self.reselect = True
         for obj in new:
+            self.discovered_at[obj.id] = self.now()
             self._check_target(obj)
             self.event("discovered", id=obj.id, pose=obj.pose, recognized=sorted(self.known))
             self.get_logger().info(f"discovered object {obj.id} at {np.round(obj.pose, 3).tolist()}; "
@@ -338,10 +340,15 @@ class ExecutiveNode(Node):
         if self.task is not None:
             self._watch_task()
             return
+        newest = max(self.discovered_at.values(), default=-math.inf)
+        if self.now() - newest < self.params.object_settle_s:
+            return  # a new object's first estimate is the roughest: let perception see it again
         if self.reselect:
             self._rebuild_world()
             self.reselect = False
-        decision = self.rearranger.decide(self._state(), self.robot)
+        self._refresh_beliefs()
+        assert self.rearranger is not None
+        decision = self.rearranger.decide(self._state(), self.robot, banned=self._banned())
         if decision.move is None:
             if decision.kind is DecisionKind.STUCK:
                 self.warn("stuck", f"no feasible move: {decision.reason}")
@@ -385,6 +392,25 @@ class ExecutiveNode(Node):
         markers.append(text_marker("executive_text", 0, text, 0.1, self.grid.height - 0.1 if self.grid else 0.0,
                                    stamp))
         self.pub_markers.publish(marker_array(markers))
+
+    def _refresh_beliefs(self) -> None:
+        """Objects this node has not moved: take perception's latest estimate when it differs by more
+        than 2 cm or 2 degrees (smaller refinements would only make the plan under way restart)."""
+        for oid, obj in self.known.items():
+            if oid in self.placed or oid == self.carrying:
+                continue
+            old = self.belief[oid]
+            dth = abs(float(np.remainder(obj.pose[2] - old[2] + np.pi, 2 * np.pi) - np.pi))
+            if np.hypot(*(obj.pose[:2] - old[:2])) > 0.02 or dth > 0.035:
+                self.belief[oid] = obj.pose
+
+    def _banned(self) -> set[tuple[int, bytes]]:
+        """Moves that failed twice from the current state: the rearranger looks for another."""
+        out = set()
+        for (oid, target_bytes), count in self.failures.items():
+            if count >= 2 and oid in self.order:
+                out.add((self.order.index(oid), target_bytes))
+        return out
 
     def _startup(self) -> None:
         """After a (re)start the lift may still hold an object: lower it where it is, once. Without an
@@ -530,6 +556,7 @@ class ExecutiveNode(Node):
         self._carry_failures = 0
         self.belief[task.oid] = np.asarray(task.move.target, dtype=np.float64)
         self.placed.add(task.oid)
+        self.failures.clear()  # the state changed: earlier failures say nothing about it
         self.event("task_done", id=task.oid, to=task.move.target, ok=True, purpose=task.purpose.value, message="")
         self.task = None
         self.phase = Phase.IDLE
@@ -537,6 +564,8 @@ class ExecutiveNode(Node):
     def _task_failed(self, why: str) -> None:
         task = self.task
         assert task is not None
+        key = (task.oid, np.round(np.asarray(task.move.target, dtype=np.float64), 6).tobytes())
+        self.failures[key] = self.failures.get(key, 0) + 1
         self.get_logger().warning(f"task {task.oid} -> {np.round(task.move.target, 3).tolist()} failed: {why}")
         self.event("task_done", id=task.oid, to=task.move.target, ok=False, purpose=task.purpose.value, message=why)
         if self.carrying is not None:
