@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from demo_support import Runner, analyse, pids_gone, wait_for
+from demo_support import Runner, analyse, assert_same_timeline, pids_gone, wait_for
 
 pytestmark = pytest.mark.topic
 
@@ -225,13 +225,7 @@ def test_successful_run_summary_and_round_trip_through_the_bag(tmp_path: Path) -
     assert offline["moving_distance_m"] == pytest.approx(live["moving_distance_m"], rel=0.01)
     assert offline["scenario"] == "demo_test_ok"  # from the bag's /demo/run
     assert offline["success"] and offline["objects"] == live["objects"]
-    assert [(e["type"], e.get("id")) for e in offline["timeline"]] == [(e["type"], e.get("id"))
-                                                                       for e in live["timeline"]]
-    for a, b in zip(offline["timeline"], live["timeline"], strict=True):
-        if a["type"] in dict(sent):
-            assert a == b  # executive events: their own t, identical
-        else:
-            assert a["t"] == pytest.approx(b["t"], abs=0.5)  # receive times of the runner vs the recorder
+    assert_same_timeline(live["timeline"], offline["timeline"], tol_s=0.5)
     assert (out / "analysis" / "trajectory.png").is_file()
     assert list((out / "analysis").glob("snapshot_*.png"))
 

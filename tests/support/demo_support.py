@@ -89,3 +89,23 @@ def pids_gone(summary: dict[str, Any]) -> bool:
             return True
 
     return all(gone(int(p["pid"])) for p in summary["processes"].values())
+
+
+EXECUTIVE_EVENTS = ("discovered", "selected", "task_started", "task_done", "interrupted", "finished")
+
+
+def assert_same_timeline(live: list[dict[str, Any]], offline: list[dict[str, Any]], tol_s: float) -> None:
+    """The issue-7 round-trip bar on timelines: the executive's events identical (their own `t`),
+    and the rest (perception's first recognitions, exploration milestones) the same entries in the
+    same order with times within `tol_s` (the runner's and the recorder's receive times differ)."""
+    def events(tl: list[dict[str, Any]]) -> list[dict[str, Any]]:
+        return [e for e in tl if e["type"] in EXECUTIVE_EVENTS]
+
+    def others(tl: list[dict[str, Any]]) -> list[dict[str, Any]]:
+        return [e for e in tl if e["type"] not in EXECUTIVE_EVENTS]
+
+    assert events(offline) == events(live)
+    a, b = others(live), others(offline)
+    assert [(e["type"], e.get("id")) for e in b] == [(e["type"], e.get("id")) for e in a]
+    for x, y in zip(a, b, strict=True):
+        assert abs(x["t"] - y["t"]) <= tol_s, (x, y)

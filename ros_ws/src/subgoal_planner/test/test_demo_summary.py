@@ -124,10 +124,10 @@ def test_summary_of_a_successful_run() -> None:
     assert s["sim_time_s"] == pytest.approx(square()[-1].t)
     assert all(o["at_goal"] and o["position_error_m"] == 0.0 for o in s["objects"].values())
     kinds = [e["type"] for e in s["timeline"]]
-    assert kinds == ["exploration_started", "candidate", "discovered", "recognized", "task_started", "candidate",
-                     "discovered", "recognized", "interrupted", "selected", "task_done", "returning", "returned"]
+    assert kinds == ["exploration_started", "discovered", "recognized", "task_started", "discovered", "recognized",
+                     "interrupted", "selected", "task_done", "returning", "returned"]
     # executive events keep their own t and fields; perception's first sightings are added once
-    assert s["timeline"][2] == {"t": 3.0, "type": "discovered", "id": "A", "pose": list(STARTS["A"]),
+    assert s["timeline"][1] == {"t": 3.0, "type": "discovered", "id": "A", "pose": list(STARTS["A"]),
                                 "recognized": ["A"]}
     assert s["timeline"][-1]["robot"] == [0.4, 0.4, 0.0]
     assert discoveries(s["timeline"]) == {"A": 3.0, "B": 6.0}
@@ -189,11 +189,13 @@ def test_interrupted_or_stopped_runs_say_so_first() -> None:
 def test_exploration_milestones_are_transitions() -> None:
     states = [JsonRecord(t, {"state": s, "coverage": c}) for t, s, c in [
         (0.0, "waiting", 0.0), (1.0, "exploring", 0.0), (2.0, "exploring", 0.2), (3.0, "waiting", 0.2),
-        (4.0, "exploring", 0.3), (5.0, "returning", 1.0), (6.0, "returning", 1.0), (7.0, "done", 1.0),
-        (8.0, "approaching", 1.0), (9.0, "done", 1.0)]]
+        (4.0, "exploring", 0.3), (5.0, "returning", 1.0), (5.5, "waiting", 1.0), (6.0, "returning", 1.0),
+        (7.0, "done", 1.0), (8.0, "approaching", 1.0), (9.0, "done", 1.0)]]
     out = exploration_milestones(states)
     assert [(e["t"], e["type"]) for e in out] == [(1.0, "exploration_started"), (5.0, "returning"), (7.0, "returned"),
                                                   (9.0, "returned")]
+    # a missed short state does not change the milestones (the first non-waiting state starts it)
+    assert [e["type"] for e in exploration_milestones([states[0], *states[2:]])] == [e["type"] for e in out]
     assert "robot" not in out[-1]  # no poses known
 
 

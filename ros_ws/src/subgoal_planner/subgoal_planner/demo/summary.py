@@ -26,7 +26,6 @@ from ..core.scenario import Scenario
 AT_GOAL_POSITION_M = 0.05
 AT_GOAL_ANGLE_DEG = 5.0
 RETURN_TOLERANCE_M = 0.15
-CANDIDATE_SEPARATION_M = 0.05  # a candidate this close to the previous one is the same approach
 EXECUTIVE_EVENT_TYPES = ("discovered", "selected", "task_started", "task_done", "interrupted", "finished")
 
 Pose = tuple[float, float, float]
@@ -192,41 +191,27 @@ def _coverage(rec: JsonRecord) -> float | None:
     return _r(c) if isinstance(c, int | float) and not isinstance(c, bool) and math.isfinite(c) else None
 
 
-def _candidate(rec: JsonRecord) -> Point | None:
-    c = rec.data.get("candidate")
-    if isinstance(c, list | tuple) and len(c) >= 2 and all(
-            isinstance(v, int | float) and not isinstance(v, bool) for v in c[:2]):
-        return (float(c[0]), float(c[1]))
-    return None
-
-
 def exploration_milestones(states: Sequence[JsonRecord], robot: Sequence[PoseRecord] = ()) -> list[dict[str, Any]]:
     """Timeline entries from /exploration/state changes (records in time order).
 
-    `exploration_started` (first `exploring`), `candidate` (exploration interrupted to approach a
-    new reflector candidate), `returning` (tour done, driving back), `returned` (`done`: field
-    covered and back at the start; with the ground-truth robot pose when known).
+    `exploration_started` (the first state other than `waiting`), `returning` (the first
+    `returning`: the tour is done), `returned` (each change into `done`: field covered and back
+    at the start; with the ground-truth robot pose when known). Only long-lived states are used:
+    a latched depth-1 topic may skip a short state for a slow subscriber (the recorder).
     """
     out: list[dict[str, Any]] = []
     prev: str | None = None
-    started = False
-    last_cand: Point | None = None
+    started = returning = False
     for rec in states:
         state = _state_of(rec)
         if state is None:
             continue
         t = _r(rec.t, 3)
-        if state == "exploring" and not started:
+        if state != "waiting" and not started:
             started = True
             out.append({"t": t, "type": "exploration_started", "coverage": _coverage(rec)})
-        if state == "approaching":
-            cand = _candidate(rec)
-            if cand is not None and (last_cand is None or prev != "approaching"
-                                     or math.dist(cand, last_cand) > CANDIDATE_SEPARATION_M):
-                out.append({"t": t, "type": "candidate", "candidate": [_r(cand[0]), _r(cand[1])],
-                            "coverage": _coverage(rec)})
-                last_cand = cand
-        if state != prev and state == "returning":
+        if state == "returning" and not returning:
+            returning = True
             out.append({"t": t, "type": "returning", "coverage": _coverage(rec)})
         if state != prev and state == "done":
             entry: dict[str, Any] = {"t": t, "type": "returned", "coverage": _coverage(rec)}
