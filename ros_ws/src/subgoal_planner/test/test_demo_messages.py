@@ -63,7 +63,7 @@ def test_objects_record_reads_cubes_of_one_namespace() -> None:
 
 def test_outline_record_cubes_strips_and_deleteall() -> None:
     strip = Marker()
-    strip.ns, strip.id, strip.type, strip.text = "intermediate_goal", 1, Marker.LINE_STRIP, "B"
+    strip.ns, strip.id, strip.type = "intermediate_goal", 1, Marker.LINE_STRIP  # no text, as the executive's
     strip.pose.orientation.w = 1.0
     strip.points = [Point(x=0.0, y=0.0), Point(x=1.0, y=0.0), Point(x=1.0, y=1.0)]
     clear = Marker()
@@ -72,7 +72,7 @@ def test_outline_record_cubes_strips_and_deleteall() -> None:
     arr = MarkerArray(markers=[cube("intermediate_goal", 0, "X", 9.0, 9.0, 0.0), clear,
                                cube("intermediate_goal", 0, "A", 1.0, 1.0, math.pi / 2), strip, other])
     rec = outline_record(arr, received=3.0)
-    assert [label for label, _ in rec.outlines] == ["A", "B"]
+    assert [label for label, _ in rec.outlines] == ["A", ""]
     a = rec.outlines[0][1]
     xs, ys = [p[0] for p in a], [p[1] for p in a]
     assert (max(xs) - min(xs), max(ys) - min(ys)) == pytest.approx((0.3, 0.4))  # turned by 90 deg

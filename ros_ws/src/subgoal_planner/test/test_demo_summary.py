@@ -222,6 +222,8 @@ def test_snapshot_prefers_ground_truth_and_markers() -> None:
     cx = sum(p[0] for p in pts) / 4
     assert cx == pytest.approx(GOALS["A"][0])
     assert snap.exploration is not None and snap.exploration["state"] == "approaching"
+    assert snap.selection is None
+    assert snapshot_at(rec, 7.0, sizes).selection == rec.events[4].data
     # after the interruption no task runs
     assert snapshot_at(rec, 7.0, sizes).intermediate == ()
     # markers, when there are any, win

@@ -96,7 +96,7 @@ def outline_record(msg: Any, received: float, ns: str = INTERMEDIATE_NS) -> Outl
             continue
         if m.ns != ns or m.action == MARKER_DELETE:
             continue
-        label = str(m.text) or str(m.id)
+        label = str(m.text)  # the executive's outlines carry no text: unlabelled
         if m.type == MARKER_CUBE:
             x, y, th = pose2d(m.pose)
             hx, hy = 0.5 * float(m.scale.x), 0.5 * float(m.scale.y)

@@ -119,8 +119,9 @@ def plot_snapshot(scen: Scenario, snap: Snapshot, path: Path) -> None:
             ax.text(p[0], p[1] - 0.1, "not found yet", ha="center", va="top", fontsize=6, color="dimgray")
     for label, pts in snap.intermediate:
         ax.add_patch(Polygon(np.array(pts), closed=True, fill=False, ls=":", lw=2.2, color="magenta"))
-        cx, cy = np.mean(np.array(pts), axis=0)
-        ax.text(cx, cy + 0.12, label, ha="center", fontsize=7, color="magenta")
+        if label:
+            cx, cy = np.mean(np.array(pts), axis=0)
+            ax.text(cx, cy + 0.12, label, ha="center", fontsize=7, color="magenta")
     if snap.path:
         xy = np.array([p[:2] for p in snap.path])
         ax.plot(xy[:, 0], xy[:, 1], color="black", lw=0.7, alpha=0.4)
@@ -130,5 +131,12 @@ def plot_snapshot(scen: Scenario, snap: Snapshot, path: Path) -> None:
     source = f"objects: {snap.objects_source or 'none'}"
     if snap.intermediate_source:
         source += f", intermediate goal (dotted): from {snap.intermediate_source}"
+    sel = snap.selection
+    if sel is not None:
+        if sel.get("kind") == "library":
+            source += (f"\nselected for {'+'.join(map(str, sel.get('goal_set') or []))}: series {sel.get('series')}, "
+                       f"goal {sel.get('index')} ({sel.get('remaining')} to go)")
+        else:
+            source += f"\nselected for {'+'.join(map(str, sel.get('goal_set') or []))}: {sel.get('kind')}"
     ax.set_title(f"{scen.name}: {_describe(snap)}\n{source}", fontsize=8)
     _save(fig, path)

@@ -376,6 +376,8 @@ class Snapshot:
     intermediate_source: str | None
     executive: Mapping[str, Any] | None
     exploration: Mapping[str, Any] | None
+    selection: Mapping[str, Any] | None = None
+    """The last `selected` event at or before t."""
 
 
 def _outline(oid: str, pose: Sequence[float], size: Point) -> Outline:
@@ -426,6 +428,7 @@ def snapshot_at(records: RunRecords, t: float, sizes: Mapping[str, Point]) -> Sn
         inter_source = "events" if inter else None
     ex = latest(rec.executive, t)
     xp = latest(rec.exploration, t)
+    selected = [e for e in rec.events if e.data.get("type") == "selected" and event_time(e) <= t]
     return Snapshot(
         t=t,
         robot=pose_at(robot, t) if robot and robot[0].t <= t else None,
@@ -437,4 +440,5 @@ def snapshot_at(records: RunRecords, t: float, sizes: Mapping[str, Point]) -> Sn
         intermediate_source=inter_source,
         executive=ex.data if ex is not None else None,
         exploration=xp.data if xp is not None else None,
+        selection=max(selected, key=event_time).data if selected else None,
     )
