@@ -95,17 +95,16 @@ EXECUTIVE_EVENTS = ("discovered", "selected", "task_started", "task_done", "inte
 
 
 def assert_same_timeline(live: list[dict[str, Any]], offline: list[dict[str, Any]], tol_s: float) -> None:
-    """The issue-7 round-trip bar on timelines: the executive's events identical (their own `t`),
-    and the rest (perception's first recognitions, exploration milestones) the same entries in the
-    same order with times within `tol_s` (the runner's and the recorder's receive times differ)."""
-    def events(tl: list[dict[str, Any]]) -> list[dict[str, Any]]:
-        return [e for e in tl if e["type"] in EXECUTIVE_EVENTS]
+    """The issue-7 round-trip bar on timelines. Entries with their own stamps are identical: the
+    executive's events (their `t`) and perception's first recognitions (the markers' stamp). The
+    exploration milestones (receive times: /exploration/state has no stamp) are the same entries
+    in the same order, with times within `tol_s` (the runner's and the recorder's deliveries differ)."""
+    def part(tl: list[dict[str, Any]], kinds: tuple[str, ...], inside: bool) -> list[dict[str, Any]]:
+        return [e for e in tl if (e["type"] in kinds) == inside]
 
-    def others(tl: list[dict[str, Any]]) -> list[dict[str, Any]]:
-        return [e for e in tl if e["type"] not in EXECUTIVE_EVENTS]
-
-    assert events(offline) == events(live)
-    a, b = others(live), others(offline)
-    assert [(e["type"], e.get("id")) for e in b] == [(e["type"], e.get("id")) for e in a]
+    stamped = (*EXECUTIVE_EVENTS, "recognized")
+    assert part(offline, stamped, True) == part(live, stamped, True)
+    a, b = part(live, stamped, False), part(offline, stamped, False)
+    assert [e["type"] for e in b] == [e["type"] for e in a]
     for x, y in zip(a, b, strict=True):
         assert abs(x["t"] - y["t"]) <= tol_s, (x, y)

@@ -118,6 +118,8 @@ def test_stop_processes_signals_then_kills(tmp_path: Path) -> None:
     ({"state": "done"}, {"state": "done", "recognized": ["A"]}, True),
     ({"state": "done"}, {"state": "idle", "recognized": []}, True),  # nothing found
     ({"state": "done"}, {"state": "idle", "recognized": ["A"]}, False),  # between a failure and a retry
+    ({"state": "done"}, {"state": "idle", "recognized": ["A"], "all_at_goal": False}, False),
+    ({"state": "done"}, {"state": "idle", "recognized": ["A"], "all_at_goal": True}, True),  # the executive's way
     ({"state": "done"}, {"state": "busy", "recognized": ["A"]}, False),
 ])
 def test_end_condition(exploration: dict[str, object] | None, executive: dict[str, object] | None,

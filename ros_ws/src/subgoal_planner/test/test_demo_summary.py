@@ -194,6 +194,10 @@ def test_exploration_milestones_are_transitions() -> None:
     out = exploration_milestones(states)
     assert [(e["t"], e["type"]) for e in out] == [(1.0, "exploration_started"), (5.0, "returning"), (7.0, "returned"),
                                                   (9.0, "returned")]
+    # a state with its own "t" is placed there, not at its receive time
+    stamped = [JsonRecord(3.0, {"state": "exploring", "t": 2.5}), JsonRecord(4.0, {"state": "done", "t": 3.75})]
+    assert [(e["t"], e["type"]) for e in exploration_milestones(stamped)] == [(2.5, "exploration_started"),
+                                                                              (3.75, "returned")]
     # a missed short state does not change the milestones (the first non-waiting state starts it)
     assert [e["type"] for e in exploration_milestones([states[0], *states[2:]])] == [e["type"] for e in out]
     assert "robot" not in out[-1]  # no poses known

@@ -8,7 +8,7 @@ Claims a free ROS_DOMAIN_ID (loopback-only DDS), builds the scenario's subgoal l
 use, starts the recorder (`subgoal-bag record --all --use-sim-time -o <out>/bag`), `sim`,
 `driver`, `perception`, `explorer` and `executive`, and watches the run from its own node. The
 run ends when the explorer is `done` (field covered, back at the start) and the executive is
-`done` (or idle with nothing recognized), when a node dies, at `--timeout-s` (wall seconds) or
+`done` (or idle with every object at its goal), when a node dies, at `--timeout-s` (wall seconds) or
 on Ctrl-C / SIGTERM; then every node gets SIGINT (SIGKILL after a grace period), the recorder
 last, and `<out>/` receives `summary.json`, `trajectory.png`, the bag and `logs/<node>.log`.
 
@@ -35,6 +35,7 @@ from typing import Any
 from ..core.library import LibraryError
 from ..core.scenario import Scenario, ScenarioError, load_scenario
 from .processes import ManagedProcess, NodeSpec, SetupError, repo_root, ros_domain_module, sourced_env, stop_processes
+from .summary import executive_finished
 
 PROG = "subgoal-demo"
 NODE_NAMES = ("sim", "driver", "perception", "explorer", "executive")
@@ -203,14 +204,10 @@ def _brief(watcher: Any) -> str:
 
 def finished(exploration: Mapping[str, Any] | None, executive: Mapping[str, Any] | None) -> bool:
     """The run is over: the explorer is `done` (field covered, back at the start) and the executive
-    is `done` (every recognized object at its goal), or idle with nothing recognized, or absent.
-    An idle executive with objects may still act (a retry): not over."""
+    has nothing left to do (`summary.executive_finished`)."""
     if exploration is None or exploration.get("state") != "done":
         return False
-    if executive is None:
-        return True
-    state = executive.get("state")
-    return state == "done" or (state == "idle" and not executive.get("recognized"))
+    return executive_finished(executive)
 
 
 def _wait_recorder(rec: ManagedProcess, timeout_s: float) -> None:

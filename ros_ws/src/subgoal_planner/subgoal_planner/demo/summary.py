@@ -118,7 +118,8 @@ def path_length(poses: Sequence[PoseRecord]) -> float:
 
 
 def event_time(rec: JsonRecord) -> float:
-    """An executive event's own `t` (sim s) if it has a valid one, else its receive time."""
+    """A JSON message's own `t` (sim s) if it has a valid one (executive events do), else its
+    receive time."""
     t = rec.data.get("t")
     if isinstance(t, int | float) and not isinstance(t, bool) and math.isfinite(t):
         return float(t)
@@ -206,7 +207,7 @@ def exploration_milestones(states: Sequence[JsonRecord], robot: Sequence[PoseRec
         state = _state_of(rec)
         if state is None:
             continue
-        t = _r(rec.t, 3)
+        t = _r(event_time(rec), 3)  # the message's own "t" if the explorer sends one, else receive time
         if state != "waiting" and not started:
             started = True
             out.append({"t": t, "type": "exploration_started", "coverage": _coverage(rec)})
@@ -215,7 +216,7 @@ def exploration_milestones(states: Sequence[JsonRecord], robot: Sequence[PoseRec
             out.append({"t": t, "type": "returning", "coverage": _coverage(rec)})
         if state != prev and state == "done":
             entry: dict[str, Any] = {"t": t, "type": "returned", "coverage": _coverage(rec)}
-            pose = pose_at(robot, rec.t)
+            pose = pose_at(robot, event_time(rec))
             if pose is not None:
                 entry["robot"] = _pose_list(pose)
             out.append(entry)
@@ -265,9 +266,21 @@ def final_objects(records: RunRecords) -> tuple[dict[str, Pose], str | None]:
     return {}, None
 
 
+def executive_finished(state: Mapping[str, Any] | None) -> bool:
+    """An /executive/state that says the executive has nothing left to do: `done` (the contract),
+    `idle` with `"all_at_goal": true` (what the executive also publishes), or `idle` with nothing
+    recognized; no executive at all counts as finished too. An `idle` executive with objects not
+    all at their goals may still act (a retry after a failure): not finished."""
+    if state is None:
+        return True
+    if state.get("state") == "done":
+        return True
+    return state.get("state") == "idle" and (state.get("all_at_goal") is True or not state.get("recognized"))
+
+
 def unfinished(records: RunRecords) -> str | None:
     """Why the recorded run did not end as a finished run does (the explorer `done`, the executive
-    `done` or idle with nothing recognized: `run.finished`), or None. A run without any
+    finished: `executive_finished`), or None. A run without any
     /exploration/state is not judged on this."""
     rec = records.sorted()
     if not rec.exploration:
@@ -276,7 +289,7 @@ def unfinished(records: RunRecords) -> str | None:
     ex = _state_of(rec.executive[-1]) if rec.executive else None
     if xp != "done":
         return f"the explorer did not finish (last state {xp})"
-    if ex is not None and ex != "done" and (ex != "idle" or rec.executive[-1].data.get("recognized")):
+    if rec.executive and not executive_finished(rec.executive[-1].data):
         return f"the executive did not finish (last state {ex})"
     return None
 
