@@ -27,7 +27,10 @@ def test_whole_graph_run_and_its_bag_agree(tmp_path: Path) -> None:
     assert rc in (0, 1), runner.err[-20:]
     assert runner.out[-1].startswith("subgoal-demo: SUCCESS" if rc == 0 else "subgoal-demo: FAILED"), runner.out
     assert set(live["processes"]) == {"recorder", "sim", "driver", "perception", "explorer", "executive"}
-    assert all(p["end"] == "exit 0" for p in live["processes"].values()), live["processes"]
+    # every node stopped on SIGINT within the grace period (none needed SIGKILL); whether a node's own
+    # shutdown is clean (exit 0, no traceback) is that node's test
+    assert not any(p["end"].startswith("killed") for p in live["processes"].values()), live["processes"]
+    assert live["processes"]["recorder"]["end"] == "exit 0"
     assert pids_gone(live)
     assert live["moving_distance_m"] > 1.0, "the robot hardly moved"
     discovered = [e for e in live["timeline"] if e["type"] == "discovered"]

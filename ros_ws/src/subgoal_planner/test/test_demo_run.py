@@ -125,3 +125,22 @@ def test_stop_processes_signals_then_kills(tmp_path: Path) -> None:
 def test_end_condition(exploration: dict[str, object] | None, executive: dict[str, object] | None,
                        over: bool) -> None:
     assert run.finished(exploration, executive) is over
+
+
+def test_ensure_library_builds_once_and_checks_the_scenario(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                                             capsys: pytest.CaptureFixture[str]) -> None:
+    from subgoal_planner.core.library import LibraryError, load_library
+    from subgoal_planner.demo import library
+
+    monkeypatch.setattr(library, "INITIAL_STATES", 3)  # the real build is 2000 per goal set (minutes)
+    scen = load_scenario("field3").subset(["B", "C"])
+    path = tmp_path / "libs" / "two.npz"
+    assert library.ensure_library(path, scen, progress=False) == path
+    first = path.stat().st_mtime_ns
+    assert load_library(path, scen).header["initial_states"] == 3
+    assert "building the subgoal library" in capsys.readouterr().err
+    library.ensure_library(path, scen, progress=False)  # there: not built again
+    assert path.stat().st_mtime_ns == first
+    assert "building" not in capsys.readouterr().err
+    with pytest.raises(LibraryError, match="built for scenario"):
+        library.ensure_library(path, load_scenario("field3"), progress=False)
