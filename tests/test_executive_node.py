@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import math
 import threading
+import time
 from pathlib import Path
 from typing import Any
 
@@ -39,6 +40,7 @@ class FakeRobot:
         self.known = list(known)
         self.carrying: str | None = None
         self.lift_calls: list[bool] = []
+        self.pending: tuple[str, float] | None = None
         self.pub_map = self.node.create_publisher(OccupancyGrid, "/map", LATCHED)
         self.pub_objects = self.node.create_publisher(MarkerArray, "/objects", LATCHED)
         self.pub_pose = self.node.create_publisher(PoseStamped, "/robot_pose", 10)
@@ -79,6 +81,7 @@ class FakeRobot:
     def tick(self) -> None:
         with self.lock:
             self.pub_pose.publish(pose_stamped(self.robot, self.node.get_clock().now().to_msg()))
+        self.report()
 
     def on_goal(self, msg: PoseStamped) -> None:
         from subgoal_planner.nodes.conversions import pose_from_msg
@@ -88,8 +91,16 @@ class FakeRobot:
             if self.carrying is not None:
                 obj = self.scen.objects[self.scen.index(self.carrying)]
                 self.poses[self.carrying] = compose(self.robot, inverse(np.array(obj.holding)))
-        self.pub_status.publish(String(data=json.dumps({"goal": stamp_key(msg.header.stamp), "state": "reached",
-                                                        "remaining_m": 0.0, "message": ""})))
+            # carrying takes a while (so a test can kill the executive mid-carry); driving empty is instant
+            self.pending = (stamp_key(msg.header.stamp), time.monotonic() + (2.0 if self.carrying else 0.0))
+
+    def report(self) -> None:
+        with self.lock:
+            if self.pending is None or time.monotonic() < self.pending[1]:
+                return
+            key, self.pending = self.pending[0], None
+        self.pub_status.publish(String(data=json.dumps({"goal": key, "state": "reached", "remaining_m": 0.0,
+                                                        "message": ""})))
 
     def on_lift(self, req: SetBool.Request, res: SetBool.Response) -> SetBool.Response:
         with self.lock:
@@ -151,8 +162,8 @@ def test_one_object_then_reselection_for_three(launch: Any, probe: Any, library:
     # two more objects appear: the library's series for {A, B, C} is selected and followed
     fake.recognize("B")
     fake.recognize("C")
-    probe.wait_for(lambda: all(fake.at_goal(o) for o in "ABC") and (state(probe) or {}).get("all_at_goal"), 180,
-                   "all objects at their goals")
+    probe.wait_for(lambda: all(fake.at_goal(o) for o in "ABC") and fake.carrying is None
+                   and (state(probe) or {}).get("all_at_goal"), 180, "all objects at their goals")
     ev = events(probe)
     kinds = [e["type"] for e in ev]
     assert kinds.count("discovered") == 3
@@ -178,7 +189,8 @@ def test_restart_resumes_from_transient_local_topics(launch: Any, probe: Any, li
     # the new process first lowers what is on the lift, then finishes the job with no object lost
     probe.wait_for(lambda: len(fake.lift_calls) > n_lifts, 60, "the restarted executive to use the lift")
     assert fake.lift_calls[n_lifts] is False and carried is not None
-    probe.wait_for(lambda: all(fake.at_goal(o) for o in "ABC"), 180, "all objects at their goals after restart")
+    probe.wait_for(lambda: all(fake.at_goal(o) for o in "ABC") and fake.carrying is None, 180,
+                   "all objects set down at their goals after restart")
     assert exe2.alive() and fake.carrying is None
 
 

@@ -56,6 +56,7 @@ EVENTS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
 WARN_PERIOD_S = 5.0
 ACK_WALL_S = 2.0  # wall seconds without a driver status for a goal before it is sent again
 STARTUP_WALL_S = 10.0  # wall seconds to wait for the answer to the start-up lower request
+CHECK_WAIT_S = 1.0  # sim seconds at the holding pose waiting for a fresh estimate of the object
 
 
 class ParameterError(ValueError):
@@ -120,9 +121,11 @@ class Phase(Enum):
     IDLE = "idle"
     STARTUP = "startup"  # lowering whatever may still be on the lift after a restart
     GO_HOLD = "go_hold"
+    CHECKING = "checking"  # at the holding pose: a close look before lifting
     LIFTING = "lifting"
     GO_TARGET = "go_target"
     LOWERING = "lowering"
+    LOWER_RETRY = "lower_retry"  # the lower request was refused: asked again at the next tick
 
 
 @dataclass
@@ -139,6 +142,9 @@ class Task:
     acked: bool = False
     sent_wall: float = 0.0
     lift_attempts: int = 0
+    refinements: int = 0
+    arrived_at: float = 0.0
+    seen_at_arrival: int = 0
 
 
 class ExecutiveNode(Node):
@@ -171,6 +177,8 @@ class ExecutiveNode(Node):
         self.pending_interrupt = False
         self.last_decision: Decision | None = None
         self.failures: dict[tuple[str, bytes], int] = {}
+        self.object_updates = 0
+        self.lower_refusals = 0
         self.discovered_at: dict[str, float] = {}
         self._warned: dict[str, float] = {}
         self._last_state = ""
@@ -252,6 +260,7 @@ class ExecutiveNode(Node):
             self.warn("objects", f"/objects rejected: {exc}")
             return
         new = [o for o in objects if o.id not in self.known]
+        self.object_updates += 1
         for obj in objects:
             self.known[obj.id] = obj
             if obj.id == self.carrying:
@@ -300,7 +309,9 @@ class ExecutiveNode(Node):
         task.acked = True
         if state == "reached":
             if self.phase is Phase.GO_HOLD:
-                self._lift(True)
+                self.phase = Phase.CHECKING
+                task.arrived_at = self.now()
+                task.seen_at_arrival = self.object_updates
             elif self.phase is Phase.GO_TARGET:
                 self._lift(False)
         elif state in ("blocked", "refused", "aborted") and self.phase in (Phase.GO_HOLD, Phase.GO_TARGET):
@@ -323,10 +334,10 @@ class ExecutiveNode(Node):
 
     # --- the decision loop ------------------------------------------------------------------------
     def _tick(self) -> None:
-        try:
-            self._step()
-        finally:
-            self._publish_state()
+        if not self.context.ok():
+            return  # shutting down (Ctrl-C): nothing may be published any more
+        self._step()
+        self._publish_state()
 
     def _step(self) -> None:
         if self.phase is Phase.STARTUP:
@@ -427,7 +438,7 @@ class ExecutiveNode(Node):
         future.add_done_callback(self._startup_lowered)
 
     def _startup_lowered(self, future: Any) -> None:
-        if self.phase is not Phase.STARTUP:
+        if self.phase is not Phase.STARTUP or not self.context.ok():
             return
         res = future.result()
         if res is not None and res.success:
@@ -460,6 +471,14 @@ class ExecutiveNode(Node):
     def _watch_task(self) -> None:
         task = self.task
         assert task is not None
+        if self.phase is Phase.LOWER_RETRY:
+            self._lift(False)
+            return
+        if self.pending_interrupt and self.phase is Phase.CHECKING:
+            self.phase = Phase.GO_HOLD  # not lifted yet: the interrupt below applies
+        if self.phase is Phase.CHECKING:
+            self._check_before_lifting(task)
+            return
         moving = self.phase in (Phase.GO_HOLD, Phase.GO_TARGET)
         if moving and not task.acked and task.goal_msg is not None and time.monotonic() - task.sent_wall > ACK_WALL_S:
             # no status for this goal yet (the driver may not have been matched when it was sent): send it again
@@ -478,12 +497,32 @@ class ExecutiveNode(Node):
             self.pending_interrupt = False
             here = self._carried_pose()
             if here is not None and self._free_placement(task.oid, here):
-                self._cancel("a new object was recognized: setting the carried object down to reselect")
                 task.move = Move(task.move.obj, here, Purpose.TEMPORARY)
                 self.event("interrupted", id=task.oid, reason="new object while carrying", dropped_at=here)
-                self._lift(False)
+                # the driver refuses to lower while its goal is active: lower once the cancel is answered
+                self._cancel("a new object was recognized: setting the carried object down to reselect",
+                             then_lower=True)
             else:
                 self.get_logger().info("new object while carrying: no free place here, going on to the target")
+
+    def _check_before_lifting(self, task: Task) -> None:
+        """At the holding pose the camera sees the object from close by: when that estimate differs
+        from the pose the approach was planned for (more than 1.5 cm or 1.5 deg), approach again.
+
+        The lift takes the object as it really stands, so this is what keeps placement errors small."""
+        fresh = self.object_updates > task.seen_at_arrival
+        if not fresh and self.now() - task.arrived_at < CHECK_WAIT_S:
+            return
+        seen = self.known[task.oid].pose
+        used = self.belief[task.oid]
+        dth = abs(float(np.remainder(seen[2] - used[2] + np.pi, 2 * np.pi) - np.pi))
+        if (np.hypot(*(seen[:2] - used[:2])) > 0.015 or dth > 0.026) and task.refinements < 2:
+            task.refinements += 1
+            self.belief[task.oid] = seen.copy()
+            self.get_logger().info(f"{task.oid} seen from close by at {np.round(seen, 3).tolist()}: approaching again")
+            self._go(self._holding(task.oid, seen), Phase.GO_HOLD)
+            return
+        self._lift(True)
 
     def _carried_pose(self) -> FloatArray | None:
         if self.robot is None or self.task is None:
@@ -521,10 +560,17 @@ class ExecutiveNode(Node):
                 return conf
         return self.world.random_temporary(i, self.rng)
 
-    def _cancel(self, why: str) -> None:
+    def _cancel(self, why: str, then_lower: bool = False) -> None:
         self.get_logger().info(why)
-        if self.cancel_client.service_is_ready():
-            self.cancel_client.call_async(Trigger.Request())
+        if then_lower:
+            self.phase = Phase.LOWERING
+        if not self.cancel_client.service_is_ready():
+            if then_lower:
+                self._lift(False)
+            return
+        future = self.cancel_client.call_async(Trigger.Request())
+        if then_lower:
+            future.add_done_callback(lambda _f: self._lift(False))
 
     def _lift(self, up: bool) -> None:
         self.phase = Phase.LIFTING if up else Phase.LOWERING
@@ -532,6 +578,8 @@ class ExecutiveNode(Node):
         future.add_done_callback(lambda f, up=up: self._lift_done(up, f))
 
     def _lift_done(self, up: bool, future: Any) -> None:
+        if not self.context.ok():
+            return
         task = self.task
         res = future.result()
         if task is None:
@@ -545,7 +593,15 @@ class ExecutiveNode(Node):
                 self.belief[task.oid] = latest
                 self._go(self._holding(task.oid, latest), Phase.GO_HOLD)
                 return
-            self._task_failed(f"{'lift' if up else 'lower'} refused: {msg}")
+            if not up:
+                # the lift still holds the object (the driver may still be busy): try again next tick
+                self.lower_refusals += 1
+                self.warn("lower", f"lower refused ({msg}); retrying")
+                if self.lower_refusals % 5 == 0:
+                    self._cancel("cancelling the driver's goal before lowering again")
+                self.phase = Phase.LOWER_RETRY
+                return
+            self._task_failed(f"lift refused: {msg}")
             return
         if up:
             self.carrying = task.oid
@@ -554,6 +610,7 @@ class ExecutiveNode(Node):
         # lowered: the object is where the target says (the driver brought the robot there)
         self.carrying = None
         self._carry_failures = 0
+        self.lower_refusals = 0
         self.belief[task.oid] = np.asarray(task.move.target, dtype=np.float64)
         self.placed.add(task.oid)
         self.failures.clear()  # the state changed: earlier failures say nothing about it
