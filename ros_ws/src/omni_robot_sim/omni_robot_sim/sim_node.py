@@ -59,6 +59,13 @@ RELIABLE = QoSProfile(
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.VOLATILE,
 )
+# ground truth for evaluation: a deep history so a recorder or evaluator that stalls briefly loses nothing
+GROUND_TRUTH = QoSProfile(
+    depth=200,
+    history=HistoryPolicy.KEEP_LAST,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
 LOOP_PERIOD = 0.001  # s wall; the timer is always due when the sim runs unthrottled
 MAX_STEPS_PER_CALL = 5  # physics steps per loop call: bounds the sim-time latency of commands (50 ms)
 MAX_CALL_WALL = 0.004  # s; an unthrottled call returns after this much wall time anyway
@@ -169,7 +176,7 @@ class SimNode(Node):
             CameraInfo, "/camera/camera_info", qos_profile_sensor_data, event_callbacks=quiet
         )
         self._pub_odom = self.create_publisher(Odometry, "/odom", qos_profile_sensor_data, event_callbacks=quiet)
-        self._pub_robot = self.create_publisher(PoseStamped, "/sim/robot_pose", RELIABLE, event_callbacks=quiet)
+        self._pub_robot = self.create_publisher(PoseStamped, "/sim/robot_pose", GROUND_TRUTH, event_callbacks=quiet)
         # messages published every few steps are filled in place rather than rebuilt
         self._clock_msg = conv.clock_msg(0)
         self._odom_msg = conv.odom_msg((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0)

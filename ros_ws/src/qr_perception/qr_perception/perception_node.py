@@ -478,6 +478,10 @@ def main(args: list[str] | None = None) -> None:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RuntimeError:
+        if rclpy.ok():
+            raise
+        # Ctrl-C/SIGTERM shut the context down while the executor was taking a message: a clean stop
     except ConfigError as exc:
         print(f"perception: error: {exc}", file=sys.stderr)
         code = 2

@@ -211,10 +211,13 @@ class ExplorerNode(Node):
         self.get_logger().info(f"goal {cmd.kind.value} ({x:.2f}, {y:.2f}, {th:.2f})")
 
     def _publish_state(self) -> None:
-        text = json.dumps(self.mission.state_dict())
+        state = self.mission.state_dict()
+        text = json.dumps(state)
         if text != self._published_state:
             self._published_state = text
-            self.state_pub.publish(String(data=text))
+            # stamped with the (sim) time of the change, so a bag's timeline needs no receive times
+            stamped = {**state, "t": round(self.get_clock().now().nanoseconds * 1e-9, 3)}
+            self.state_pub.publish(String(data=json.dumps(stamped)))
 
     def _publish_coverage(self, now: int) -> None:
         cov = self.mission.coverage
