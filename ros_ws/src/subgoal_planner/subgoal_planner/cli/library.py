@@ -109,14 +109,14 @@ def _info(ns: argparse.Namespace) -> int:
     for key in ("scenario", "scenario_hash", "objects", "seed", "initial_states", "max_steps", "rho", "series",
                 "failed", "build_time_s", "built_at", "data_sha256"):
         print(f"  {key:<15} {h.get(key)}")
-    print(f"  {'goal set':<12} {'series':>7} {'failed':>7} {'goals':>8} {'mean/series':>12} {'no_ig m':>9}")
+    print(f"  {'goal set':<12} {'series':>7} {'failed':>7} {'goals':>8} {'mean/series':>12} {'steps/run':>10}")
     for info in h["sets"]:
         gs = lib.sets[info["key"]]
         ok = gs.ok
         mean_len = float(np.diff(gs.offsets)[ok].mean()) if ok.any() else 0.0
-        mean_d = float(gs.no_ig_distance[ok].mean()) if ok.any() else 0.0
+        mean_steps = float(gs.steps[ok].mean()) if ok.any() else 0.0
         print(f"  {info['key']:<12} {info['series']:>7} {info['failed']:>7} {info['intermediate_goals']:>8} "
-              f"{mean_len:>12.1f} {mean_d:>9.1f}")
+              f"{mean_len:>12.1f} {mean_steps:>10.0f}")
     return 0
 
 

@@ -70,7 +70,6 @@ class SeriesRecord:
     states: FloatArray  # (M, n, 3)
     allowed: NDArray[np.bool_]  # (M, n) tasks selectable when aiming at each goal (eq. 7)
     task: IntArray  # (M,) target task per goal
-    no_ig_distance: float
     steps: int
     ok: bool
 
@@ -111,9 +110,9 @@ def build_one(world: World, scen: Scenario, goal: FloatArray, rng: np.random.Gen
     n = world.n_objects
     if not res.reached or res.states is None:
         return SeriesRecord(initial, np.zeros((0, n, 3)), np.zeros((0, n), bool), np.zeros(0, np.int64),
-                            res.distance, res.steps, False)
+                            res.steps, False)
     series = acquire(res.states, goal)
-    return SeriesRecord(initial, series.states, series.allowed, series.task, res.distance, res.steps, True)
+    return SeriesRecord(initial, series.states, series.allowed, series.task, res.steps, True)
 
 
 @lru_cache(maxsize=2)
@@ -144,7 +143,6 @@ class GoalSetSeries:
     states: FloatArray  # (total, n, 3)
     allowed: NDArray[np.bool_]  # (total, n)
     task: IntArray  # (total,)
-    no_ig_distance: FloatArray  # (S,)
     steps: IntArray  # (S,)
     ok: NDArray[np.bool_]  # (S,)
     rho: float = DEFAULT_RHO
@@ -244,7 +242,6 @@ class Library:
             arrays[p + "states"] = gs.states
             arrays[p + "allowed"] = gs.allowed
             arrays[p + "task"] = gs.task.astype(np.int8)
-            arrays[p + "no_ig_distance"] = gs.no_ig_distance
             arrays[p + "steps"] = gs.steps
             arrays[p + "ok"] = gs.ok
             self.header["sets"][k]["key"] = key
@@ -306,7 +303,7 @@ def load_library(path: Path, scen: Scenario | None = None) -> Library:
             sets[info["key"]] = GoalSetSeries(
                 ids=tuple(info["ids"]), initial=arrays[p + "initial"], offsets=arrays[p + "offsets"].astype(np.int64),
                 states=arrays[p + "states"].astype(np.float64), allowed=arrays[p + "allowed"].astype(bool),
-                task=arrays[p + "task"].astype(np.int64), no_ig_distance=arrays[p + "no_ig_distance"],
+                task=arrays[p + "task"].astype(np.int64),
                 steps=arrays[p + "steps"].astype(np.int64), ok=arrays[p + "ok"].astype(bool),
                 rho=float(header.get("rho", DEFAULT_RHO)))
     except (KeyError, TypeError, ValueError) as exc:
@@ -324,8 +321,11 @@ def build_library(
     progress: Callable[[int], None] | None = None,
     chunk: int = 25,
 ) -> Library:
-    """Build every goal set's series; the result depends on seed only, not on `workers`."""
-    planner = planner or PlannerConfig()
+    """Build every goal set's series; the result depends on seed only, not on `workers`.
+
+    The series depend only on which transfers are feasible, not on their lengths, so the build
+    plans feasibility only (`PlannerConfig(paths=False)`: the exact connectivity floods, no A*)."""
+    planner = planner or PlannerConfig(paths=False)
     t0 = time.time()
     scenario_json = json.dumps(scen.to_dict(), sort_keys=True)
     sets = goal_sets(scen)
@@ -361,7 +361,6 @@ def build_library(
             states=np.concatenate([r.states for r in recs]) if lengths.sum() else np.zeros((0, n, 3)),
             allowed=np.concatenate([r.allowed for r in recs]) if lengths.sum() else np.zeros((0, n), bool),
             task=np.concatenate([r.task for r in recs]) if lengths.sum() else np.zeros(0, np.int64),
-            no_ig_distance=np.array([r.no_ig_distance for r in recs]),
             steps=np.array([r.steps for r in recs], dtype=np.int64),
             ok=np.array([r.ok for r in recs], dtype=bool),
         )

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 from collections import OrderedDict
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from enum import Enum
 
@@ -89,6 +89,7 @@ class PlannerConfig:
     rot_cost: float = 1e-3  # tie-breaking cost of one heading-layer rotation (not travel)
     smooth: bool = True  # shorten grid paths by line-of-sight shortcuts within a heading layer
     tie_break: float = 1e-3  # A* heuristic weight 1 + tie_break: paths within 0.1 % of the shortest grid path
+    paths: bool = True  # False: feasibility only (exact, by the connectivity floods), no path, length 0
 
     def resolved_clearance(self, cell: float) -> float:
         return cell * (math.sqrt(2.0) / 2.0 + 0.05) if self.clearance is None else self.clearance
@@ -216,13 +217,13 @@ class World:
     def plan_empty(self, start: FloatArray, goal: FloatArray, state: FloatArray, smooth: bool = True) -> PathPlan:
         """Shortest path of the empty robot among all objects of `state`."""
         free, rot = self._masks(-1, state)
-        return self._plan(self.disk, free, rot, start, goal, smooth, self._corners(state))
+        return self._plan(self.disk, free, rot, start, goal, smooth, lambda: self._corners(state))
 
     def plan_carry(self, i: int, start: FloatArray, goal: FloatArray, state: FloatArray,
                    smooth: bool = True) -> PathPlan:
         """Shortest path of the robot carrying object i among the other objects of `state`."""
         free, rot = self._masks(i, state)
-        return self._plan(self.carry[i], free, rot, start, goal, smooth, self._corners(state, exclude=i))
+        return self._plan(self.carry[i], free, rot, start, goal, smooth, lambda: self._corners(state, exclude=i))
 
     def _smoothed(self, which: int, plan: PathPlan, state: FloatArray) -> PathPlan:
         """`plan` shortened by line-of-sight shortcuts (done only for transfers that happen)."""
@@ -235,13 +236,13 @@ class World:
         return PathPlan(PlanStatus.OK, poses, _polyline_length(poses))
 
     def _connect(self, cs: CSpace, free: BoolArray, rot: BoolArray, pose: FloatArray,
-                 obstacles: FloatArray | None = None) -> tuple[int, int, int] | None:
+                 obstacles: Callable[[], FloatArray] | None = None) -> tuple[int, int, int] | None:
         """Grid configuration adjacent to an exact pose from which the hop to it is collision free.
 
         A heading between two layers is connected to the nearer layer when the small rotation at
         the exact position is free, checked exactly against `obstacles` (the movable objects'
-        corners) and the occupied cells nearby; otherwise (no obstacle list) the whole sweep
-        between the two layers must be free in `rot`.
+        corners, computed only when needed) and the occupied cells nearby; otherwise (no obstacle
+        list) the whole sweep between the two layers must be free in `rot`.
         """
         c = self.grid.cell
         x, y = float(pose[0]), float(pose[1])
@@ -273,7 +274,7 @@ class World:
                 return (near, r, q)
             elif obstacles is not None and free[near, r, q]:
                 if small_turn_ok is None:
-                    small_turn_ok = self._small_turn_free(cs, pose, cs.headings[near], obstacles)
+                    small_turn_ok = self._small_turn_free(cs, pose, cs.headings[near], obstacles())
                 if small_turn_ok:
                     return (near, r, q)
         return None
@@ -306,7 +307,7 @@ class World:
         return rect_corners(state[keep], self.sizes[keep]).reshape(-1, 4, 2)
 
     def _plan(self, cs: CSpace, free: BoolArray, rot: BoolArray, start: FloatArray, goal: FloatArray,
-              smooth: bool, obstacles: FloatArray | None = None) -> PathPlan:
+              smooth: bool, obstacles: Callable[[], FloatArray] | None = None) -> PathPlan:
         self.queries += 1
         start = np.asarray(start, dtype=np.float64)
         goal = np.asarray(goal, dtype=np.float64)
@@ -324,6 +325,8 @@ class World:
         # where A* alone would exhaust the (large) start component
         if not connected(free, rot, s_arr, g_arr):
             return PathPlan(PlanStatus.NO_PATH)
+        if not self.config.paths:
+            return PathPlan(PlanStatus.OK, np.stack([start, goal]), 0.0)
         ws = cs.workspace
         cost, cells = astar(free, rot, s_arr, g_arr, self.grid.cell, self.config.rot_cost, ws.g, ws.parent, ws.stamp,
                             ws.next_query(), self.config.tie_break, 0)
@@ -351,7 +354,7 @@ class World:
         hold = self.holding_pose(i, state[i])
         dest = self.holding_pose(i, target)
         free, rot = self._masks(i, state)
-        if self._connect(self.carry[i], free, rot, dest, self._corners(state, exclude=i)) is None:  # not free
+        if self._connect(self.carry[i], free, rot, dest, lambda: self._corners(state, exclude=i)) is None:
             return Transfer(TransferStatus.BLOCKED, state, robot, loaded=PathPlan(PlanStatus.GOAL_BLOCKED))
         empty = self.plan_empty(robot, hold, state, smooth=False)
         if not empty.ok:
@@ -399,7 +402,7 @@ class World:
         obstacles only: an object placed where this fails could never be lifted again."""
         free, rot = self.carry[i].masks(np.zeros((0, 3)), np.zeros((0, 2)))
         hold = self.holding_pose(i, obj_pose)
-        return self._connect(self.carry[i], free, rot, hold, np.zeros((0, 4, 2))) is not None
+        return self._connect(self.carry[i], free, rot, hold, lambda: np.zeros((0, 4, 2))) is not None
 
     def random_temporary(self, i: int, rng: np.random.Generator) -> FloatArray:
         """A random temporary configuration of object i: a free cell centre, heading in {0, pi/2, pi, 3pi/2}."""
