@@ -31,8 +31,14 @@ pytestmark = pytest.mark.topic
 class FakeRobot:
     """Driver + perception stand-in: exact poses, instant motion."""
 
-    def __init__(self, probe: Any, scenario: str, known: list[str]) -> None:
+    def __init__(self, probe: Any, scenario: str, known: list[str], lagging: bool = False) -> None:
         self.scen = load_scenario(scenario)
+        # lagging: like the real perception, which sees a carried object moving and the placed one
+        # only when it looks again, /objects gives a carried object a mid-carry estimate, repeated
+        # after it is set down (on any change) until the robot drives off
+        self.lagging = lagging
+        self.reported: dict[str, np.ndarray] = {}
+        self.stale: set[str] = set()
         self.node = probe.node
         self.lock = threading.Lock()
         self.robot = np.array(self.scen.robot_start)
@@ -66,7 +72,7 @@ class FakeRobot:
         out = MarkerArray()
         for k, oid in enumerate(self.known):
             obj = self.scen.objects[self.scen.index(oid)]
-            p = self.poses[oid]
+            p = self.reported.get(oid, self.poses[oid])
             cube = Marker(ns="objects", id=k, type=Marker.CUBE, action=Marker.ADD, text=oid)
             cube.header.frame_id = "map"
             cube.pose = pose_msg(p[0], p[1], p[2], 0.125)
@@ -88,9 +94,22 @@ class FakeRobot:
 
         with self.lock:
             self.robot = pose_from_msg(msg.pose)
+            refresh = bool(self.stale)
+            for oid in self.stale:  # driving off: perception sees the placed object again
+                self.reported.pop(oid, None)
+            self.stale.clear()
             if self.carrying is not None:
                 obj = self.scen.objects[self.scen.index(self.carrying)]
+                before = self.poses[self.carrying]
                 self.poses[self.carrying] = compose(self.robot, inverse(np.array(obj.holding)))
+                if self.lagging:
+                    mid = (before + self.poses[self.carrying]) / 2.0
+                    mid[2] = self.poses[self.carrying][2]
+                    self.reported[self.carrying] = mid
+                    refresh = True
+        if refresh:
+            self.publish_objects()
+        with self.lock:
             # carrying takes a while (so a test can kill the executive mid-carry); driving empty is instant
             self.pending = (stamp_key(msg.header.stamp), time.monotonic() + (2.0 if self.carrying else 0.0))
 
@@ -118,6 +137,8 @@ class FakeRobot:
                 res.success, res.message = False, "refused: nothing is lifted"
                 return res
             oid, self.carrying = self.carrying, None
+            if oid in self.reported:
+                self.stale.add(oid)
             res.success, res.message = True, f"lowered object {oid}"
         self.publish_objects()
         return res
@@ -174,6 +195,22 @@ def test_one_object_then_reselection_for_three(launch: Any, probe: Any, library:
     assert "finished" in kinds
     assert probe.count("/executive/markers") > 0
     assert fake.carrying is None
+
+
+def test_a_stale_estimate_of_a_placed_object_does_not_override_where_it_was_put(launch: Any, probe: Any,
+                                                                             library: Path) -> None:
+    """Perception reports a carried object mid-carry and repeats that estimate after it is set down
+    (until it looks again): the executive keeps the pose it put the object at and finishes."""
+    probe.subscribe("/executive/state", String, LATCHED)
+    probe.subscribe("/executive/events", String, QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
+    fake = FakeRobot(probe, "field3", ["A", "B", "C"], lagging=True)
+    exe = launch("subgoal_planner", "executive", params={"scenario": "field3", "library": str(library)})
+    probe.wait_for(lambda: all(fake.at_goal(o) for o in "ABC") and fake.carrying is None
+                   and (state(probe) or {}).get("all_at_goal"), 180, "all objects at their goals")
+    assert exe.alive()
+    assert "not where it was put" not in exe.log()
+    done = [e for e in events(probe) if e["type"] == "task_done"]
+    assert len(done) >= 3 and all(e["ok"] for e in done)
 
 
 def test_restart_resumes_from_transient_local_topics(launch: Any, probe: Any, library: Path) -> None:

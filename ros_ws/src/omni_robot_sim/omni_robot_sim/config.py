@@ -9,7 +9,9 @@ shared with the perception package: change them on both sides or not at all.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, fields
+from types import MappingProxyType
 from typing import Any
 
 # Face numbering in the object frame (as in qr_perception.payload): 0=+x, 1=+y, 2=-x, 3=-y.
@@ -183,3 +185,51 @@ def config_defaults() -> dict[str, Any]:
     """Field name -> default value, in declaration order (what the node declares)."""
     base = SimConfig()
     return {f.name: getattr(base, f.name) for f in fields(SimConfig)}
+
+
+# What each parameter means (the README's parameter table is generated from this and the defaults).
+PARAM_DOCS: Mapping[str, str] = MappingProxyType({
+    "scenario": "built-in scenario name or YAML path (schema v1): field, obstacles, objects, robot",
+    "seed": "seed of the laser noise and the odometry drift (numpy Generator)",
+    "physics_dt": "s, one physics step; /clock advances by this",
+    "real_time_factor": "sim seconds per wall second to hold; 0: as fast as the machine allows",
+    "clock_rate": "Hz (sim) of /clock",
+    "scan_rate": "Hz (sim) of /scan",
+    "camera_rate": "Hz (sim) of /camera/image_raw and /camera/camera_info",
+    "odom_rate": "Hz (sim) of /odom",
+    "ground_truth_rate": "Hz (sim) of /sim/robot_pose",
+    "cmd_timeout": "s (sim) without /cmd_vel before the watchdog brakes the base",
+    "max_speed": "m/s, commanded linear speed is clamped to this",
+    "max_angular_speed": "rad/s, commanded turn rate is clamped to this",
+    "max_accel": "m/s^2 of the base (0: no limit)",
+    "max_angular_accel": "rad/s^2 of the base (0: no limit)",
+    "lift_tolerance_xy": "m, how close to an object's holding pose the robot must be to lift it",
+    "lift_tolerance_theta": "rad, and within this heading",
+    "robot_height": "m, the base cylinder",
+    "wall_height": "m",
+    "obstacle_height": "m, static boxes",
+    "object_height": "m, object boxes",
+    "qr_size": "m, side of the printed QR symbol on each face",
+    "qr_center_height": "m, height of the code centre above the floor",
+    "reflector_width": "m, width of the retro-reflector strip on each face",
+    "reflector_height": "m, height of the strip",
+    "laser_height": "m, height of the laser plane",
+    "laser_fov": "rad, the laser's field of view (270 deg)",
+    "laser_increment": "rad between rays",
+    "laser_range_min": "m, closer returns read -inf (REP-117)",
+    "laser_range_max": "m, no return within this reads +inf",
+    "laser_noise": "m, sigma of the Gaussian range noise",
+    "reflector_intensity": "intensity of a return from a reflector strip",
+    "surface_intensity": "intensity of a return from any other surface",
+    "camera_height": "m, height of camera_optical",
+    "image_width": "px",
+    "image_height": "px",
+    "camera_hfov": "rad, horizontal field of view",
+    "camera_near": "m, near clipping plane",
+    "camera_far": "m, far clipping plane",
+    "camera_renderer": "columns (fast, same images as pybullet's) or tinyrenderer (pybullet's own)",
+    "odom_linear_scale_error": "fraction, odometry's linear scale error (sign drawn from the seed)",
+    "odom_angular_scale_error": "fraction, odometry's angular scale error",
+    "odom_heading_noise": "rad per sqrt(m of travel), heading random walk of the odometry",
+    "odom_position_noise": "m per sqrt(m of travel), position random walk of the odometry",
+})

@@ -145,6 +145,31 @@ def test_a_new_goal_preempts_and_cancel_aborts_and_stops(loops: list[ClosedLoop]
     assert loop.core.cancel(loop.world.time_ns)[:2] == (False, "no active goal")
 
 
+def test_the_same_goal_sent_again_is_not_a_new_goal(loops: list[ClosedLoop]) -> None:
+    """A commander that missed a status re-sends its goal (same stamp): nothing is pre-empted, and a
+    goal that already ended is answered with its final status instead of being driven again."""
+    from omni_robot_sim.driver.goals import Goal
+
+    loop = make(loops)
+    stamp = loop.goal(2.3, 0.4, 0.0)
+    loop.run_for(2.0)
+    again = Goal(stamp, np.array([2.3, 0.4, 0.0]))
+    loop._take(loop.core.on_goal(again, loop.world.time_ns))
+    st = loop.last_status(stamp)
+    assert st is not None and st.state is GoalState.ACTIVE and st.message == "repeated goal: already active"
+    assert loop.run_until_final(stamp, 60.0).state is GoalState.REACHED
+    assert not [s for s in loop.rec.statuses if s.goal == stamp and s.state is GoalState.ABORTED]
+    where = loop.world.robot_pose.copy()
+    n = len(loop.rec.statuses)
+    loop._take(loop.core.on_goal(again, loop.world.time_ns))
+    assert [s.state for s in loop.rec.statuses[n:]] == [GoalState.REACHED]
+    loop.run_for(1.0)
+    assert np.allclose(loop.world.robot_pose, where, atol=1e-3)
+    # and a new goal after it is driven as usual
+    assert loop.run_until_final(loop.goal(2.3, 0.9, 0.0), 60.0).state is GoalState.REACHED
+    assert loop.truth_to((2.3, 0.9, 0.0))[0] < 0.02
+
+
 def test_a_goal_inside_the_bay_wall_is_refused(loops: list[ClosedLoop]) -> None:
     loop = make(loops)
     st = loop.run_until_final(loop.goal(1.5, 2.8, 0.0), 5.0)

@@ -139,3 +139,27 @@ def test_random_temporary_configurations_are_free_and_seeded() -> None:
         assert th in (0.0, math.pi / 2, -math.pi, -math.pi / 2)
         assert 0.1 <= x <= 1.9 and 0.1 <= y <= 0.9
         assert not (0.85 < x < 1.15 and y < 0.7)  # not on the wall
+
+
+def test_a_holding_pose_at_a_slightly_rotated_object_is_reachable() -> None:
+    """field3, A and B at their goals, C perceived 1.3 cm off its grid pose and rotated by 0.7 deg: C's
+    holding pose is 5 cm from C's face (0.0373 m from the one grid centre within the clearance:
+    blocked); the planner connects it to a farther centre with an exact hop check, and the path
+    keeps off every object."""
+    from subgoal_planner.core.cspace import footprint_hits_any
+    from subgoal_planner.core.geometry import rect_corners
+    from subgoal_planner.core.scenario import load_scenario
+
+    scen = load_scenario("field3")
+    world = World.from_scenario(scen)
+    state = np.array([[2.45, 3.175, 0.0], [1.95, 3.175, 0.0], [1.8123, 2.2697, 0.01266]])
+    robot = np.array([1.5, 3.175, 0.0])
+    hold = world.holding_pose(2, state[2])
+    plan = world.plan_empty(robot, hold, state)
+    assert plan.status is PlanStatus.OK
+    assert np.allclose(plan.poses[-1], hold)
+    corners = rect_corners(state, world.sizes).reshape(-1, 4, 2)
+    a, b = plan.poses[-2, :2], plan.poses[-1, :2]
+    for t in np.linspace(0.0, 1.0, 50):  # the last hop, densely
+        assert not footprint_hits_any(a + t * (b - a), world.disk.footprint, np.array([0.0]), corners, 0.0)
+    assert world.transfer(state, robot, 2, np.array(scen.objects[2].goal)).status is TransferStatus.DONE

@@ -72,3 +72,18 @@ def test_external_change_leads_to_reselection(lib: Library) -> None:
     moved[other] = world.random_temporary(other, np.random.default_rng(5))
     nxt = r.decide(moved, res.robot)
     assert nxt.reselected and nxt.kind in (DecisionKind.LIBRARY, DecisionKind.DETOUR)
+
+
+def test_a_banned_move_of_the_only_object_is_stuck_not_a_random_walk(lib: Library) -> None:
+    """The one object's move failed in reality twice (an object not recognized yet in the way): no
+    random temporary move of that same object; STUCK lets exploration look around."""
+    from subgoal_planner.core.rearrange import move_key
+
+    scen = load_scenario("field3")
+    world = World.from_scenario(scen).subset([1])
+    r = Rearranger(world, scen.goal_state()[1:2], lib, np.random.default_rng(0))
+    state, robot = scen.start_state()[1:2], np.array(scen.robot_start)
+    first = r.decide(state, robot)
+    assert first.kind is DecisionKind.DIRECT and first.move is not None
+    again = r.decide(state, robot, banned={move_key(first.move)})
+    assert again.kind is DecisionKind.STUCK and again.move is None

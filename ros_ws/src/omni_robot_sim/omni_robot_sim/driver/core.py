@@ -119,6 +119,11 @@ class Output:
         return self
 
 
+def _same_goal(a: Goal, b: Goal) -> bool:
+    """The same stamp and (to 1 mm / 1 mrad) the same pose: one goal sent twice."""
+    return a.stamp == b.stamp and bool(np.allclose(a.pose, b.pose, atol=1e-3))
+
+
 @dataclass
 class _Active:
     """The goal being driven to."""
@@ -146,6 +151,7 @@ class DriverCore:
         self._world_key: tuple[object, ...] | None = None
         self._world_fresh = False
         self.active: _Active | None = None
+        self._final: tuple[Goal, Status] | None = None  # the last goal that ended, and how
         self._stop_ticks = 0
         self._pending_scan: tuple[int, FloatArray] | None = None
         self._early_odom: list[tuple[int, FloatArray]] = []
@@ -248,6 +254,15 @@ class DriverCore:
         """A new goal: pre-empt the current one, plan (or wait for the planner)."""
         self.now_ns = now_ns
         out = Output()
+        # a goal is keyed by its stamp: the same goal sent again (a commander that missed our status)
+        # is not a new goal; it gets the current status and changes nothing
+        if self.active is not None and _same_goal(self.active.goal, goal):
+            act = self.active
+            remaining = act.last_cmd.remaining if act.last_cmd is not None else (
+                act.plan.length if act.plan is not None else math.nan)
+            return Output(statuses=[Status(goal.stamp, GoalState.ACTIVE, remaining, "repeated goal: already active")])
+        if self.active is None and self._final is not None and _same_goal(self._final[0], goal):
+            return Output(statuses=[self._final[1]])
         if self.active is not None:
             out.merge(self._finish(GoalState.ABORTED, f"pre-empted by goal {goal.stamp}"))
         self.active = _Active(goal)
@@ -307,7 +322,9 @@ class DriverCore:
                 act.plan.length if act.plan is not None else 0.0)
         self.active = None
         self._stop_ticks = STOP_TICKS
-        return Output(cmd=(0.0, 0.0, 0.0), statuses=[Status(act.goal.stamp, state, remaining, message)])
+        final = Status(act.goal.stamp, state, remaining, message)
+        self._final = (act.goal, final)
+        return Output(cmd=(0.0, 0.0, 0.0), statuses=[final])
 
     # ------------------------------------------------------------------ lift
     def lift_refusal(self, lift: bool) -> str | None:

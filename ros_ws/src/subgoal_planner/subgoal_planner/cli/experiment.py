@@ -53,13 +53,15 @@ def format_table(doc: dict[str, object], conditions: tuple[str, ...]) -> str:
     """Table II-like text: one row per condition."""
     stats = doc["conditions"]
     assert isinstance(stats, dict)
-    head = (f"{'condition':<12} {'mean m':>9} {'std m':>9} {'min m':>8} {'max m':>9} {'success':>8} "
+    width = max(len("condition"), *(len(n) for n in conditions))
+    head = (f"{'condition':<{width}} {'mean m':>9} {'std m':>9} {'min m':>8} {'max m':>9} {'success':>8} "
             f"{'steps':>8}  meaning")
     lines = [head, "-" * len(head)]
     for name in conditions:
         s = stats[name]
-        lines.append(f"{name:<12} {s['mean_distance_m']:9.1f} {s['std_distance_m']:9.1f} {s['min_distance_m']:8.1f} "
-                     f"{s['max_distance_m']:9.1f} {100 * s['success_rate']:7.0f}% {s['mean_steps']:8.0f}  "
+        lines.append(f"{name:<{width}} {s['mean_distance_m']:9.1f} {s['std_distance_m']:9.1f} "
+                     f"{s['min_distance_m']:8.1f} {s['max_distance_m']:9.1f} {100 * s['success_rate']:7.0f}% "
+                     f"{s['mean_steps']:8.0f}  "
                      f"{DESCRIPTIONS.get(name, '')}")
     return "\n".join(lines)
 

@@ -215,6 +215,9 @@ class Rearranger:
         todo = np.nonzero(~same_configs(state, target))[0]
         if avoid is not None:  # a move of this object failed in reality: move another one out of its way
             todo = np.array([i for i in range(len(state)) if i != avoid], dtype=np.int64)
+            if not len(todo):
+                return Decision(DecisionKind.STUCK, None, self.selection, reselected, index,
+                                reason="the only object's move failed (something not recognized may be in the way)")
         for _ in range(64):
             i = int(todo[self.rng.integers(len(todo))]) if len(todo) else int(self.rng.integers(len(state)))
             conf = self.world.random_temporary(i, self.rng)

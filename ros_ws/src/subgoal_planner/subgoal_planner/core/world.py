@@ -247,27 +247,31 @@ class World:
         c = self.grid.cell
         x, y = float(pose[0]), float(pose[1])
         q0, r0 = math.floor(x / c - 0.5), math.floor(y / c - 0.5)
-        cands = []
+        cands: list[tuple[float, int, int]] = []
+        far: list[tuple[float, int, int]] = []
         for r in (r0, r0 + 1):
             for q in (q0, q0 + 1):
                 if 0 <= r < self.grid.ny and 0 <= q < self.grid.nx:
                     d = math.hypot((q + 0.5) * c - x, (r + 0.5) * c - y)
-                    if d <= self.clearance + 1e-9:
-                        cands.append((d, r, q))
+                    (cands if d <= self.clearance + 1e-9 else far).append((d, r, q))
         cands.sort()
+        far.sort()
+        if cands and cands[0][0] < 1e-9:
+            far = []  # the pose is a grid centre: its mask entries are the whole truth
         K = cs.n_layers
         if K == 1:
             for _, r, q in cands:
                 if free[0, r, q]:
                     return (0, r, q)
-            return None
+            return self._connect_far(cs, free, pose, 0, far, obstacles, turn_ok=True)
         t = (float(pose[2]) % (2 * math.pi)) / (2 * math.pi / K)
         k0 = math.floor(t) % K
         frac = t - math.floor(t)
         near = k0 if frac < 0.5 else (k0 + 1) % K
+        on_layer = frac < 1e-7 or frac > 1 - 1e-7
         small_turn_ok: bool | None = None
         for _, r, q in cands:
-            if frac < 1e-7 or frac > 1 - 1e-7:
+            if on_layer:
                 if free[near, r, q]:
                     return (near, r, q)
             elif rot[k0, r, q]:
@@ -277,16 +281,50 @@ class World:
                     small_turn_ok = self._small_turn_free(cs, pose, cs.headings[near], obstacles())
                 if small_turn_ok:
                     return (near, r, q)
+        if not far or obstacles is None:
+            return None
+        if not on_layer and small_turn_ok is None:
+            small_turn_ok = self._small_turn_free(cs, pose, cs.headings[near], obstacles())
+        return self._connect_far(cs, free, pose, near, far, obstacles, turn_ok=on_layer or bool(small_turn_ok))
+
+    def _connect_far(self, cs: CSpace, free: BoolArray, pose: FloatArray, layer: int,
+                     far: list[tuple[float, int, int]], obstacles: Callable[[], FloatArray] | None,
+                     turn_ok: bool) -> tuple[int, int, int] | None:
+        """The surrounding centres farther than the clearance (up to a cell diagonal): when the exact
+        pose keeps the clearance, a free one whose straight hop from the exact position (at the
+        layer's heading, after the small turn) is checked exactly. Needed when the pose sits close to
+        an obstacle, e.g. a holding pose at a slightly rotated object, where the one centre within
+        the clearance is not free."""
+        if not far or obstacles is None or not turn_ok:
+            return None
+        c = self.grid.cell
+        heading = float(pose[2]) if cs.n_layers == 1 else float(cs.headings[layer])
+        step = self.config.sweep_step / 2.0
+        near: FloatArray | None = None
+        for d, r, q in far:
+            if not free[layer, r, q]:
+                continue
+            if near is None:
+                near = self._nearby_rects(cs, pose, obstacles())
+                # the exact pose itself keeps the clearance (what a free grid configuration keeps)
+                if footprint_hits_any(np.asarray(pose[:2], dtype=np.float64), cs.footprint,
+                                      np.array([float(pose[2])]), near, self.clearance):
+                    return None
+            centre = np.array([(q + 0.5) * c, (r + 0.5) * c])
+            n = max(2, math.ceil(d / step) + 1)
+            points = np.asarray(pose[:2], dtype=np.float64)[None] + np.linspace(0.0, 1.0, n)[:, None] * (
+                centre - np.asarray(pose[:2], dtype=np.float64))[None]
+            # samples `step` apart: between two of them the footprint is within step/2 of one
+            if not any(footprint_hits_any(pt, cs.footprint, np.array([heading]), near, step / 2.0 + 1e-6)
+                       for pt in points):
+                return (layer, r, q)
         return None
 
-    def _small_turn_free(self, cs: CSpace, pose: FloatArray, heading: float, obstacles: FloatArray) -> bool:
-        """Whether the footprint at the exact position turning from pose's heading to `heading` keeps
-        the clearance from the objects `obstacles` (S, 4, 2) and from the occupied cells nearby."""
+    def _nearby_rects(self, cs: CSpace, pose: FloatArray, obstacles: FloatArray) -> FloatArray:
+        """Rectangles (S, 4, 2) within reach of the footprint at `pose`: occupied cells (and the
+        field's outside) nearby, and the movable objects `obstacles`."""
         c = self.grid.cell
-        delta = float(wrap_angle(heading - pose[2]))
-        n = max(2, math.ceil(abs(delta) * cs.footprint.reach / self.config.sweep_step) + 1)
-        headings = pose[2] + np.linspace(0.0, delta, n)
-        reach = cs.footprint.reach + self.clearance + c
+        reach = cs.footprint.reach + self.clearance + 2 * c
         occ = np.pad(self.occupied, 1, constant_values=True)  # outside the field is wall
         ra = max(math.floor((pose[1] - reach) / c) + 1, 0)
         rb = max(math.ceil((pose[1] + reach) / c) + 1, 0)
@@ -297,9 +335,16 @@ class World:
         qq = qq + qa - 1
         squares = rect_corners(np.column_stack([(qq + 0.5) * c, (rr + 0.5) * c, np.zeros(len(rr))]),
                                np.array([c, c])).reshape(-1, 4, 2)
-        near = np.concatenate([squares, obstacles.reshape(-1, 4, 2)])
-        return not footprint_hits_any(np.asarray(pose[:2], dtype=np.float64), cs.footprint, headings, near,
-                                      self.clearance)
+        return np.concatenate([squares, obstacles.reshape(-1, 4, 2)])
+
+    def _small_turn_free(self, cs: CSpace, pose: FloatArray, heading: float, obstacles: FloatArray) -> bool:
+        """Whether the footprint at the exact position turning from pose's heading to `heading` keeps
+        the clearance from the objects `obstacles` (S, 4, 2) and from the occupied cells nearby."""
+        delta = float(wrap_angle(heading - pose[2]))
+        n = max(2, math.ceil(abs(delta) * cs.footprint.reach / self.config.sweep_step) + 1)
+        headings = pose[2] + np.linspace(0.0, delta, n)
+        return not footprint_hits_any(np.asarray(pose[:2], dtype=np.float64), cs.footprint, headings,
+                                      self._nearby_rects(cs, pose, obstacles), self.clearance)
 
     def _corners(self, state: FloatArray, exclude: int = -1) -> FloatArray:
         """Corners (S, 4, 2) of the objects of `state` that are obstacles (all but `exclude`)."""

@@ -80,16 +80,29 @@ class ExecutiveParams:
 
 
 DEFAULTS: dict[str, Any] = {
-    "scenario": "field3",  # scenario the library was built for (checked), and robot radius
-    "library": "",  # library file; empty: straight to the goals, no intermediate goals
-    "robot_radius": 0.0,  # 0: the scenario's
+    "scenario": "field3",
+    "library": "",
+    "robot_radius": 0.0,
     "seed": 1,
     "interrupt_while_carrying": True,
     "decision_period_s": 0.25,
-    "goal_timeout_s": 120.0,  # sim seconds without reaching a driver goal before it is given up
+    "goal_timeout_s": 120.0,
     "lift_retries": 2,
-    "moved_tolerance_m": 0.10,  # perceived displacement of an object we placed that counts as "moved by others"
-    "object_settle_s": 2.0,  # sim seconds a newly recognized object's estimate settles before it is used
+    "moved_tolerance_m": 0.10,
+    "object_settle_s": 2.0,
+}
+# What each parameter means (the README's parameter table is generated from this and DEFAULTS).
+PARAM_DOCS: dict[str, str] = {
+    "scenario": "scenario name or YAML path: the robot radius; the library must have been built for it (checked)",
+    "library": "subgoal library file (.npz); empty: every object straight to its goal, no intermediate goals",
+    "robot_radius": "m; 0: the scenario's",
+    "seed": "seed of the executive's random choices (numpy Generator)",
+    "interrupt_while_carrying": "a new object interrupts a transfer: the load is set down at the next free place",
+    "decision_period_s": "s (ROS time: sim time under use_sim_time), period of the decision loop",
+    "goal_timeout_s": "s (sim) without reaching a driver goal before it is given up",
+    "lift_retries": "re-approaches after a refused lift before that move is given up (and banned)",
+    "moved_tolerance_m": "m, perceived displacement of an object we placed that counts as moved by someone else",
+    "object_settle_s": "s (sim) a newly recognized object's estimate settles before it is used",
 }
 
 
@@ -145,6 +158,7 @@ class Task:
     refinements: int = 0
     arrived_at: float = 0.0
     seen_at_arrival: int = 0
+    failed: bool = False  # the move failed; the object is being set down wherever it is free
 
 
 class ExecutiveNode(Node):
@@ -167,6 +181,10 @@ class ExecutiveNode(Node):
         self.known: dict[str, RecognizedObject] = {}
         self.belief: dict[str, FloatArray] = {}
         self.placed: set[str] = set()  # objects this node has moved (belief = where it put them)
+        # perception's estimate of a placed object when it was put down: /objects repeats every
+        # object on any change, and an estimate from before (e.g. a sighting while it was carried)
+        # says nothing about where it stands now
+        self.perceived_at_placement: dict[str, FloatArray] = {}
         self.world: World | None = None
         self.rearranger: Rearranger | None = None
         self.order: tuple[str, ...] = ()
@@ -269,7 +287,8 @@ class ExecutiveNode(Node):
                 if obj.id not in self.belief:
                     self.belief[obj.id] = obj.pose
                 # otherwise refreshed from perception between tasks (_refresh_beliefs)
-            elif np.hypot(*(obj.pose[:2] - self.belief[obj.id][:2])) > self.params.moved_tolerance_m:
+            elif self._estimate_changed_since_placement(obj) and (
+                    np.hypot(*(obj.pose[:2] - self.belief[obj.id][:2])) > self.params.moved_tolerance_m):
                 self.warn("moved", f"object {obj.id} is not where it was put: using the perceived pose")
                 self.belief[obj.id] = obj.pose
                 self.placed.discard(obj.id)
@@ -282,6 +301,7 @@ class ExecutiveNode(Node):
                                    f"recognized {sorted(self.known)}")
         if new:
             self.reselect = True
+            self.failures.clear()  # what blocked a move may be what was just recognized: plan again
             self.pending_interrupt = self.task is not None
             self._rebuild_world()
 
@@ -403,6 +423,11 @@ class ExecutiveNode(Node):
         markers.append(text_marker("executive_text", 0, text, 0.1, self.grid.height - 0.1 if self.grid else 0.0,
                                    stamp))
         self.pub_markers.publish(marker_array(markers))
+
+    def _estimate_changed_since_placement(self, obj: RecognizedObject) -> bool:
+        """Whether perception has a new estimate of a placed object since it was put down."""
+        before = self.perceived_at_placement.get(obj.id)
+        return before is None or not np.allclose(obj.pose, before, atol=1e-4)
 
     def _refresh_beliefs(self) -> None:
         """Objects this node has not moved: take perception's latest estimate when it differs by more
@@ -613,7 +638,12 @@ class ExecutiveNode(Node):
         self.lower_refusals = 0
         self.belief[task.oid] = np.asarray(task.move.target, dtype=np.float64)
         self.placed.add(task.oid)
-        self.failures.clear()  # the state changed: earlier failures say nothing about it
+        self.perceived_at_placement[task.oid] = self.known[task.oid].pose.copy()
+        if not task.failed:
+            # the state changed: earlier failures say nothing about it. A set-down after a failure
+            # does not count: the same move would fail again (e.g. an object not recognized yet in
+            # the way), so its count goes on and the move is banned after two failures
+            self.failures.clear()
         self.event("task_done", id=task.oid, to=task.move.target, ok=True, purpose=task.purpose.value, message="")
         self.task = None
         self.phase = Phase.IDLE
@@ -626,6 +656,15 @@ class ExecutiveNode(Node):
         self.get_logger().warning(f"task {task.oid} -> {np.round(task.move.target, 3).tolist()} failed: {why}")
         self.event("task_done", id=task.oid, to=task.move.target, ok=False, purpose=task.purpose.value, message=why)
         if self.carrying is not None:
+            task.failed = True
+            self._carry_failures += 1
+            if self._carry_failures == 1 and not same_configs(task.move.target, task.source, tol=0.01):
+                # undo, as a failed action in the paper leaves the state unchanged: carry the object back
+                # to where it was lifted (it stood there, and the way back is the way it came). Setting
+                # it down on the way may box in objects that are not recognized yet
+                task.move = Move(task.move.obj, task.source.copy(), Purpose.TEMPORARY)
+                self._go(self._holding(task.oid, task.move.target), Phase.GO_TARGET)
+                return
             # never leave an object on the lift, never drop it where it is not free: set it down here if
             # that is a free placement, else carry it to another free place the planner can reach
             here = self._carried_pose()
@@ -633,7 +672,6 @@ class ExecutiveNode(Node):
                 task.move = Move(task.move.obj, here, Purpose.TEMPORARY)
                 self._lift(False)
                 return
-            self._carry_failures += 1
             target = self._reachable_temporary(task.oid) if self._carry_failures > 1 else task.move.target
             task.move = Move(task.move.obj, target, Purpose.TEMPORARY if self._carry_failures > 1 else task.purpose)
             self._go(self._holding(task.oid, task.move.target), Phase.GO_TARGET)
