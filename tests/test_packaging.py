@@ -52,3 +52,17 @@ def test_dockerfile_copies_what_exists() -> None:
         if line.startswith("COPY "):
             src = line.split()[1]
             assert (ROOT / src).exists(), src
+
+
+def test_readme_lists_every_parameter_of_every_node() -> None:
+    """The README's parameter tables are what tools/param_docs.py generates from the nodes' defaults."""
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tools"))
+    import param_docs
+
+    readme = Path(__file__).resolve().parents[1] / "README.md"
+    text = readme.read_text(encoding="utf-8")
+    assert param_docs.main(["--check", "--readme", str(readme)]) == 0, "run: python tools/param_docs.py --write"
+    for name in ("real_time_factor", "goal_tolerance_xy", "sensing_radius", "approach_distance", "library"):
+        assert f"| `{name}` |" in text
