@@ -19,7 +19,7 @@ pytestmark = [pytest.mark.topic, pytest.mark.slow]
 
 def test_whole_graph_run_and_its_bag_agree(tmp_path: Path) -> None:
     if not list((ROOT / "libraries").glob("field3-*.npz")):
-        pytest.skip("the field3 library is not built yet (the first `make demo` builds it, ~20-40 min)")
+        pytest.skip("the field3 library is not built yet (the first `make demo` builds it, ~2 min)")
     out = tmp_path / "run"
     runner = Runner("--scenario", "field3", "--out", str(out), "--timeout-s", "180", "--no-progress")
     rc = runner.wait(900)
