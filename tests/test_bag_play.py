@@ -105,8 +105,10 @@ def test_counts_order_rate_qos(launch: Any, probe: Any, tmp_path: Path) -> None:
     assert [m.ranges[0] for m in arr.data("/scan")] == [float(i) for i in range(0, 20, 2)]
     times = arr.times("/a")
     gaps = [b - a for a, b in itertools.pairwise(times)]
-    assert times[-1] - times[0] == pytest.approx(1.9 / 2, abs=0.12)  # 1.9 s of bag at rate 2
+    # 1.9 s of bag at rate 2: 0.95 s of arrivals (rate 1 would be 1.9 s, no pacing ~0). The median gap
+    # is the robust measure; the span only separates the rates (a loaded machine delivers late bursts)
     assert statistics.median(gaps) == pytest.approx(0.05, abs=0.01)
+    assert 0.6 < times[-1] - times[0] < 1.4
 
 
 def test_publishers_offer_the_recorded_qos(launch: Any, probe: Any, tmp_path: Path) -> None:

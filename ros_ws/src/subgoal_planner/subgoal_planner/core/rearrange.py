@@ -77,7 +77,7 @@ class Rearranger:
     """
 
     def __init__(self, world: World, goals: FloatArray, library: Library | None, rng: np.random.Generator,
-                 candidates: int = 32) -> None:
+                 candidates: int = 32, lookahead: int | None = None) -> None:
         self.world = world
         self.ids = world.ids
         self.goals = np.asarray(goals, dtype=np.float64).reshape(-1, 3)
@@ -89,6 +89,9 @@ class Rearranger:
                 self.library = None
         self.rng = rng
         self.candidates = candidates
+        # how many goals past the first reachable one a transition may skip (None: to the series' end).
+        # Each further goal costs a planned transition; long series of many objects make that slow
+        self.lookahead = lookahead
         self.selection: Selection | None = None
         # the transition under way: goal index, objects still to carry, the state expected now
         self._pending: tuple[int, list[int], FloatArray] | None = None
@@ -171,7 +174,8 @@ class Rearranger:
         if order is None:
             return self._detour_or_stuck(state, robot, series.states[start], start, reselected)
         b = start
-        while b + 1 < len(series):
+        last = len(series) - 1 if self.lookahead is None else min(len(series) - 1, start + self.lookahead)
+        while b < last:
             nxt = plan_transition(self.world, state, robot, series.states[b + 1], every)
             if nxt is None:
                 break

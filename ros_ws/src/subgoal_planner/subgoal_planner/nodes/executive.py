@@ -54,6 +54,8 @@ from .conversions import (
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 EVENTS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
 WARN_PERIOD_S = 5.0
+LOOKAHEAD = 12  # goals of a series one planned transition may skip ahead (bounds a decision's time)
+MAX_TICK_S = 2.0  # sim seconds between two decision ticks beyond which the gap is a clock jump, not age
 ACK_WALL_S = 2.0  # wall seconds without a driver status for a goal before it is sent again
 STARTUP_WALL_S = 10.0  # wall seconds to wait for the answer to the start-up lower request
 CHECK_WAIT_S = 1.0  # sim seconds at the holding pose waiting for a fresh estimate of the object
@@ -99,7 +101,7 @@ PARAM_DOCS: dict[str, str] = {
     "seed": "seed of the executive's random choices (numpy Generator)",
     "interrupt_while_carrying": "a new object interrupts a transfer: the load is set down at the next free place",
     "decision_period_s": "s (ROS time: sim time under use_sim_time), period of the decision loop",
-    "goal_timeout_s": "s (sim) without reaching a driver goal before it is given up",
+    "goal_timeout_s": "s (sim) the driver has a goal (after its first status) before it is given up",
     "lift_retries": "re-approaches after a refused lift before that move is given up (and banned)",
     "moved_tolerance_m": "m, perceived displacement of an object we placed that counts as moved by someone else",
     "object_settle_s": "s (sim) a newly recognized object's estimate settles before it is used",
@@ -151,6 +153,8 @@ class Task:
     purpose: Purpose
     goal_key: str = ""
     goal_sent_at: float = 0.0
+    goal_age: float = 0.0  # sim seconds the driver has had the current goal (acknowledged)
+    last_tick: float = math.inf
     goal_msg: PoseStamped | None = None
     acked: bool = False
     sent_wall: float = 0.0
@@ -347,7 +351,7 @@ class ExecutiveNode(Node):
                            np.array([o.holding for o in objs]))
         self.order = ids
         goals = np.array([o.target for o in objs])
-        self.rearranger = Rearranger(self.world, goals, self.library, self.rng)
+        self.rearranger = Rearranger(self.world, goals, self.library, self.rng, lookahead=LOOKAHEAD)
 
     def _state(self) -> FloatArray:
         return np.array([self.belief[i] for i in self.order])
@@ -487,6 +491,7 @@ class ExecutiveNode(Node):
         stamp = self.get_clock().now().to_msg()
         self.task.goal_key = stamp_key(stamp)
         self.task.goal_sent_at = self.now()
+        self.task.goal_age, self.task.last_tick = 0.0, math.inf
         self.task.goal_msg = pose_stamped(pose, stamp)
         self.task.acked = False
         self.task.sent_wall = time.monotonic()
@@ -509,7 +514,14 @@ class ExecutiveNode(Node):
             # no status for this goal yet (the driver may not have been matched when it was sent): send it again
             task.sent_wall = time.monotonic()
             self.pub_goal.publish(task.goal_msg)
-        if moving and self.now() - task.goal_sent_at > self.params.goal_timeout_s:
+        if moving and task.acked:
+            # the goal's age in sim time, counted tick by tick: the node's clock lags while it decides
+            # (no /clock is handled then) and then jumps; a jump is not time the driver had
+            now = self.now()
+            if 0.0 <= now - task.last_tick <= MAX_TICK_S:
+                task.goal_age += now - task.last_tick
+            task.last_tick = now
+        if moving and task.goal_age > self.params.goal_timeout_s:
             self._task_failed("the driver did not reach the goal in time")
             return
         if self.pending_interrupt and self.phase is Phase.GO_HOLD:
