@@ -38,7 +38,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import CameraInfo, Image, LaserScan
-from std_msgs.msg import String
+from std_msgs.msg import Float64, String
 from std_srvs.srv import SetBool
 from subgoal_planner.core.scenario import ScenarioError, load_scenario
 from visualization_msgs.msg import MarkerArray
@@ -185,6 +185,10 @@ class SimNode(Node):
         self._pub_map = self.create_publisher(OccupancyGrid, "/map", LATCHED)
         self._pub_objects = self.create_publisher(MarkerArray, "/sim/objects", LATCHED)
         self._pub_lifted = self.create_publisher(String, "/sim/lifted", LATCHED)
+        # the base's travelled distance (m, ground truth, summed every physics step): the moving distance of
+        # a run from the last message alone, whatever samples of /sim/robot_pose a subscriber missed
+        self._pub_odometer = self.create_publisher(Float64, "/sim/odometer", LATCHED)
+        self._odometer_msg = Float64()
         self.create_subscription(TwistStamped, "/cmd_vel", self._on_cmd, RELIABLE)
         self.create_service(SetBool, "/lift", self._on_lift)
 
@@ -271,6 +275,8 @@ class SimNode(Node):
         if self._sched["ground_truth"].due(now):
             conv.fill_pose_stamped(self._robot_msg, w.robot_pose, now)
             self._pub_robot.publish(self._robot_msg)
+            self._odometer_msg.data = float(w.travelled)
+            self._pub_odometer.publish(self._odometer_msg)
         if self._sched["scan"].due(now):
             scan = w.scan()
             self._pub_scan.publish(

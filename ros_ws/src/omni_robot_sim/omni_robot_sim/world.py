@@ -139,6 +139,7 @@ class SimWorld:
         self._robot = self._build_robot()
         self._static_targets = tuple((st.body, st.name, st.aabb) for st in self._statics)
         self._pose = np.array(scenario.robot_start, dtype=np.float64)
+        self.travelled = 0.0  # m the base has moved (ground truth, every physics step): the moving distance
         self._vel = np.zeros(3)
         self._cmd = np.zeros(3)
         self._cmd_ns: int | None = None
@@ -423,6 +424,7 @@ class SimWorld:
         end = _integrate(start, *chosen)
         if blocker is not None:  # the last collision test left the robot elsewhere
             self._place_robot(end)
+        self.travelled += math.hypot(end[0] - start[0], end[1] - start[1])
         self._pose[:] = end
         self.last_step = FREE_STEP if blocker is None else StepReport(blocked=True, blocker=blocker)
         self.odometry.update(chosen[0], chosen[1], chosen[2], dt)

@@ -89,7 +89,25 @@ def test_json_records_and_add_message() -> None:
     assert add_message(rec, "robot", pose_msg(1.0, 0.1, 0.2, 0.0), 1.0)
     assert len(rec.events) == 1 and not rec.executive and len(rec.robot) == 1
     assert {w.field for w in WATCHED} == {"robot", "localized", "sim_objects", "recognized", "events", "executive",
-                                          "exploration", "intermediate"}
+                                          "exploration", "intermediate", "odometer"}
+
+
+def test_the_odometer_gives_the_moving_distance_whatever_poses_were_missed() -> None:
+    """The run's distance is the simulator's odometer when present (a subscriber that missed pose
+    samples would measure chords), else the polyline through the poses."""
+    from std_msgs.msg import Float64
+    from subgoal_planner.demo.summary import moving_distance
+
+    rec = RunRecords()
+    for t, (x, y) in enumerate([(0.0, 0.0), (1.0, 0.0), (1.0, 1.0)]):  # a sample at (1, 0) is kept...
+        assert add_message(rec, "robot", pose_msg(float(t + 1), x, y, 0.0), float(t + 1))
+    assert moving_distance(rec) == pytest.approx(2.0)
+    del rec.robot[1]  # ... or missed: the chord
+    assert moving_distance(rec) == pytest.approx(math.sqrt(2.0))
+    assert add_message(rec, "odometer", Float64(data=1.5), 2.0)
+    assert add_message(rec, "odometer", Float64(data=2.0), 3.0)
+    assert not add_message(rec, "odometer", Float64(data=float("nan")), 3.5)
+    assert moving_distance(rec) == pytest.approx(2.0)
 
 
 def test_pictures_are_written(tmp_path: Path) -> None:

@@ -11,7 +11,7 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-from .summary import JsonRecord, ObjectsRecord, OutlineRecord, Point, Pose, PoseRecord, RunRecords
+from .summary import DistanceRecord, JsonRecord, ObjectsRecord, OutlineRecord, Point, Pose, PoseRecord, RunRecords
 
 MARKER_CUBE, MARKER_LINE_STRIP, MARKER_LINE_LIST = 1, 4, 5
 MARKER_DELETE, MARKER_DELETEALL = 2, 3
@@ -43,6 +43,7 @@ WATCHED: tuple[Watched, ...] = (
     Watched("/executive/state", "std_msgs/msg/String", "latched", "executive"),
     Watched("/exploration/state", "std_msgs/msg/String", "latched", "exploration"),
     Watched("/executive/markers", "visualization_msgs/msg/MarkerArray", "latched", "intermediate"),
+    Watched("/sim/odometer", "std_msgs/msg/Float64", "latched", "odometer"),
 )
 
 
@@ -131,6 +132,9 @@ def add_message(records: RunRecords, field: str, msg: Any, received: float) -> b
         rec = objects_record(msg, received, OBJECTS_NS)
     elif field == "intermediate":
         rec = outline_record(msg, received)
+    elif field == "odometer":
+        metres = float(msg.data)
+        rec = DistanceRecord(received, metres) if math.isfinite(metres) and metres >= 0.0 else None
     else:
         rec = json_record(msg, received)
     if rec is None:

@@ -67,6 +67,14 @@ class OutlineRecord:
     outlines: tuple[Outline, ...]
 
 
+@dataclass(frozen=True)
+class DistanceRecord:
+    """The simulator's odometer (/sim/odometer): metres the base had travelled at t."""
+
+    t: float
+    metres: float
+
+
 @dataclass
 class RunRecords:
     """Everything the evaluation reads, one list per topic."""
@@ -79,6 +87,7 @@ class RunRecords:
     executive: list[JsonRecord] = field(default_factory=list)  # /executive/state
     exploration: list[JsonRecord] = field(default_factory=list)  # /exploration/state
     intermediate: list[OutlineRecord] = field(default_factory=list)  # /executive/markers
+    odometer: list[DistanceRecord] = field(default_factory=list)  # /sim/odometer (ground truth)
 
     def sorted(self) -> RunRecords:
         """A copy with every list in time order (stable: equal times keep their arrival order)."""
@@ -92,8 +101,9 @@ class RunRecords:
         return max(times) if times else None
 
 
-_LISTS = ("robot", "localized", "sim_objects", "recognized", "events", "executive", "exploration", "intermediate")
-_R = TypeVar("_R", PoseRecord, ObjectsRecord, JsonRecord, OutlineRecord)
+_LISTS = ("robot", "localized", "sim_objects", "recognized", "events", "executive", "exploration", "intermediate",
+          "odometer")
+_R = TypeVar("_R", PoseRecord, ObjectsRecord, JsonRecord, OutlineRecord, DistanceRecord)
 
 
 # -- small pieces ----------------------------------------------------------------------------------
@@ -115,6 +125,15 @@ def path_length(poses: Sequence[PoseRecord]) -> float:
         if prev is None or p.t != prev.t:
             prev = p
     return total
+
+
+def moving_distance(rec: RunRecords) -> float:
+    """The run's moving distance: the simulator's odometer (exact, summed every physics step, so a
+    subscriber that missed samples gets the same number), else the polyline through the robot poses
+    (ground truth, else localized; a missed sample makes a chord)."""
+    if rec.odometer:
+        return max(r.metres for r in rec.odometer)
+    return path_length(rec.robot or rec.localized)
 
 
 def event_time(rec: JsonRecord) -> float:
@@ -348,7 +367,9 @@ def build_summary(records: RunRecords, scen: Scenario, wall_time_s: float | None
         "stopped_by": stopped_by,
         "objects": objects,
         "objects_source": source,
-        "moving_distance_m": _r(path_length(robot), 3),
+        "moving_distance_m": _r(moving_distance(rec), 3),
+        "distance_source": ("odometer" if rec.odometer else "ground-truth poses" if rec.robot
+                            else "localized poses" if rec.localized else None),
         "pose_source": "ground truth" if rec.robot else ("localized" if rec.localized else None),
         "sim_time_s": None if end is None else _r(end, 3),
         "wall_time_s": None if wall_time_s is None else _r(wall_time_s, 2),

@@ -162,7 +162,7 @@ class Task:
     refinements: int = 0
     arrived_at: float = 0.0
     seen_at_arrival: int = 0
-    failed: bool = False  # the move failed; the object is being set down wherever it is free
+    failed: bool = False  # the move failed while carrying: the object is carried back or set down where free
 
 
 class ExecutiveNode(Node):
@@ -339,7 +339,16 @@ class ExecutiveNode(Node):
             elif self.phase is Phase.GO_TARGET:
                 self._lift(False)
         elif state in ("blocked", "refused", "aborted") and self.phase in (Phase.GO_HOLD, Phase.GO_TARGET):
-            self._task_failed(f"driver {state}: {status.get('message', '')}")
+            message = str(status.get("message", ""))
+            if (self.phase is Phase.GO_HOLD and task.oid in self.placed and state == "refused"
+                    and f"object {task.oid}" in message):
+                # the driver plans with perception's estimate of the object and finds the holding pose
+                # of the pose we put it at too close to it: the two disagree, take perception's
+                self.warn("approach", f"object {task.oid}: the driver refused its holding pose ({message}); "
+                                      "using the perceived pose")
+                self.belief[task.oid] = self.known[task.oid].pose
+                self.placed.discard(task.oid)
+            self._task_failed(f"driver {state}: {message}")
 
     # --- world ------------------------------------------------------------------------------------
     def _rebuild_world(self) -> None:
