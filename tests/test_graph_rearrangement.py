@@ -8,9 +8,9 @@ so it is not run here.
 Asserted from the run's summary.json (ground truth from /sim/objects and /sim/robot_pose) and the
 executive's events: every object ends within 5 cm and 5 deg of its goal; each was discovered once,
 by perception (the executive subscribes to perception's /objects only; the discovered poses are
-perception's estimates, near but not equal to the true starts); a series was selected from the
-library; on field3 at least one transfer was interrupted by a new object and a series was
-reselected afterwards; the robot ended back at its start. On field3 the run is also recorded, and
+perception's estimates, near but not equal to the true starts); every change of the recognized
+set was followed by a (re)selection for it, and a series was selected from the library; the robot
+ended back at its start. On field3 the run is also recorded, and
 the issue-7 round trip is checked on its bag: the offline analysis gives the live moving distance
 within 1 % and the same timeline.
 """
@@ -78,13 +78,15 @@ def test_the_whole_graph_rearranges_every_object(tmp_path: Path, name: str) -> N
     kinds = [e["type"] for e in timeline]
     assert "finished" in kinds
     assert any(e["type"] == "selected" and e["kind"] == "library" for e in timeline), timeline
-    if name == "field3":
-        # on field3 the tour finds the objects one at a time while the executive is at work. On the
-        # 2-object field whether B is found during A's transfer or just before it starts depends on
-        # timing (both seen in runs), so an interruption is not asserted there
-        assert "interrupted" in kinds, kinds
-        first_interrupt = kinds.index("interrupted")
-        assert any(e["type"] == "selected" and e["kind"] == "library" for e in timeline[first_interrupt:]), timeline
+    # every change of the recognized set is followed by a selection for a set that contains the new
+    # object. Whether a discovery falls inside a transfer (and interrupts it) depends on timing: in
+    # runs of this test on field3 both happened (interrupted twice; the first transfer finished
+    # before the next object was found), so the interruption itself is counted, not asserted
+    for e in discovered:
+        assert any(s["type"] == "selected" and s["t"] >= e["t"] and e["id"] in s["goal_set"] for s in timeline), e
+    print(f"\n[{name}] {kinds.count('interrupted')} interruption(s), {kinds.count('selected')} selection(s), "
+          f"{summary['moving_distance_m']} m ({summary['distance_source']}), wall {summary['wall_time_s']} s")
+    assert summary["distance_source"] == "odometer"
 
     start, final = summary["robot_start"], summary["robot_final"]
     assert math.hypot(final[0] - start[0], final[1] - start[1]) <= 0.15, (start, final)

@@ -8,6 +8,7 @@ description on the latched `/demo/run` (so the bag says which scenario it was).
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import json
 import threading
 from collections.abc import Callable, Mapping
@@ -130,9 +131,7 @@ class Watcher:
         """A copy of everything received so far."""
         with self._lock:
             r = self._records
-            return RunRecords(robot=list(r.robot), localized=list(r.localized), sim_objects=list(r.sim_objects),
-                              recognized=list(r.recognized), events=list(r.events), executive=list(r.executive),
-                              exploration=list(r.exploration), intermediate=list(r.intermediate))
+            return RunRecords(**{f.name: list(getattr(r, f.name)) for f in dataclasses.fields(RunRecords)})
 
     def close(self) -> None:
         self._running = False
