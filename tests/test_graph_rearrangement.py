@@ -1,9 +1,7 @@
 """Issue 6's integration bar: the whole node graph (sim, driver, perception, explorer, executive,
-each its own process, under `subgoal-demo`) rearranges every object: on field3 and on the 2-object
-fixture tests/fixtures/scenarios/field2.yaml, so nothing is tied to one layout. The 4-object fixture
-field4.yaml does not pass yet (issue 6's note: the executive's placed-object belief and the
-driver's perceived objects disagree by ~5 cm at the bay and the driver refuses the holding pose),
-so it is not run here.
+each its own process, under `subgoal-demo`) rearranges every object: on field3 and on the fixtures
+tests/fixtures/scenarios/field2.yaml (2 objects) and field4.yaml (4 objects whose goals in a bay
+force the order A, B, C, D), so nothing is tied to one layout.
 
 Asserted from the run's summary.json (ground truth from /sim/objects and /sim/robot_pose) and the
 executive's events: every object ends within 5 cm and 5 deg of its goal; each was discovered once,
@@ -31,7 +29,7 @@ pytestmark = [pytest.mark.topic, pytest.mark.slow]
 FIXTURES = ROOT / "tests" / "fixtures" / "scenarios"
 # scenario -> initial states per goal set of the test's library (None: the repository's library,
 # built by the runner on first use with 2000, as `make demo` does)
-CASES = {"field3": None, "field2": 500}
+CASES = {"field3": None, "field2": 500, "field4": 100}
 
 
 def _scenario(name: str) -> str:

@@ -165,3 +165,21 @@ def test_moved_objects_names_appeared_and_moved_ones() -> None:
     assert moved_objects(a, b, 0.02, skip="B") == ["C"]
     turned = {"A": obj("A", 1.0, 1.0, 0.1), "B": obj("B", 2.0, 1.0)}
     assert moved_objects(a, turned, 0.02) == ["A"]
+
+
+def test_a_start_inside_a_perceived_object_finds_a_way_out_that_gets_no_closer(pl: DriverPlanner) -> None:
+    """The robot really stands where perception puts object X 8 cm deep into it (an estimate that is
+    off): beyond the 6 cm rescue of a tight start, it leaves by a hop that does not go deeper."""
+    start = np.array([2.4 - 0.2 - RADIUS + 0.08, 1.6, 0.0])  # 8 cm into X's near face
+    plan = pl.plan(start, np.array([1.0, 0.8, 0.0]), {"X": X})
+    assert plan.outcome is PlanOutcome.OK, plan.message
+    fp = Footprint(RADIUS, None)
+    d0 = pl.pose_clearance(fp, start, {"X": X}, None)[0]
+    assert d0 < -0.07
+    assert pl.hop_clearance(fp, plan.poses[0], plan.poses[1], {"X": X}, None) >= d0 - 1e-3
+    assert min_clearance(pl, plan.poses[1:], {"X": X}) >= 0.0
+
+
+def test_a_start_deep_inside_a_wall_is_still_refused(pl: DriverPlanner) -> None:
+    plan = pl.plan(np.array([0.12, 1.0, 0.0]), np.array([1.0, 0.8, 0.0]), {"X": X})
+    assert plan.outcome is PlanOutcome.START_BLOCKED and "within 0.06 m" in plan.message

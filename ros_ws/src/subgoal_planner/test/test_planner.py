@@ -163,3 +163,51 @@ def test_a_holding_pose_at_a_slightly_rotated_object_is_reachable() -> None:
     for t in np.linspace(0.0, 1.0, 50):  # the last hop, densely
         assert not footprint_hits_any(a + t * (b - a), world.disk.footprint, np.array([0.0]), corners, 0.0)
     assert world.transfer(state, robot, 2, np.array(scen.objects[2].goal)).status is TransferStatus.DONE
+
+
+def test_footprint_test_flags_every_pose_within_clearance_and_none_far_off() -> None:
+    """The compiled separating-axis test against Euclidean distances: sound (every footprint
+    closer than the clearance is flagged) and tight (a flagged one is closer than clearance * sqrt 2,
+    the axis-aligned inflation's worst case)."""
+    from subgoal_planner.core.cspace import Footprint, footprint_hits_rect
+    from subgoal_planner.core.geometry import rect_corners, rect_rect_distance
+
+    rng = np.random.default_rng(5)
+    clearance = 0.04
+    for _ in range(20):
+        fp = Footprint(0.15, (0.3 * rng.random(), 0.05 * rng.standard_normal(), 6 * rng.random()),
+                       (0.1 + 0.4 * rng.random(), 0.1 + 0.3 * rng.random()))
+        obstacle = rect_corners(np.array([0.0, 0.0, 6 * rng.random()]), np.array([0.05 + 0.4 * rng.random(),
+                                                                                 0.05 + 0.4 * rng.random()]))
+        points = rng.uniform(-1.0, 1.0, (400, 2))
+        heading = 6 * rng.random()
+        hit = footprint_hits_rect(points, fp, np.array([heading]), obstacle, clearance)
+        rect = fp.rect_corners_at(heading)[None] + points[:, None, :]
+        d_rect = rect_rect_distance(rect, obstacle[None])
+        centre = obstacle.mean(axis=0)
+        u, v = obstacle[1] - obstacle[0], obstacle[3] - obstacle[0]
+        rel = points - centre
+        du = np.maximum(np.abs(rel @ u) / np.linalg.norm(u) - 0.5 * np.linalg.norm(u), 0)
+        dv = np.maximum(np.abs(rel @ v) / np.linalg.norm(v) - 0.5 * np.linalg.norm(v), 0)
+        d_disk = np.hypot(du, dv) - fp.radius
+        d = np.minimum(d_rect, d_disk)
+        assert hit[d < clearance].all()
+        assert (d[hit] < clearance * math.sqrt(2) + 1e-9).all()
+        assert 0 < hit.sum() < len(hit)  # the sample holds both kinds
+
+
+def test_a_cspace_pool_shares_cspaces_across_object_sets_and_plans_as_a_fresh_world() -> None:
+    from subgoal_planner.core.world import CSpacePool
+
+    scen = parse_scenario(WALL_WITH_DOOR, "door")
+    fresh = World.from_scenario(scen)
+    pool = CSpacePool(fresh.grid, fresh.occupied, fresh.robot_radius)
+    one = pool.world(["A"], fresh.sizes, fresh.holdings)
+    two = pool.world(["A", "B"], np.vstack([fresh.sizes, [0.3, 0.2]]), np.vstack([fresh.holdings, [-0.3, 0, 0]]))
+    assert two.carry[0] is one.carry[0] and two.disk is one.disk and two.carry[1] is not one.carry[0]
+    state = scen.start_state()
+    robot = np.array(scen.robot_start)
+    goal = np.array(scen.objects[0].goal)
+    a, b = fresh.transfer(state, robot, 0, goal), one.transfer(state, robot, 0, goal)
+    assert a.status is b.status is TransferStatus.DONE
+    assert a.distance == pytest.approx(b.distance)

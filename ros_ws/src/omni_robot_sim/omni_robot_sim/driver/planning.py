@@ -34,6 +34,7 @@ FloatArray = NDArray[np.float64]
 FAR = -1.0e4  # where an object of the World that is not known any more is parked (off the grid)
 HOP_STEP = 0.01  # m between sampled poses of a straight hop
 MIN_CLEARANCE = 0.002  # m, the least gap to anything a goal or a hop may have
+START_RESCUE_FACTOR = 2.5  # x rescue_radius: how far a start inside a perceived object may look for a way out
 PLACED_GRACE_NS = 1_000_000_000  # perception updates this soon after a lowering may predate it
 
 
@@ -233,10 +234,16 @@ class DriverPlanner:
                 break
             if status is PlanStatus.START_BLOCKED and not head:
                 moved = self._rescue(fp, s, objects, carried, query)
+                radius = self.rescue_radius
+                if moved is None and self.pose_clearance(fp, s, objects, carried)[1].startswith("object"):
+                    # the robot stands where perception puts an object: the estimate is off (the robot
+                    # is really here), so look farther for a way out that gets no closer to it
+                    radius = START_RESCUE_FACTOR * self.rescue_radius
+                    moved = self._rescue(fp, s, objects, carried, query, radius)
                 if moved is None:
                     return DriverPlan(PlanOutcome.START_BLOCKED, empty, 0.0,
                                       f"the robot at {_fmt(start)} is too close to an obstacle for the planner and no "
-                                      f"free pose within {self.rescue_radius:g} m is reachable")
+                                      f"free pose within {radius:g} m is reachable")
                 head, s = [start], moved
             elif status is PlanStatus.GOAL_BLOCKED and not tail:
                 moved = self._rescue(fp, g, objects, carried, query)
@@ -262,11 +269,12 @@ class DriverPlanner:
         return p.status, (self.grid.from_grid(p.poses) if p.ok else np.zeros((0, 3)))
 
     def _rescue(self, fp: Footprint, pose: FloatArray, objects: Mapping[str, KnownObject], carried: str | None,
-                query: Callable[[FloatArray, FloatArray], PlanStatus]) -> FloatArray | None:
-        """The nearest pose (same heading, within rescue_radius) that the grid connects, reached by a hop
-        that keeps MIN_CLEARANCE (or, from a pose already closer than that, gets no closer)."""
+                query: Callable[[FloatArray, FloatArray], PlanStatus],
+                radius: float | None = None) -> FloatArray | None:
+        """The nearest pose (same heading, within `radius`, default rescue_radius) that the grid connects,
+        reached by a hop that keeps MIN_CLEARANCE (or, from a pose already closer than that, gets no closer)."""
         step = 0.01
-        rings = math.floor(self.rescue_radius / step + 1e-9)
+        rings = math.floor((self.rescue_radius if radius is None else radius) / step + 1e-9)
         # the hop may start in contact (a robot stopped against something) but must not get closer
         need = min(MIN_CLEARANCE, self.pose_clearance(fp, pose, objects, carried)[0] - 1e-4)
         for k in range(1, rings + 1):

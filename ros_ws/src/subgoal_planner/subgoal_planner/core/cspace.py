@@ -26,7 +26,7 @@ import numpy as np
 from scipy.signal import fftconvolve
 
 from .geometry import BoolArray, FloatArray, point_rect_distance, rect_corners
-from .gridsearch import SearchWorkspace
+from .gridsearch import SearchWorkspace, inside_any_polygon
 
 TEMPLATE_CACHE_SIZE = 4096
 
@@ -95,7 +95,7 @@ def footprint_hits_rect(
     The attached rectangle uses the separating-axis test of the Minkowski difference,
     inflated by `clearance` along the axes (square corners: slightly conservative).
     """
-    hit = point_rect_distance(points, obstacle[None, :, :]) < fp.radius + clearance
+    hit = _rect_distance(points, obstacle) < fp.radius + clearance
     if fp.rect_pose is None:
         return np.asarray(hit)
     b_normals = _normals(obstacle)
@@ -108,10 +108,21 @@ def footprint_hits_rect(
     # p collides at heading h iff for every axis n: n.p < max_b n.b - min_f n.f + clearance
     h_lim = (np.einsum("ck,hak->hac", obstacle, normals).max(axis=2)
              - np.einsum("hck,hak->hac", f, normals).min(axis=2) + clearance)  # (Hd, 8)
-    proj = points @ normals.reshape(-1, 2).T  # (M, Hd * 8)
-    inside = (proj < h_lim.reshape(1, -1)).reshape(len(points), len(heads), 8)
-    hit |= inside.all(axis=2).any(axis=1)
+    hit |= inside_any_polygon(np.ascontiguousarray(points, dtype=np.float64), np.ascontiguousarray(normals),
+                              np.ascontiguousarray(h_lim))
     return np.asarray(hit)
+
+
+def _rect_distance(points: FloatArray, corners: FloatArray) -> FloatArray:
+    """Distance from points (M, 2) to one filled rectangle (4, 2 corners, in order); 0 inside."""
+    centre = corners.mean(axis=0)
+    u = corners[1] - corners[0]
+    v = corners[3] - corners[0]
+    lu, lv = float(np.linalg.norm(u)), float(np.linalg.norm(v))
+    rel = points - centre
+    du = np.maximum(np.abs(rel @ (u / lu)) - 0.5 * lu, 0.0)
+    dv = np.maximum(np.abs(rel @ (v / lv)) - 0.5 * lv, 0.0)
+    return np.asarray(np.hypot(du, dv))
 
 
 def footprint_hits_any(

@@ -393,3 +393,27 @@ def connected(
             if (side == 0 and ha >= ta) or (side == 1 and hb >= tb):
                 return False
     return False
+
+
+@nb.njit(cache=True, nogil=True)
+def inside_any_polygon(points: NDArray[np.float64], normals: NDArray[np.float64],
+                       limits: NDArray[np.float64]) -> NDArray[np.bool_]:
+    """(M,) whether point m satisfies normals[h, a] . p < limits[h, a] on every axis a for at least
+    one h: membership in any of H convex polygons given by their half-planes (the separating-axis
+    test of the C-space templates, with an early exit per point)."""
+    n_pts = points.shape[0]
+    n_h, n_a = limits.shape
+    out = np.zeros(n_pts, dtype=np.bool_)
+    for m in range(n_pts):
+        px = points[m, 0]
+        py = points[m, 1]
+        for h in range(n_h):
+            inside = True
+            for a in range(n_a):
+                if normals[h, a, 0] * px + normals[h, a, 1] * py >= limits[h, a]:
+                    inside = False
+                    break
+            if inside:
+                out[m] = True
+                break
+    return out

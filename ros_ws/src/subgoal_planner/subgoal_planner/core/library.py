@@ -247,8 +247,9 @@ class Library:
             self.header["sets"][k]["key"] = key
         return arrays
 
-    def save(self, path: Path) -> int:
+    def save(self, path: Path | str) -> int:
         """Write one .npz (no pickles) with a JSON header; returns the file size in bytes."""
+        path = Path(path)
         arrays = self.arrays()
         self.header["data_sha256"] = data_digest(arrays)
         arrays["header"] = np.frombuffer(json.dumps(self.header, sort_keys=True).encode("utf-8"), dtype=np.uint8)
@@ -269,8 +270,9 @@ def data_digest(arrays: dict[str, np.ndarray]) -> str:
     return digest.hexdigest()
 
 
-def load_library(path: Path, scen: Scenario | None = None) -> Library:
+def load_library(path: Path | str, scen: Scenario | None = None) -> Library:
     """Load and verify a library file; with `scen`, it must have been built for that scenario."""
+    path = Path(path)
     where = str(path)
     if not path.is_file():
         raise LibraryError(f"{where}: no such library file")

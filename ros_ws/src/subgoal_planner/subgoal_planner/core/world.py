@@ -459,6 +459,43 @@ class World:
         return np.array([xy[0], xy[1], float(wrap_angle(k * math.pi / 2))])
 
 
+class CSpacePool:
+    """The C-spaces of one map and robot, kept across Worlds with changing object sets: the
+    executive builds a new World on every change of the recognized set, and the C-spaces of the
+    objects it already knew (with their cached templates) carry over."""
+
+    def __init__(self, grid: GridSpec, occupied: BoolArray, robot_radius: float,
+                 config: PlannerConfig | None = None) -> None:
+        self.grid = grid
+        self.occupied = occupied
+        self.robot_radius = robot_radius
+        self.config = config or PlannerConfig()
+        clearance = self.config.resolved_clearance(grid.cell)
+        self._clearance = clearance
+        self.disk = CSpace(grid, occupied, Footprint(robot_radius), 1, clearance, self.config.sweep_step)
+        self._carry: dict[tuple[float, ...], CSpace] = {}
+
+    def carry(self, size: FloatArray, holding: FloatArray) -> CSpace:
+        """The C-space of the robot carrying an object of this size, held at this pose."""
+        key = tuple(round(float(v), 9) for v in (*np.ravel(size), *np.ravel(holding)))
+        cs = self._carry.get(key)
+        if cs is None:
+            cs = CSpace(self.grid, self.occupied,
+                        Footprint(self.robot_radius, _tuple3(inverse(np.asarray(holding, dtype=np.float64))),
+                                  (float(size[0]), float(size[1]))),
+                        self.config.n_layers, self._clearance, self.config.sweep_step)
+            self._carry[key] = cs
+        return cs
+
+    def world(self, ids: Sequence[str], sizes: FloatArray, holdings: FloatArray) -> World:
+        """A World of these objects on the pool's map, sharing its C-spaces."""
+        sizes = np.asarray(sizes, dtype=np.float64).reshape(-1, 2)
+        holdings = np.asarray(holdings, dtype=np.float64).reshape(-1, 3)
+        carry = [self.carry(s, h) for s, h in zip(sizes, holdings, strict=True)]
+        return World(self.grid, self.occupied, self.robot_radius, ids, sizes, holdings, self.config,
+                     _shared=(self.disk, carry))
+
+
 def _polyline_length(poses: FloatArray) -> float:
     d = np.diff(poses[:, :2], axis=0)
     return float(np.sqrt((d * d).sum(axis=1)).sum())

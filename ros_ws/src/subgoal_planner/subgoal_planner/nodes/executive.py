@@ -35,7 +35,7 @@ from ..core.geometry import FloatArray, compose, inverse, point_rect_distance, r
 from ..core.library import Library, LibraryError, load_library
 from ..core.rearrange import Decision, DecisionKind, Move, Purpose, Rearranger, canonical_order
 from ..core.scenario import ScenarioError, load_scenario
-from ..core.world import World, same_configs
+from ..core.world import CSpacePool, World, same_configs
 from .conversions import (
     ConversionError,
     RecognizedObject,
@@ -152,7 +152,6 @@ class Task:
     source: FloatArray
     purpose: Purpose
     goal_key: str = ""
-    goal_sent_at: float = 0.0
     goal_age: float = 0.0  # sim seconds the driver has had the current goal (acknowledged)
     last_tick: float = math.inf
     goal_msg: PoseStamped | None = None
@@ -189,6 +188,7 @@ class ExecutiveNode(Node):
         # object on any change, and an estimate from before (e.g. a sighting while it was carried)
         # says nothing about where it stands now
         self.perceived_at_placement: dict[str, FloatArray] = {}
+        self.cspaces: CSpacePool | None = None  # C-spaces of the map, kept across recognized sets
         self.world: World | None = None
         self.rearranger: Rearranger | None = None
         self.order: tuple[str, ...] = ()
@@ -267,6 +267,7 @@ class ExecutiveNode(Node):
             self.warn("map", f"map rejected: {exc}")
             return
         self.grid, self.occupied = grid, occupied
+        self.cspaces = CSpacePool(grid, occupied, self.robot_radius)  # a new map: C-spaces anew
         self._rebuild_world()
 
     def _on_pose(self, msg: PoseStamped) -> None:
@@ -352,12 +353,11 @@ class ExecutiveNode(Node):
 
     # --- world ------------------------------------------------------------------------------------
     def _rebuild_world(self) -> None:
-        if self.grid is None or self.occupied is None or not self.known:
+        if self.cspaces is None or not self.known:
             return
         ids = canonical_order(self.library, list(self.known)) if self.library is not None else tuple(sorted(self.known))
         objs = [self.known[i] for i in ids]
-        self.world = World(self.grid, self.occupied, self.robot_radius, ids, np.array([o.size for o in objs]),
-                           np.array([o.holding for o in objs]))
+        self.world = self.cspaces.world(ids, np.array([o.size for o in objs]), np.array([o.holding for o in objs]))
         self.order = ids
         goals = np.array([o.target for o in objs])
         self.rearranger = Rearranger(self.world, goals, self.library, self.rng, lookahead=LOOKAHEAD)
@@ -499,7 +499,6 @@ class ExecutiveNode(Node):
         assert self.task is not None
         stamp = self.get_clock().now().to_msg()
         self.task.goal_key = stamp_key(stamp)
-        self.task.goal_sent_at = self.now()
         self.task.goal_age, self.task.last_tick = 0.0, math.inf
         self.task.goal_msg = pose_stamped(pose, stamp)
         self.task.acked = False
