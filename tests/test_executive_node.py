@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from geometry_msgs.msg import PoseStamped
+from geometry_msgs.msg import PoseArray, PoseStamped
 from nav_msgs.msg import OccupancyGrid
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import String
@@ -47,10 +47,14 @@ class FakeRobot:
         self.carrying: str | None = None
         self.lift_calls: list[bool] = []
         self.pending: tuple[str, float] | None = None
+        # reflector candidates: (x, y, normal yaw, id of the object whose code is read in front of it or None)
+        self.candidates: list[tuple[float, float, float, str | None]] = []
+        self.approaches: list[np.ndarray] = []  # goals sent while a candidate was published
         self.pub_map = self.node.create_publisher(OccupancyGrid, "/map", LATCHED)
         self.pub_objects = self.node.create_publisher(MarkerArray, "/objects", LATCHED)
         self.pub_pose = self.node.create_publisher(PoseStamped, "/robot_pose", 10)
         self.pub_status = self.node.create_publisher(String, "/driver/status", LATCHED)
+        self.pub_cands = self.node.create_publisher(PoseArray, "/perception/candidates", 10)
         self.node.create_subscription(PoseStamped, "/goal_pose", self.on_goal, 10)
         self.node.create_service(SetBool, "/driver/lift", self.on_lift)
         self.node.create_service(Trigger, "/driver/cancel", lambda req, res: res)
@@ -87,7 +91,25 @@ class FakeRobot:
     def tick(self) -> None:
         with self.lock:
             self.pub_pose.publish(pose_stamped(self.robot, self.node.get_clock().now().to_msg()))
+            cands = PoseArray()
+            cands.header.frame_id = "map"
+            cands.poses = [pose_msg(x, y, n) for x, y, n, _ in self.candidates]
+        self.pub_cands.publish(cands)
         self.report()
+
+    def read_codes(self) -> None:
+        """A robot within 0.8 m of a candidate, facing its face (within 35 deg), reads its code."""
+        read = []
+        with self.lock:
+            for c in list(self.candidates):
+                x, y, n, oid = c
+                d = math.hypot(self.robot[0] - x, self.robot[1] - y)
+                facing = abs(math.remainder(float(self.robot[2]) - (n + math.pi), 2 * math.pi)) < 0.6
+                if oid is not None and d <= 0.8 and facing:
+                    self.candidates.remove(c)
+                    read.append(oid)
+        for oid in read:
+            self.recognize(oid)
 
     def on_goal(self, msg: PoseStamped) -> None:
         from subgoal_planner.nodes.conversions import pose_from_msg
@@ -109,6 +131,10 @@ class FakeRobot:
                     refresh = True
         if refresh:
             self.publish_objects()
+        with self.lock:
+            if self.candidates:
+                self.approaches.append(self.robot.copy())
+        self.read_codes()
         with self.lock:
             # carrying takes a while (so a test can kill the executive mid-carry); driving empty is instant
             self.pending = (stamp_key(msg.header.stamp), time.monotonic() + (2.0 if self.carrying else 0.0))
@@ -236,3 +262,33 @@ def test_bad_parameter_exits_2_with_one_line(launch: Any, tmp_path: Path) -> Non
     assert proc.proc.wait(60) == 2
     lines = [x for x in proc.log().splitlines() if x.strip()]
     assert lines[-1].startswith("executive: error: parameter library") and "Traceback" not in proc.log()
+
+
+def test_a_reflector_seen_during_a_transfer_interrupts_it_and_its_code_is_read(launch: Any, probe: Any,
+                                                                              library: Path) -> None:
+    """While B is carried to its goal, perception reports a reflector candidate on C's face (C not
+    recognized) and a stale one where B stood before it was lifted. The executive interrupts at the
+    next safe point, sets B down, goes in front of C's face, and once C is read reselects for {B, C}
+    and finishes; the stale strip on B's trace interrupts nothing."""
+    probe.subscribe("/executive/events", String, QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
+    probe.subscribe("/executive/state", String, LATCHED)
+    fake = FakeRobot(probe, "field3", ["B"])
+    exe = launch("subgoal_planner", "executive", params={"scenario": "field3", "library": str(library)})
+    probe.wait_for(lambda: fake.carrying == "B", 120, "B lifted")
+    with fake.lock:
+        fake.candidates = [(1.75, 1.2, math.pi, None),  # B's near face where it stood: on its trace
+                           (1.65, 2.3, 0.0, "C")]  # C's +x face
+    probe.wait_for(lambda: "C" in fake.known, 120, "the executive to go and read C's code")
+    probe.wait_for(lambda: all(fake.at_goal(o) for o in "BC") and fake.carrying is None
+                   and (state(probe) or {}).get("all_at_goal"), 180, "B and C at their goals")
+    assert exe.alive()
+    ev = events(probe)
+    inter = [e for e in ev if e["type"] == "interrupted"]
+    assert inter and "unrecognized reflector" in inter[0]["reason"], ev
+    disc = next(e for e in ev if e["type"] == "discovered" and e["id"] == "C")
+    assert disc["t"] >= inter[0]["t"]
+    assert any(e["type"] == "selected" and e["t"] >= disc["t"] and "C" in e["goal_set"] for e in ev)
+    # the robot stood in front of C's face, facing it, when the code was read
+    front = [p for p in fake.approaches if math.hypot(p[0] - 1.65, p[1] - 2.3) <= 0.8]
+    assert front and abs(math.remainder(float(front[0][2]) - math.pi, 2 * math.pi)) < 0.6
+    assert "(1.75, 1.20)" not in exe.log()

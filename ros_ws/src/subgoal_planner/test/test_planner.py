@@ -211,3 +211,12 @@ def test_a_cspace_pool_shares_cspaces_across_object_sets_and_plans_as_a_fresh_wo
     a, b = fresh.transfer(state, robot, 0, goal), one.transfer(state, robot, 0, goal)
     assert a.status is b.status is TransferStatus.DONE
     assert a.distance == pytest.approx(b.distance)
+
+
+def test_an_object_set_down_in_the_door_cuts_the_free_space_and_one_beside_it_does_not() -> None:
+    world = World.from_scenario(parse_scenario(WALL_WITH_DOOR, "door"))
+    state = np.array([[0.5, 0.7, 0.0]])  # A, on the lift
+    robot = np.array([0.6, 0.3, 0.0])
+    assert world.cuts_free_space(state, 0, np.array([1.0, 0.8, 0.0]), robot)  # in the 0.4 m door
+    assert not world.cuts_free_space(state, 0, np.array([0.5, 0.5, 0.0]), robot)
+    assert not world.cuts_free_space(state, 0, np.array([1.6, 0.3, 0.0]), robot)

@@ -35,6 +35,9 @@ def same_configs(a: FloatArray, b: FloatArray, tol: float = POSE_TOL) -> BoolArr
     return np.asarray((d[..., 0] <= tol) & (d[..., 1] <= tol) & (ang <= tol))
 
 
+OFF_GRID = -1.0e4  # where an object that is no obstacle (e.g. on the lift) is put for masks
+
+
 class PlanStatus(Enum):
     """Outcome of a path query."""
 
@@ -194,6 +197,44 @@ class World:
     def holding_pose(self, i: int, obj_pose: FloatArray) -> FloatArray:
         """Robot pose that lifts object i standing at obj_pose."""
         return compose(obj_pose, self.holdings[i])
+
+    def cuts_free_space(self, state: FloatArray, i: int, pose: FloatArray, robot: FloatArray,
+                        tolerance_cells: int = 10) -> bool:
+        """Whether setting object i (now on the lift) down at `pose` cuts off free space: more than
+        `tolerance_cells` cells that stay free for the empty robot, and that it reaches from `robot`
+        now, would no longer be reachable from the holding pose it stands at after the set-down."""
+        from scipy import ndimage
+
+        away = np.array(state, dtype=np.float64)
+        away[i] = (OFF_GRID, OFF_GRID, 0.0)  # carried: not an obstacle of the empty robot
+        placed = away.copy()
+        placed[i] = pose
+        eight = np.ones((3, 3), dtype=bool)  # the planner's moves: the 8 neighbours
+        free0 = self.disk.masks(away, self.sizes)[0][0]
+        free1 = self.disk.masks(placed, self.sizes)[0][0]
+        c0 = self._nearest_free_cell(free0, robot)
+        c1 = self._nearest_free_cell(free1, self.holding_pose(i, np.asarray(pose, dtype=np.float64)))
+        if c0 is None:
+            return False  # the robot is off the grid's free space now: nothing to compare with
+        if c1 is None:
+            return True
+        lab0, _ = ndimage.label(free0, structure=eight)
+        lab1, _ = ndimage.label(free1, structure=eight)
+        lost = (lab0 == lab0[c0]) & free1 & (lab1 != lab1[c1])
+        return int(lost.sum()) > tolerance_cells
+
+    def _nearest_free_cell(self, free: BoolArray, pose: FloatArray, reach: int = 3) -> tuple[int, int] | None:
+        """(row, col) of the free cell nearest to a pose, within `reach` cells; None if none."""
+        c = self.grid.cell
+        r, q = int(math.floor(pose[1] / c)), int(math.floor(pose[0] / c))
+        best: tuple[float, tuple[int, int]] | None = None
+        for rr in range(max(r - reach, 0), min(r + reach + 1, free.shape[0])):
+            for qq in range(max(q - reach, 0), min(q + reach + 1, free.shape[1])):
+                if free[rr, qq]:
+                    d = ((qq + 0.5) * c - pose[0]) ** 2 + ((rr + 0.5) * c - pose[1]) ** 2
+                    if best is None or d < best[0]:
+                        best = (d, (rr, qq))
+        return None if best is None else best[1]
 
     # --- masks -----------------------------------------------------------------------------------
     def _masks(self, which: int, state: FloatArray) -> tuple[BoolArray, BoolArray]:

@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 from builtin_interfaces.msg import Time
-from geometry_msgs.msg import Point, Pose, PoseStamped, Quaternion
+from geometry_msgs.msg import Point, Pose, PoseArray, PoseStamped, Quaternion
 from nav_msgs.msg import OccupancyGrid
 from std_msgs.msg import ColorRGBA, String
 from visualization_msgs.msg import Marker, MarkerArray
@@ -60,6 +60,20 @@ def pose_from_msg(msg: Pose) -> FloatArray:
     out = np.array([msg.position.x, msg.position.y, quaternion_to_yaw(msg.orientation)], dtype=np.float64)
     if not np.isfinite(out).all():
         raise ConversionError("pose has non-finite values")
+    return out
+
+
+def candidates_from_posearray(msg: PoseArray) -> FloatArray:
+    """Perception's reflector candidates as (K, 3): strip centre x, y and the face normal's yaw (map).
+    ConversionError on another frame or a non-finite pose."""
+    if msg.header.frame_id != "map":
+        raise ConversionError(f"frame {msg.header.frame_id!r}, expected 'map'")
+    out = np.zeros((len(msg.poses), 3), dtype=np.float64)
+    for k, p in enumerate(msg.poses):
+        try:
+            out[k] = pose_from_msg(p)
+        except ConversionError:
+            raise ConversionError(f"candidate {k} has non-finite values") from None
     return out
 
 

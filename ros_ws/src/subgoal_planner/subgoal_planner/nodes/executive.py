@@ -5,6 +5,9 @@ more -> the nearest reachable intermediate goal of the library's series for that
 one transfer at a time (`core.rearrange`). Each transfer is driver commands: go to the object's
 holding pose, lift, go to the target configuration, lower. A new object interrupts between
 transfers, or while carrying if the object can be set down where it is (free, liftable again).
+So does a reflector candidate of an unrecognized object (the laser sees farther and all round;
+the paper: the laser finds an object, the robot approaches to read its code): at the next safe
+point the robot goes to read the code, then reselects for the grown set.
 The explorer drives only while this node's state is "idle".
 
 Restart: on start it rebuilds everything from the transient-local `/objects` and `/map` and the
@@ -22,7 +25,7 @@ from typing import Any
 
 import numpy as np
 import rclpy
-from geometry_msgs.msg import PoseStamped
+from geometry_msgs.msg import PoseArray, PoseStamped
 from nav_msgs.msg import OccupancyGrid
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -39,6 +42,7 @@ from ..core.world import CSpacePool, World, same_configs
 from .conversions import (
     ConversionError,
     RecognizedObject,
+    candidates_from_posearray,
     delete_all,
     grid_from_map,
     json_msg,
@@ -59,6 +63,11 @@ MAX_TICK_S = 2.0  # sim seconds between two decision ticks beyond which the gap 
 ACK_WALL_S = 2.0  # wall seconds without a driver status for a goal before it is sent again
 STARTUP_WALL_S = 10.0  # wall seconds to wait for the answer to the start-up lower request
 CHECK_WAIT_S = 1.0  # sim seconds at the holding pose waiting for a fresh estimate of the object
+IDENTIFY_LOOK_S = 3.0  # sim seconds at an approach pose waiting for a candidate's code to be read
+APPROACH_DISTANCES = (0.6, 0.5, 0.7)  # m from a candidate's face to read its code
+APPROACH_ANGLES = (0.0, 0.2618, -0.2618, 0.5236, -0.5236)  # rad off the face's normal
+APPROACH_POSES = 3  # approach poses tried before a candidate is given up
+TRACE_STEP_M = 0.05  # an object's trace gets a new entry when it is this far from the last one
 
 
 class ParameterError(ValueError):
@@ -79,6 +88,9 @@ class ExecutiveParams:
     lift_retries: int
     moved_tolerance_m: float
     object_settle_s: float
+    interrupt_on_candidates: bool
+    candidate_margin_m: float
+    identify_timeout_s: float
 
 
 DEFAULTS: dict[str, Any] = {
@@ -92,6 +104,9 @@ DEFAULTS: dict[str, Any] = {
     "lift_retries": 2,
     "moved_tolerance_m": 0.10,
     "object_settle_s": 2.0,
+    "interrupt_on_candidates": True,
+    "candidate_margin_m": 0.3,
+    "identify_timeout_s": 60.0,
 }
 # What each parameter means (the README's parameter table is generated from this and DEFAULTS).
 PARAM_DOCS: dict[str, str] = {
@@ -105,6 +120,10 @@ PARAM_DOCS: dict[str, str] = {
     "lift_retries": "re-approaches after a refused lift before that move is given up (and banned)",
     "moved_tolerance_m": "m, perceived displacement of an object we placed that counts as moved by someone else",
     "object_settle_s": "s (sim) a newly recognized object's estimate settles before it is used",
+    "interrupt_on_candidates": "a reflector candidate of an unrecognized object interrupts a transfer at the next "
+                               "safe point: the robot goes to read its code",
+    "candidate_margin_m": "m, a candidate this close to a recognized (or the carried) object belongs to it",
+    "identify_timeout_s": "s (sim) to read a candidate's code before it is given up",
 }
 
 
@@ -113,7 +132,8 @@ def read_params(node: Node) -> ExecutiveParams:
     for name, default in DEFAULTS.items():
         node.declare_parameter(name, default)
     v = {name: node.get_parameter(name).value for name in DEFAULTS}
-    for name in ("decision_period_s", "goal_timeout_s", "moved_tolerance_m", "object_settle_s"):
+    for name in ("decision_period_s", "goal_timeout_s", "moved_tolerance_m", "object_settle_s", "candidate_margin_m",
+                 "identify_timeout_s"):
         if not isinstance(v[name], int | float) or not math.isfinite(v[name]) or v[name] <= 0:
             raise ParameterError(f"parameter {name} = {v[name]!r}: must be a finite number > 0")
     if not isinstance(v["robot_radius"], int | float) or not math.isfinite(v["robot_radius"]) or v["robot_radius"] < 0:
@@ -127,7 +147,10 @@ def read_params(node: Node) -> ExecutiveParams:
                            interrupt_while_carrying=bool(v["interrupt_while_carrying"]),
                            decision_period_s=float(v["decision_period_s"]), goal_timeout_s=float(v["goal_timeout_s"]),
                            lift_retries=int(v["lift_retries"]), moved_tolerance_m=float(v["moved_tolerance_m"]),
-                           object_settle_s=float(v["object_settle_s"]))
+                           object_settle_s=float(v["object_settle_s"]),
+                           interrupt_on_candidates=bool(v["interrupt_on_candidates"]),
+                           candidate_margin_m=float(v["candidate_margin_m"]),
+                           identify_timeout_s=float(v["identify_timeout_s"]))
 
 
 class Phase(Enum):
@@ -141,6 +164,7 @@ class Phase(Enum):
     GO_TARGET = "go_target"
     LOWERING = "lowering"
     LOWER_RETRY = "lower_retry"  # the lower request was refused: asked again at the next tick
+    IDENTIFY = "identify"  # going to read the code of a reflector candidate (no object on the lift)
 
 
 @dataclass
@@ -162,6 +186,24 @@ class Task:
     arrived_at: float = 0.0
     seen_at_arrival: int = 0
     failed: bool = False  # the move failed while carrying: the object is carried back or set down where free
+    set_down_tried: bool = False  # a candidate asked for a set-down here, and here was not free
+    set_down_here: bool = False  # set down where the robot stopped (after a cancel), not at a planned target
+
+
+@dataclass
+class Identify:
+    """Reading the code of a reflector candidate seen during a transfer."""
+
+    cand: FloatArray  # strip centre x, y and the face normal's yaw
+    poses: list[FloatArray]  # approach poses still to try, best first
+    known_before: frozenset[str]
+    goal_key: str = ""
+    goal_msg: PoseStamped | None = None
+    acked: bool = False
+    sent_wall: float = 0.0
+    reached_at: float | None = None
+    age: float = 0.0  # sim seconds, counted tick by tick like a goal's age
+    last_tick: float = math.inf
 
 
 class ExecutiveNode(Node):
@@ -207,6 +249,17 @@ class ExecutiveNode(Node):
         self._selected_key: tuple[Any, ...] | None = None
         self._carry_failures = 0
         self._startup_sent: float | None = None
+        self.candidates: FloatArray = np.zeros((0, 3))  # perception's latest reflector candidates
+        self.given_up: list[FloatArray] = []  # candidates whose code could not be read (x, y)
+        # the cells within candidate_margin_m of every pose a recognized object stood at or was carried
+        # through: perception keeps a reflector cluster until it looks there again, so strips of objects
+        # that have moved on (and of the carried one) linger as candidates; a candidate on this trace is
+        # not new
+        self.traced: np.ndarray | None = None
+        self._trace_last: dict[str, FloatArray] = {}
+        self.pending_identify: FloatArray | None = None
+        self.identify_now = False  # the pending candidate interrupts the transfer (else: read after it)
+        self.identify: Identify | None = None
         # ROS
         self.pub_goal = self.create_publisher(PoseStamped, "/goal_pose", 10)
         self.pub_state = self.create_publisher(String, "/executive/state", LATCHED)
@@ -216,6 +269,7 @@ class ExecutiveNode(Node):
         self.create_subscription(MarkerArray, "/objects", self._on_objects, LATCHED)
         self.create_subscription(PoseStamped, "/robot_pose", self._on_pose, 10)
         self.create_subscription(String, "/driver/status", self._on_status, LATCHED)
+        self.create_subscription(PoseArray, "/perception/candidates", self._on_candidates, 10)
         self.lift_client = self.create_client(SetBool, "/driver/lift")
         self.cancel_client = self.create_client(Trigger, "/driver/cancel")
         self.create_timer(self.params.decision_period_s, self._tick)
@@ -268,13 +322,54 @@ class ExecutiveNode(Node):
             return
         self.grid, self.occupied = grid, occupied
         self.cspaces = CSpacePool(grid, occupied, self.robot_radius)  # a new map: C-spaces anew
+        self.traced = np.zeros((grid.ny, grid.nx), dtype=bool)
+        self._trace_last.clear()
+        for oid, obj in self.known.items():
+            self._add_trace(oid, obj.pose)
         self._rebuild_world()
+
+    def _on_candidates(self, msg: PoseArray) -> None:
+        try:
+            self.candidates = candidates_from_posearray(msg)
+        except ConversionError as exc:
+            self.warn("candidates", f"/perception/candidates rejected: {exc}")
 
     def _on_pose(self, msg: PoseStamped) -> None:
         try:
             self.robot = pose_from_msg(msg.pose)
         except ConversionError as exc:
             self.warn("pose", f"robot pose rejected: {exc}")
+            return
+        if self.carrying is not None and self.task is not None:
+            here = self._carried_pose()
+            if here is not None:
+                self._add_trace(self.carrying, here)
+
+    def _add_trace(self, oid: str, pose: FloatArray) -> None:
+        """Mark the cells within candidate_margin_m of the object standing at `pose`."""
+        last = self._trace_last.get(oid)
+        if self.traced is None or self.grid is None or (
+                last is not None and math.hypot(pose[0] - last[0], pose[1] - last[1]) < TRACE_STEP_M):
+            return
+        self._trace_last[oid] = np.array(pose, dtype=np.float64)
+        corners = rect_corners(np.asarray(pose, dtype=np.float64), np.asarray(self.known[oid].size))
+        c, margin = self.grid.cell, self.params.candidate_margin_m
+        lo = np.floor((corners.min(axis=0) - margin) / c).astype(int)
+        hi = np.ceil((corners.max(axis=0) + margin) / c).astype(int)
+        q0, r0 = max(lo[0], 0), max(lo[1], 0)
+        q1, r1 = min(hi[0], self.grid.nx), min(hi[1], self.grid.ny)
+        if q0 >= q1 or r0 >= r1:
+            return
+        qs, rs = np.meshgrid(np.arange(q0, q1), np.arange(r0, r1))
+        centres = np.stack([(qs.ravel() + 0.5) * c, (rs.ravel() + 0.5) * c], axis=1)
+        near = point_rect_distance(centres, corners[None]) <= margin
+        self.traced[rs.ravel()[near], qs.ravel()[near]] = True
+
+    def _on_trace(self, x: float, y: float) -> bool:
+        if self.traced is None or self.grid is None:
+            return False
+        q, r = int(math.floor(x / self.grid.cell)), int(math.floor(y / self.grid.cell))
+        return 0 <= r < self.traced.shape[0] and 0 <= q < self.traced.shape[1] and bool(self.traced[r, q])
 
     def _on_objects(self, msg: MarkerArray) -> None:
         try:
@@ -286,6 +381,7 @@ class ExecutiveNode(Node):
         self.object_updates += 1
         for obj in objects:
             self.known[obj.id] = obj
+            self._add_trace(obj.id, obj.pose)
             if obj.id == self.carrying:
                 continue
             if obj.id not in self.placed:
@@ -327,6 +423,14 @@ class ExecutiveNode(Node):
             goal, state = str(status["goal"]), str(status["state"])
         except (ValueError, KeyError, TypeError):
             self.warn("status", "driver status rejected: not the documented JSON")
+            return
+        ident = self.identify
+        if ident is not None and goal == ident.goal_key:
+            ident.acked = True
+            if state == "reached" and ident.reached_at is None:
+                ident.reached_at = self.now()
+            elif state in ("blocked", "refused", "aborted"):
+                self._identify_next(f"driver {state}: {status.get('message', '')}")
             return
         task = self.task
         if task is None or goal != task.goal_key:
@@ -383,6 +487,12 @@ class ExecutiveNode(Node):
             return
         if self.task is not None:
             self._watch_task()
+            return
+        if self.phase is Phase.IDENTIFY:
+            self._watch_identify()
+            return
+        if self.pending_identify is not None:
+            self._start_identify()
             return
         newest = max(self.discovered_at.values(), default=-math.inf)
         if self.now() - newest < self.params.object_settle_s:
@@ -512,7 +622,19 @@ class ExecutiveNode(Node):
         if self.phase is Phase.LOWER_RETRY:
             self._lift(False)
             return
-        if self.pending_interrupt and self.phase is Phase.CHECKING:
+        if (self.params.interrupt_on_candidates and self.pending_identify is None and not self.pending_interrupt
+                and self.phase in (Phase.GO_HOLD, Phase.CHECKING, Phase.GO_TARGET)):
+            cand = self._new_candidate()
+            if cand is not None:
+                self.pending_identify = cand
+                # interrupt only if the robot can then stand in front of it (with the load set down here)
+                self.identify_now = bool(self._approach_poses(cand, set_down=self.phase is Phase.GO_TARGET))
+                where = f"a reflector of an unrecognized object at ({cand[0]:.2f}, {cand[1]:.2f})"
+                self.get_logger().info(f"{where}: interrupting at the next safe point to read its code"
+                                       if self.identify_now else
+                                       f"{where}: no pose to read it from here, reading it after this transfer")
+        identify = self.pending_identify is not None and self.identify_now
+        if (self.pending_interrupt or identify) and self.phase is Phase.CHECKING:
             self.phase = Phase.GO_HOLD  # not lifted yet: the interrupt below applies
         if self.phase is Phase.CHECKING:
             self._check_before_lifting(task)
@@ -543,12 +665,33 @@ class ExecutiveNode(Node):
             here = self._carried_pose()
             if here is not None and self._free_placement(task.oid, here):
                 task.move = Move(task.move.obj, here, Purpose.TEMPORARY)
+                task.set_down_here = True
                 self.event("interrupted", id=task.oid, reason="new object while carrying", dropped_at=here)
                 # the driver refuses to lower while its goal is active: lower once the cancel is answered
                 self._cancel("a new object was recognized: setting the carried object down to reselect",
                              then_lower=True)
             else:
                 self.get_logger().info("new object while carrying: no free place here, going on to the target")
+        elif identify and self.phase is Phase.GO_HOLD:
+            # no cancel: the approach goal sent at the next tick pre-empts this one (a cancel answered
+            # after that goal would drop it)
+            self.get_logger().info("an unrecognized reflector: reading its code before lifting")
+            self.event("interrupted", id=task.oid, reason="unrecognized reflector before lifting", dropped_at=None)
+            self.task = None
+            self.phase = Phase.IDLE
+        elif (identify and self.phase is Phase.GO_TARGET and self.params.interrupt_while_carrying
+              and not task.set_down_tried):
+            task.set_down_tried = True  # one try per transfer; otherwise it is read after this transfer
+            here = self._carried_pose()
+            if here is not None and self._free_placement(task.oid, here):
+                task.move = Move(task.move.obj, here, Purpose.TEMPORARY)
+                task.set_down_here = True
+                self.event("interrupted", id=task.oid, reason="unrecognized reflector while carrying", dropped_at=here)
+                self._cancel("an unrecognized reflector: setting the carried object down to read its code",
+                             then_lower=True)
+            else:
+                self.get_logger().info("unrecognized reflector while carrying: no free place here, reading its code "
+                                       "after this transfer")
 
     def _check_before_lifting(self, task: Task) -> None:
         """At the holding pose the camera sees the object from close by: when that estimate differs
@@ -569,13 +712,126 @@ class ExecutiveNode(Node):
             return
         self._lift(True)
 
+    # --- reading a candidate's code ----------------------------------------------------------------
+    def _new_candidate(self) -> FloatArray | None:
+        """The nearest candidate that is no recognized object's (at its believed or perceived pose, or
+        carried) and was not given up; None if there is none."""
+        if not len(self.candidates) or self.robot is None:
+            return None
+        poses = [self.belief[i] for i in self.known if i != self.carrying] + [o.pose for o in self.known.values()]
+        sizes = [self.known[i].size for i in self.known if i != self.carrying] + [o.size for o in self.known.values()]
+        carried = self._carried_pose() if self.carrying is not None else None
+        if carried is not None and self.carrying is not None:
+            poses.append(carried)
+            sizes.append(self.known[self.carrying].size)
+        corners = rect_corners(np.array(poses), np.array(sizes)) if poses else np.zeros((0, 4, 2))
+        margin = self.params.candidate_margin_m
+        best: FloatArray | None = None
+        for c in self.candidates:
+            if self._on_trace(float(c[0]), float(c[1])):
+                continue
+            if len(corners) and (point_rect_distance(c[None, :2], corners) <= margin).any():
+                continue
+            if any(math.hypot(c[0] - g[0], c[1] - g[1]) <= margin for g in self.given_up):
+                continue
+            if best is None or (math.hypot(c[0] - self.robot[0], c[1] - self.robot[1])
+                                < math.hypot(best[0] - self.robot[0], best[1] - self.robot[1])):
+                best = c.copy()
+        return best
+
+    def _approach_poses(self, cand: FloatArray, set_down: bool = False) -> list[FloatArray]:
+        """Poses in front of the candidate's face, facing it, that the empty robot can reach (with
+        `set_down`: after setting the carried object down where it is now)."""
+        assert self.world is not None and self.robot is not None
+        state = self._state()
+        here = self._carried_pose() if set_down and self.carrying is not None else None
+        if here is not None and self.carrying is not None:
+            state[self.order.index(self.carrying)] = here
+        out: list[FloatArray] = []
+        for d in APPROACH_DISTANCES:
+            for a in APPROACH_ANGLES:
+                th = float(cand[2]) + a
+                x, y = float(cand[0]) + d * math.cos(th), float(cand[1]) + d * math.sin(th)
+                pose = np.array([x, y, math.atan2(cand[1] - y, cand[0] - x)])
+                if self.world.plan_empty(self.robot, pose, state, smooth=False).ok:
+                    out.append(pose)
+                    if len(out) >= APPROACH_POSES:
+                        return out
+        return out
+
+    def _start_identify(self) -> None:
+        self.pending_identify = None
+        cand = self._new_candidate()  # still unrecognized? (the interrupt may have been for a recognition)
+        if cand is None or self.world is None or self.robot is None:
+            return
+        poses = self._approach_poses(cand)
+        self.identify = Identify(cand, poses, frozenset(self.known))
+        self._identify_next("")
+
+    def _identify_go(self) -> None:
+        ident = self.identify
+        assert ident is not None
+        stamp = self.get_clock().now().to_msg()
+        ident.goal_key = stamp_key(stamp)
+        ident.goal_msg = pose_stamped(ident.poses[0], stamp)
+        ident.acked, ident.sent_wall, ident.reached_at = False, time.monotonic(), None
+        self.phase = Phase.IDENTIFY
+        self.get_logger().info(f"reading the code of the reflector at ({ident.cand[0]:.2f}, {ident.cand[1]:.2f}) from "
+                               f"{np.round(ident.poses[0], 3).tolist()}")
+        self.pub_goal.publish(ident.goal_msg)
+
+    def _identify_next(self, why: str) -> None:
+        """The next approach pose (the first one when `why` is empty), or give the candidate up."""
+        ident = self.identify
+        assert ident is not None
+        if why and ident.poses:
+            ident.poses.pop(0)
+        if ident.poses:
+            self._identify_go()
+            return
+        self._end_identify(f"candidate ({ident.cand[0]:.2f}, {ident.cand[1]:.2f}) given up"
+                           + (f": {why}" if why else ": no reachable pose in front of it"))
+
+    def _end_identify(self, outcome: str, read: bool = False) -> None:
+        ident = self.identify
+        assert ident is not None
+        if read:
+            self.get_logger().info(outcome)
+        else:
+            self.given_up.append(ident.cand[:2].copy())
+            self.get_logger().warning(outcome)  # the next goal pre-empts the approach (no cancel to race it)
+        self.identify = None
+        self.phase = Phase.IDLE
+
+    def _watch_identify(self) -> None:
+        ident = self.identify
+        assert ident is not None
+        new = sorted(set(self.known) - ident.known_before)
+        if new:
+            self._end_identify(f"read the code: {', '.join(new)}", read=True)
+            return
+        now = self.now()
+        if 0.0 <= now - ident.last_tick <= MAX_TICK_S:
+            ident.age += now - ident.last_tick
+        ident.last_tick = now
+        if ident.age > self.params.identify_timeout_s:
+            self._end_identify(f"candidate ({ident.cand[0]:.2f}, {ident.cand[1]:.2f}) given up: no code read in "
+                               f"{self.params.identify_timeout_s:g} s")
+            return
+        if not ident.acked and ident.goal_msg is not None and time.monotonic() - ident.sent_wall > ACK_WALL_S:
+            ident.sent_wall = time.monotonic()
+            self.pub_goal.publish(ident.goal_msg)
+        if ident.reached_at is not None and now - ident.reached_at > IDENTIFY_LOOK_S:
+            self._identify_next("no code read from there")
+
     def _carried_pose(self) -> FloatArray | None:
         if self.robot is None or self.task is None:
             return None
         return compose(self.robot, inverse(self.known[self.task.oid].holding))
 
     def _free_placement(self, oid: str, pose: FloatArray) -> bool:
-        """The object can stand at `pose`: inside the field, off walls and other objects, liftable again."""
+        """The object can stand at `pose`: inside the field, off walls and other objects, liftable again,
+        and it cuts off no free space the robot reaches now (e.g. the only way to the bay)."""
         assert self.world is not None
         i = self.order.index(oid)
         corners = rect_corners(pose, np.array(self.known[oid].size))
@@ -592,7 +848,9 @@ class ExecutiveNode(Node):
             robot_here = self._holding(oid, pose)
             if (point_rect_distance(robot_here[None, :2], oc) < self.robot_radius).any():
                 return False
-        return self.world.liftable(i, pose)
+        if not self.world.liftable(i, pose):
+            return False
+        return self.robot is None or not self.world.cuts_free_space(self._state(), i, pose, self.robot)
 
     def _reachable_temporary(self, oid: str) -> FloatArray:
         """A random free configuration the robot can carry `oid` to from where it is now."""
@@ -652,7 +910,12 @@ class ExecutiveNode(Node):
             self.carrying = task.oid
             self._go(self._holding(task.oid, task.move.target), Phase.GO_TARGET)
             return
-        # lowered: the object is where the target says (the driver brought the robot there)
+        # lowered: the object is where the target says (the driver brought the robot there), or, set down
+        # after a cancel, where the robot came to a stop (it goes on a little after the cancel)
+        if task.set_down_here:
+            stopped = self._carried_pose()
+            if stopped is not None:
+                task.move = Move(task.move.obj, stopped, Purpose.TEMPORARY)
         self.carrying = None
         self._carry_failures = 0
         self.lower_refusals = 0
