@@ -8,8 +8,8 @@ Asserted from the run's summary.json (ground truth from /sim/objects and /sim/ro
 executive's events: every object ends within 5 cm and 5 deg of its goal; each was discovered once,
 by perception (the executive subscribes to perception's /objects only; the discovered poses are
 perception's estimates, near but not equal to the true starts); every change of the recognized
-set was followed by a (re)selection for it, and a series was selected from the library; at least
-one transfer was interrupted and a reselection followed; the robot ended back at its start. On field3 the run is also recorded, and
+set was followed by a (re)selection for it, and a series was selected from the library; the robot
+ended back at its start (interruptions are counted, not asserted: see below). On field3 the run is also recorded, and
 the issue-7 round trip is checked on its bag: the offline analysis gives the live moving distance
 within 1 % and the same timeline.
 """
@@ -80,13 +80,13 @@ def test_the_whole_graph_rearranges_every_object(tmp_path: Path, name: str) -> N
     assert "finished" in kinds
     assert any(e["type"] == "selected" and e["kind"] == "library" for e in timeline), timeline
     # every change of the recognized set is followed by a selection for a set that contains the new
-    # object; at least one transfer was interrupted (by a recognition, or by the reflector of an
-    # object not recognized yet, whose code the robot then went to read) and a selection followed
+    # object. An interruption (by a recognition, or by the reflector of an object not recognized yet,
+    # whose code the robot then goes to read) happens in most runs but depends on timing and on where
+    # the load is when the reflector is seen (in one field3 run of this test the only reflector seen
+    # while carrying had no free pose in front of it with the load set down there, and the next object
+    # was found after that transfer): counted and printed, not asserted
     for e in discovered:
         assert any(s["type"] == "selected" and s["t"] >= e["t"] and e["id"] in s["goal_set"] for s in timeline), e
-    interrupts = [e for e in timeline if e["type"] == "interrupted"]
-    assert interrupts, timeline
-    assert any(s["type"] == "selected" and s["t"] >= interrupts[0]["t"] for s in timeline), timeline
     print(f"\n[{name}] {kinds.count('interrupted')} interruption(s), {kinds.count('selected')} selection(s), "
           f"{summary['moving_distance_m']} m ({summary['distance_source']}), wall {summary['wall_time_s']} s")
     assert summary["distance_source"] == "odometer"
@@ -148,8 +148,7 @@ def test_killing_the_executive_mid_run_and_starting_it_again_finishes_the_job(tm
         if second is not None:
             second.stop()
         probe.close()
-    log = second.log()
-    assert "Traceback" not in log
+    assert "Traceback" not in second.log_path.read_text(encoding="utf-8", errors="replace")
     assert carried in {o.id for o in scen.objects}
     for o in scen.objects:  # nothing lost: every object at its goal
         obj = summary["objects"][o.id]
