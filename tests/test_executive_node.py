@@ -264,12 +264,12 @@ def test_bad_parameter_exits_2_with_one_line(launch: Any, tmp_path: Path) -> Non
     assert lines[-1].startswith("executive: error: parameter library") and "Traceback" not in proc.log()
 
 
-def test_a_reflector_seen_during_a_transfer_interrupts_it_and_its_code_is_read(launch: Any, probe: Any,
-                                                                              library: Path) -> None:
+def test_a_reflector_seen_while_carrying_is_read_after_the_transfer(launch: Any, probe: Any,
+                                                                     library: Path) -> None:
     """While B is carried to its goal, perception reports a reflector candidate on C's face (C not
-    recognized) and a stale one where B stood before it was lifted. The executive interrupts at the
-    next safe point, sets B down, goes in front of C's face, and once C is read reselects for {B, C}
-    and finishes; the stale strip on B's trace interrupts nothing."""
+    recognized) and a stale one where B stood before it was lifted. The load is not set down for it:
+    B is placed, then the robot goes in front of C's face, and once C is read the executive reselects
+    for {B, C} and finishes; the stale strip on B's trace sends the robot nowhere."""
     probe.subscribe("/executive/events", String, QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
     probe.subscribe("/executive/state", String, LATCHED)
     fake = FakeRobot(probe, "field3", ["B"])
@@ -283,10 +283,11 @@ def test_a_reflector_seen_during_a_transfer_interrupts_it_and_its_code_is_read(l
                    and (state(probe) or {}).get("all_at_goal"), 180, "B and C at their goals")
     assert exe.alive()
     ev = events(probe)
-    inter = [e for e in ev if e["type"] == "interrupted"]
-    assert inter and "unrecognized reflector" in inter[0]["reason"], ev
+    assert not [e for e in ev if e["type"] == "interrupted"], ev  # B was not set down on the way
+    first_done = next(e for e in ev if e["type"] == "task_done" and e["id"] == "B")
+    assert first_done["ok"] and first_done["purpose"] == "goal"
     disc = next(e for e in ev if e["type"] == "discovered" and e["id"] == "C")
-    assert disc["t"] >= inter[0]["t"]
+    assert disc["t"] >= first_done["t"]
     assert any(e["type"] == "selected" and e["t"] >= disc["t"] and "C" in e["goal_set"] for e in ev)
     # the robot stood in front of C's face, facing it, when the code was read
     front = [p for p in fake.approaches if math.hypot(p[0] - 1.65, p[1] - 2.3) <= 0.8]

@@ -80,11 +80,10 @@ def test_the_whole_graph_rearranges_every_object(tmp_path: Path, name: str) -> N
     assert "finished" in kinds
     assert any(e["type"] == "selected" and e["kind"] == "library" for e in timeline), timeline
     # every change of the recognized set is followed by a selection for a set that contains the new
-    # object. An interruption (by a recognition, or by the reflector of an object not recognized yet,
-    # whose code the robot then goes to read) happens in most runs but depends on timing and on where
-    # the load is when the reflector is seen (in one field3 run of this test the only reflector seen
-    # while carrying had no free pose in front of it with the load set down there, and the next object
-    # was found after that transfer): counted and printed, not asserted
+    # object. An interruption (by a recognition, or by the reflector of an object not recognized yet
+    # seen before lifting, whose code the robot then goes to read) happens in most runs but depends
+    # on timing: a reflector seen while carrying is read after the transfer, and in some runs the
+    # next object is found only then. Counted and printed, not asserted
     for e in discovered:
         assert any(s["type"] == "selected" and s["t"] >= e["t"] and e["id"] in s["goal_set"] for s in timeline), e
     print(f"\n[{name}] {kinds.count('interrupted')} interruption(s), {kinds.count('selected')} selection(s), "

@@ -174,3 +174,22 @@ def test_a_goal_inside_the_bay_wall_is_refused(loops: list[ClosedLoop]) -> None:
     loop = make(loops)
     st = loop.run_until_final(loop.goal(1.5, 2.8, 0.0), 5.0)
     assert st.state is GoalState.REFUSED and "inside a wall or static obstacle" in st.message
+
+
+def test_a_lift_answered_after_the_driver_gave_up_is_taken_up_when_the_simulator_says_so(
+        loops: list[ClosedLoop]) -> None:
+    """The simulator lifted A but its answer came too late for the driver (it told the executive
+    "no answer"): the next lift request is refused by the simulator as "already carrying object A",
+    and from then on the driver plans with A's footprint (before, it drove as if empty)."""
+    loop = make(loops)
+    hold = (0.55, 1.15, math.pi / 2)
+    assert loop.run_until_final(loop.goal(*hold), 60.0).state is GoalState.REACHED
+    res = loop.world.lift()  # the answer the driver never saw
+    assert res.ok and loop.core.book.carried is None  # the driver thinks nothing is lifted
+    ok, msg = loop.lift(True)
+    assert not ok and msg == "refused: already carrying object A"
+    assert any("the simulator holds object A" in line for line in loop.rec.log)
+    assert loop.core.book.carried == "A"
+    st = loop.run_until_final(loop.goal(0.55, 2.15, math.pi / 2), 60.0)
+    assert st.state is GoalState.REACHED and "carrying object A" in "".join(
+        s.message for s in loop.rec.statuses if s.goal == st.goal)

@@ -40,6 +40,7 @@ FloatArray = NDArray[np.float64]
 STOP_TICKS = 3  # zero commands sent after a goal ends (then silence: the sim's watchdog holds the base)
 MAX_SCAN_WAIT_NS = 500_000_000  # a scan waiting this long for its odometry is dropped
 
+ALREADY_CARRYING = "refused: already carrying object "  # the simulator's refusal of a second lift
 
 @dataclass(frozen=True)
 class CoreConfig:
@@ -337,6 +338,12 @@ class DriverCore:
     def lift_done(self, lift: bool, success: bool, message: str, now_ns: int) -> list[str]:
         """The simulator answered a lift (message = object id) or lower request."""
         self.now_ns = now_ns
+        held = message[len(ALREADY_CARRYING):].strip() if message.startswith(ALREADY_CARRYING) else ""
+        if lift and not success and held and self.book.carried != held:
+            # the simulator holds an object this driver does not know it holds (an earlier lift was
+            # answered after the driver had given up waiting): plan with its footprint from now on
+            self.book.lifted(held)
+            return [f"the simulator holds object {held} (an earlier lift answered late): planning with its footprint"]
         if not success:
             return []
         if lift:

@@ -6,8 +6,9 @@ one transfer at a time (`core.rearrange`). Each transfer is driver commands: go 
 holding pose, lift, go to the target configuration, lower. A new object interrupts between
 transfers, or while carrying if the object can be set down where it is (free, liftable again).
 So does a reflector candidate of an unrecognized object (the laser sees farther and all round;
-the paper: the laser finds an object, the robot approaches to read its code): at the next safe
-point the robot goes to read the code, then reselects for the grown set.
+the paper: the laser finds an object, the robot approaches to read its code): before lifting, the
+robot goes to read the code at once and reselects for the grown set; while carrying, after the
+transfer.
 The explorer drives only while this node's state is "idle".
 
 Restart: on start it rebuilds everything from the transient-local `/objects` and `/map` and the
@@ -120,8 +121,8 @@ PARAM_DOCS: dict[str, str] = {
     "lift_retries": "re-approaches after a refused lift before that move is given up (and banned)",
     "moved_tolerance_m": "m, perceived displacement of an object we placed that counts as moved by someone else",
     "object_settle_s": "s (sim) a newly recognized object's estimate settles before it is used",
-    "interrupt_on_candidates": "a reflector candidate of an unrecognized object interrupts a transfer at the next "
-                               "safe point: the robot goes to read its code",
+    "interrupt_on_candidates": "a reflector candidate of an unrecognized object seen during a transfer: the robot "
+                               "goes to read its code (before lifting: at once; while carrying: after the transfer)",
     "candidate_margin_m": "m, a candidate this close to a recognized (or the carried) object belongs to it",
     "identify_timeout_s": "s (sim) to read a candidate's code before it is given up",
 }
@@ -186,7 +187,6 @@ class Task:
     arrived_at: float = 0.0
     seen_at_arrival: int = 0
     failed: bool = False  # the move failed while carrying: the object is carried back or set down where free
-    set_down_tried: bool = False  # a candidate asked for a set-down here, and here was not free
     set_down_here: bool = False  # set down where the robot stopped (after a cancel), not at a planned target
 
 
@@ -493,7 +493,9 @@ class ExecutiveNode(Node):
             return
         if self.pending_identify is not None:
             self._start_identify()
-            return
+            if self.phase is Phase.IDENTIFY:
+                return
+            # nothing to read any more: decide in this tick (an idle tick would let the explorer drive)
         newest = max(self.discovered_at.values(), default=-math.inf)
         if self.now() - newest < self.params.object_settle_s:
             return  # a new object's first estimate is the roughest: let perception see it again
@@ -627,12 +629,13 @@ class ExecutiveNode(Node):
             cand = self._new_candidate()
             if cand is not None:
                 self.pending_identify = cand
-                # interrupt only if the robot can then stand in front of it (with the load set down here)
-                self.identify_now = bool(self._approach_poses(cand, set_down=self.phase is Phase.GO_TARGET))
+                # before lifting, if the robot can stand in front of it; a load is not set down for it:
+                # where it would stand, with objects not recognized yet around, is unknown (set down
+                # mid-way, it broke every library series in two demo runs), so it is read after the transfer
+                self.identify_now = self.phase is not Phase.GO_TARGET and bool(self._approach_poses(cand))
                 where = f"a reflector of an unrecognized object at ({cand[0]:.2f}, {cand[1]:.2f})"
-                self.get_logger().info(f"{where}: interrupting at the next safe point to read its code"
-                                       if self.identify_now else
-                                       f"{where}: no pose to read it from here, reading it after this transfer")
+                self.get_logger().info(f"{where}: interrupting to read its code" if self.identify_now else
+                                       f"{where}: reading its code after this transfer")
         identify = self.pending_identify is not None and self.identify_now
         if (self.pending_interrupt or identify) and self.phase is Phase.CHECKING:
             self.phase = Phase.GO_HOLD  # not lifted yet: the interrupt below applies
@@ -679,19 +682,6 @@ class ExecutiveNode(Node):
             self.event("interrupted", id=task.oid, reason="unrecognized reflector before lifting", dropped_at=None)
             self.task = None
             self.phase = Phase.IDLE
-        elif (identify and self.phase is Phase.GO_TARGET and self.params.interrupt_while_carrying
-              and not task.set_down_tried):
-            task.set_down_tried = True  # one try per transfer; otherwise it is read after this transfer
-            here = self._carried_pose()
-            if here is not None and self._free_placement(task.oid, here):
-                task.move = Move(task.move.obj, here, Purpose.TEMPORARY)
-                task.set_down_here = True
-                self.event("interrupted", id=task.oid, reason="unrecognized reflector while carrying", dropped_at=here)
-                self._cancel("an unrecognized reflector: setting the carried object down to read its code",
-                             then_lower=True)
-            else:
-                self.get_logger().info("unrecognized reflector while carrying: no free place here, reading its code "
-                                       "after this transfer")
 
     def _check_before_lifting(self, task: Task) -> None:
         """At the holding pose the camera sees the object from close by: when that estimate differs
@@ -739,14 +729,10 @@ class ExecutiveNode(Node):
                 best = c.copy()
         return best
 
-    def _approach_poses(self, cand: FloatArray, set_down: bool = False) -> list[FloatArray]:
-        """Poses in front of the candidate's face, facing it, that the empty robot can reach (with
-        `set_down`: after setting the carried object down where it is now)."""
+    def _approach_poses(self, cand: FloatArray) -> list[FloatArray]:
+        """Poses in front of the candidate's face, facing it, that the empty robot can reach."""
         assert self.world is not None and self.robot is not None
         state = self._state()
-        here = self._carried_pose() if set_down and self.carrying is not None else None
-        if here is not None and self.carrying is not None:
-            state[self.order.index(self.carrying)] = here
         out: list[FloatArray] = []
         for d in APPROACH_DISTANCES:
             for a in APPROACH_ANGLES:
@@ -887,6 +873,12 @@ class ExecutiveNode(Node):
         res = future.result()
         if task is None:
             return
+        if up and res is not None and not res.success and res.message.strip().endswith(
+                f"already carrying object {task.oid}"):
+            # an earlier lift of this object was answered too late (the driver had given up waiting):
+            # it is on the lift, so this lift has happened
+            self.get_logger().info(f"the lift already holds {task.oid}: carrying it")
+            res = SetBool.Response(success=True, message=task.oid)
         if res is None or not res.success:
             msg = "no answer" if res is None else res.message
             if up and task.lift_attempts < self.params.lift_retries:
