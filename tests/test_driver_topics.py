@@ -244,7 +244,8 @@ def test_localised_pose_stays_within_3_cm_over_10_m_while_odometry_drifts(launch
 def test_a_new_goal_preempts_and_cancel_aborts_and_stops_the_base(launch: Any, probe: Any) -> None:
     rig = Rig(launch, probe)
     first = rig.goal(2.3, 0.4, 0.0)
-    probe.wait_for(lambda: rig.truth()[1] > 0.7, 60.0, "the robot on its way")
+    probe.wait_for(lambda: probe.latest("/sim/robot_pose") is not None and rig.truth()[1] > 0.7, 60.0,
+                   "the robot on its way")
     second = rig.goal(0.4, 2.4, 0.0)
     status = rig.final(first)
     assert status["state"] == "aborted" and status["message"] == f"pre-empted by goal {second}"
@@ -284,7 +285,8 @@ def test_a_bad_parameter_exits_with_code_2_and_one_error_line(launch: Any, param
 def test_clean_shutdown_on_sigint_and_sigterm(launch: Any, probe: Any, sig: int) -> None:
     rig = Rig(launch, probe)
     rig.goal(2.3, 0.4, 0.0)  # stopped while driving
-    probe.wait_for(lambda: rig.truth()[1] > 0.5, 60.0, "the robot moving")
+    probe.wait_for(lambda: probe.latest("/sim/robot_pose") is not None and rig.truth()[1] > 0.5, 60.0,
+                   "the robot moving")
     assert rig.driver.stop(sig) == 0
     log = rig.driver.log_path.read_text(encoding="utf-8")
     assert "Traceback" not in log and "rror" not in log, log

@@ -102,9 +102,10 @@ def test_stop_processes_signals_then_kills(tmp_path: Path) -> None:
     while time.monotonic() < deadline and not all("READY!" in p.tail() for p in procs):
         time.sleep(0.05)
     t0 = time.monotonic()
-    ended = stop_processes(procs, timeout_s=1.5, sig=signal.SIGINT)
-    assert time.monotonic() - t0 < 10
-    assert {k: v["end"] for k, v in ended.items()} == {"stubborn": "killed (SIGKILL after 1.5 s)",
+    # the grace period is generous: under load (a CI run) the polite one once took > 1.5 s to exit
+    ended = stop_processes(procs, timeout_s=5.0, sig=signal.SIGINT)
+    assert time.monotonic() - t0 < 15
+    assert {k: v["end"] for k, v in ended.items()} == {"stubborn": "killed (SIGKILL after 5 s)",
                                                        "polite": f"exit {-signal.SIGINT}"}
     assert ended["polite"]["pid"] == procs[1].pid
     assert not any(p.alive() for p in procs)
