@@ -95,14 +95,15 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path: Path, capsys: pytest.Capture
 def test_stop_processes_signals_then_kills(tmp_path: Path) -> None:
     ignore = "import signal, time; signal.signal(signal.SIGINT, signal.SIG_IGN); print('READY' + '!', flush=True); " \
              "time.sleep(60)"
-    polite = "import time; print('READY' + '!', flush=True); time.sleep(60)"
+    # explicit: a process started in the background by a non-interactive shell inherits SIGINT ignored
+    polite = "import signal, time; signal.signal(signal.SIGINT, signal.default_int_handler); " \
+             "print('READY' + '!', flush=True); time.sleep(60)"
     procs = [ManagedProcess(name, [sys.executable, "-c", code], os.environ, tmp_path / "logs")
              for name, code in (("stubborn", ignore), ("polite", polite))]
     deadline = time.monotonic() + 30
     while time.monotonic() < deadline and not all("READY!" in p.tail() for p in procs):
         time.sleep(0.05)
     t0 = time.monotonic()
-    # the grace period is generous: under load (a CI run) the polite one once took > 1.5 s to exit
     ended = stop_processes(procs, timeout_s=5.0, sig=signal.SIGINT)
     assert time.monotonic() - t0 < 15
     assert {k: v["end"] for k, v in ended.items()} == {"stubborn": "killed (SIGKILL after 5 s)",
