@@ -71,6 +71,13 @@ APPROACH_POSES = 3  # approach poses tried before a candidate is given up
 TRACE_STEP_M = 0.05  # an object's trace gets a new entry when it is this far from the last one
 
 
+def counted_age(age: float, last_tick: float, now: float) -> float:
+    """`age` plus the sim time since the last tick, unless that gap is a clock jump (the node's clock
+    lags while it decides and then jumps: a jump is not time the driver had)."""
+    gap = now - last_tick
+    return age + gap if 0.0 <= gap <= MAX_TICK_S else age
+
+
 class ParameterError(ValueError):
     """A parameter value that cannot be used."""
 
@@ -652,9 +659,7 @@ class ExecutiveNode(Node):
             # the goal's age in sim time, counted tick by tick: the node's clock lags while it decides
             # (no /clock is handled then) and then jumps; a jump is not time the driver had
             now = self.now()
-            if 0.0 <= now - task.last_tick <= MAX_TICK_S:
-                task.goal_age += now - task.last_tick
-            task.last_tick = now
+            task.goal_age, task.last_tick = counted_age(task.goal_age, task.last_tick, now), now
         if moving and task.goal_age > self.params.goal_timeout_s:
             self._task_failed("the driver did not reach the goal in time")
             return
@@ -798,9 +803,7 @@ class ExecutiveNode(Node):
             self._end_identify(f"read the code: {', '.join(new)}", read=True)
             return
         now = self.now()
-        if 0.0 <= now - ident.last_tick <= MAX_TICK_S:
-            ident.age += now - ident.last_tick
-        ident.last_tick = now
+        ident.age, ident.last_tick = counted_age(ident.age, ident.last_tick, now), now
         if ident.age > self.params.identify_timeout_s:
             self._end_identify(f"candidate ({ident.cand[0]:.2f}, {ident.cand[1]:.2f}) given up: no code read in "
                                f"{self.params.identify_timeout_s:g} s")
