@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+import math
 import os
 import signal
 import subprocess
@@ -94,17 +95,33 @@ def pids_gone(summary: dict[str, Any]) -> bool:
 EXECUTIVE_EVENTS = ("discovered", "selected", "task_started", "task_done", "interrupted", "finished")
 
 
-def assert_same_timeline(live: list[dict[str, Any]], offline: list[dict[str, Any]], tol_s: float) -> None:
-    """The issue-7 round-trip bar on timelines. Entries with their own stamps are identical: the
-    executive's events (their `t`) and perception's first recognitions (the markers' stamp). The
-    exploration milestones (receive times: /exploration/state has no stamp) are the same entries
-    in the same order, with times within `tol_s` (the runner's and the recorder's deliveries differ)."""
-    def part(tl: list[dict[str, Any]], kinds: tuple[str, ...], inside: bool) -> list[dict[str, Any]]:
-        return [e for e in tl if (e["type"] in kinds) == inside]
+def assert_same_timeline(live: list[dict[str, Any]], offline: list[dict[str, Any]], tol_s: float,
+                         recognized_tol_s: float = 5.0) -> None:
+    """The issue-7 round-trip bar on timelines. The executive's events carry their own `t` and come
+    on a reliable depth-100 topic: identical. Perception's first recognitions (the /objects stamp)
+    are the same objects in the same order, at most `recognized_tol_s` apart with poses within
+    0.1 m: /objects is latched with depth 1 and republished at 5 Hz while a pose is refined, so each
+    subscriber is only promised the latest snapshot, and under load the recorder or the runner can
+    first see an object one snapshot later (a CI run did). The exploration milestones (receive
+    times: /exploration/state has no stamp) are the same entries in the same order, with times
+    within `tol_s` (the runner's and the recorder's deliveries differ)."""
+    def part(tl: list[dict[str, Any]], kinds: tuple[str, ...]) -> list[dict[str, Any]]:
+        return [e for e in tl if e["type"] in kinds]
 
-    stamped = (*EXECUTIVE_EVENTS, "recognized")
-    assert part(offline, stamped, True) == part(live, stamped, True)
-    a, b = part(live, stamped, False), part(offline, stamped, False)
-    assert [e["type"] for e in b] == [e["type"] for e in a]
+    ev_live, ev_off = part(live, EXECUTIVE_EVENTS), part(offline, EXECUTIVE_EVENTS)
+    for i, (x, y) in enumerate(zip(ev_live, ev_off, strict=False)):
+        assert x == y, f"executive event {i} differs: live {x} vs bag {y}"
+    assert len(ev_live) == len(ev_off), f"{len(ev_live)} executive events live, {len(ev_off)} in the bag"
+
+    rec_live, rec_off = part(live, ("recognized",)), part(offline, ("recognized",))
+    assert [e["id"] for e in rec_off] == [e["id"] for e in rec_live], (rec_live, rec_off)
+    for x, y in zip(rec_live, rec_off, strict=True):
+        assert abs(x["t"] - y["t"]) <= recognized_tol_s, (x, y)
+        assert math.hypot(x["pose"][0] - y["pose"][0], x["pose"][1] - y["pose"][1]) <= 0.1, (x, y)
+
+    other = (*EXECUTIVE_EVENTS, "recognized")
+    a = [e for e in live if e["type"] not in other]
+    b = [e for e in offline if e["type"] not in other]
+    assert [e["type"] for e in b] == [e["type"] for e in a], (a, b)
     for x, y in zip(a, b, strict=True):
         assert abs(x["t"] - y["t"]) <= tol_s, (x, y)
