@@ -35,7 +35,7 @@ class FakeRobot:
         self.scen = load_scenario(scenario)
         # lagging: like the real perception, which sees a carried object moving and the placed one
         # only when it looks again, /objects gives a carried object a mid-carry estimate, repeated
-        # after it is set down (on any change) until the robot drives off
+        # after it is set down (on any change) until the robot drives off (a goal where it stands is not)
         self.lagging = lagging
         self.reported: dict[str, np.ndarray] = {}
         self.stale: set[str] = set()
@@ -115,11 +115,15 @@ class FakeRobot:
         from subgoal_planner.nodes.conversions import pose_from_msg
 
         with self.lock:
-            self.robot = pose_from_msg(msg.pose)
-            refresh = bool(self.stale)
-            for oid in self.stale:  # driving off: perception sees the placed object again
-                self.reported.pop(oid, None)
-            self.stale.clear()
+            goal = pose_from_msg(msg.pose)
+            drives_off = math.hypot(*(goal[:2] - self.robot[:2])) > 0.01 or abs(
+                math.remainder(float(goal[2] - self.robot[2]), 2 * math.pi)) > 0.01
+            self.robot = goal
+            refresh = bool(self.stale) and drives_off
+            if drives_off:  # perception sees the placed object again; a goal where the robot stands does not
+                for oid in self.stale:
+                    self.reported.pop(oid, None)
+                self.stale.clear()
             if self.carrying is not None:
                 obj = self.scen.objects[self.scen.index(self.carrying)]
                 before = self.poses[self.carrying]
@@ -226,7 +230,9 @@ def test_one_object_then_reselection_for_three(launch: Any, probe: Any, library:
 def test_a_stale_estimate_of_a_placed_object_does_not_override_where_it_was_put(launch: Any, probe: Any,
                                                                              library: Path) -> None:
     """Perception reports a carried object mid-carry and repeats that estimate after it is set down
-    (until it looks again): the executive keeps the pose it put the object at and finishes."""
+    (until the robot drives off): the executive keeps the pose it put the object at and finishes. The
+    run carries one object twice in a row, so the close look before the second lift sees only that
+    stale estimate (it once sent the robot to the old place, where the lift was refused)."""
     probe.subscribe("/executive/state", String, LATCHED)
     probe.subscribe("/executive/events", String, QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
     fake = FakeRobot(probe, "field3", ["A", "B", "C"], lagging=True)

@@ -139,15 +139,10 @@ class World:
         self.sizes = np.asarray(sizes, dtype=np.float64).reshape(-1, 2)
         self.holdings = np.asarray(holdings, dtype=np.float64).reshape(-1, 3)
         self.clearance = self.config.resolved_clearance(grid.cell)
-        if _shared is not None:
-            self.disk, self.carry = _shared
-        else:
-            self.disk = CSpace(grid, occupied, Footprint(robot_radius), 1, self.clearance, self.config.sweep_step)
-            self.carry = [
-                CSpace(grid, occupied, Footprint(robot_radius, _tuple3(inverse(h)), (float(s[0]), float(s[1]))),
-                       self.config.n_layers, self.clearance, self.config.sweep_step)
-                for h, s in zip(self.holdings, self.sizes, strict=True)
-            ]
+        if _shared is None:
+            pool = CSpacePool(grid, occupied, robot_radius, self.config)
+            _shared = (pool.disk, [pool.carry(s, h) for s, h in zip(self.sizes, self.holdings, strict=True)])
+        self.disk, self.carry = _shared
         self._mask_cache: OrderedDict[tuple[int, bytes], tuple[BoolArray, BoolArray]] = OrderedDict()
         self._placeable: dict[tuple[int, int], FloatArray] = {}
         self.queries = 0

@@ -19,7 +19,8 @@ from __future__ import annotations
 import math
 import sys
 import time
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, field
 from enum import Enum
 from pathlib import Path
 from typing import Any
@@ -176,6 +177,28 @@ class Phase(Enum):
 
 
 @dataclass
+class DriverGoal:
+    """The goal last sent to the driver: the key its status reports carry, and whether one came."""
+
+    key: str = ""
+    msg: PoseStamped | None = None
+    acked: bool = False
+    sent_wall: float = 0.0
+
+    def send(self, pose: FloatArray, stamp: Any, publish: Callable[[PoseStamped], None]) -> None:
+        self.key, self.msg = stamp_key(stamp), pose_stamped(pose, stamp)
+        self.acked, self.sent_wall = False, time.monotonic()
+        publish(self.msg)
+
+    def resend_unacked(self, publish: Callable[[PoseStamped], None]) -> None:
+        """Sent again after ACK_WALL_S without a status for it (the driver may not have been matched
+        when it was sent)."""
+        if not self.acked and self.msg is not None and time.monotonic() - self.sent_wall > ACK_WALL_S:
+            self.sent_wall = time.monotonic()
+            publish(self.msg)
+
+
+@dataclass
 class Task:
     """One transfer under way."""
 
@@ -183,12 +206,9 @@ class Task:
     oid: str
     source: FloatArray
     purpose: Purpose
-    goal_key: str = ""
+    goal: DriverGoal = field(default_factory=DriverGoal)
     goal_age: float = 0.0  # sim seconds the driver has had the current goal (acknowledged)
     last_tick: float = math.inf
-    goal_msg: PoseStamped | None = None
-    acked: bool = False
-    sent_wall: float = 0.0
     lift_attempts: int = 0
     refinements: int = 0
     arrived_at: float = 0.0
@@ -204,10 +224,7 @@ class Identify:
     cand: FloatArray  # strip centre x, y and the face normal's yaw
     poses: list[FloatArray]  # approach poses still to try, best first
     known_before: frozenset[str]
-    goal_key: str = ""
-    goal_msg: PoseStamped | None = None
-    acked: bool = False
-    sent_wall: float = 0.0
+    goal: DriverGoal = field(default_factory=DriverGoal)
     reached_at: float | None = None
     age: float = 0.0  # sim seconds, counted tick by tick like a goal's age
     last_tick: float = math.inf
@@ -433,17 +450,17 @@ class ExecutiveNode(Node):
             self.warn("status", "driver status rejected: not the documented JSON")
             return
         ident = self.identify
-        if ident is not None and goal == ident.goal_key:
-            ident.acked = True
+        if ident is not None and goal == ident.goal.key:
+            ident.goal.acked = True
             if state == "reached" and ident.reached_at is None:
                 ident.reached_at = self.now()
             elif state in ("blocked", "refused", "aborted"):
                 self._identify_next(f"driver {state}: {status.get('message', '')}")
             return
         task = self.task
-        if task is None or goal != task.goal_key:
+        if task is None or goal != task.goal.key:
             return
-        task.acked = True
+        task.goal.acked = True
         if state == "reached":
             if self.phase is Phase.GO_HOLD:
                 self.phase = Phase.CHECKING
@@ -617,14 +634,9 @@ class ExecutiveNode(Node):
 
     def _go(self, pose: FloatArray, phase: Phase) -> None:
         assert self.task is not None
-        stamp = self.get_clock().now().to_msg()
-        self.task.goal_key = stamp_key(stamp)
         self.task.goal_age, self.task.last_tick = 0.0, math.inf
-        self.task.goal_msg = pose_stamped(pose, stamp)
-        self.task.acked = False
-        self.task.sent_wall = time.monotonic()
         self.phase = phase
-        self.pub_goal.publish(self.task.goal_msg)
+        self.task.goal.send(pose, self.get_clock().now().to_msg(), self.pub_goal.publish)
 
     def _watch_task(self) -> None:
         task = self.task
@@ -651,11 +663,9 @@ class ExecutiveNode(Node):
             self._check_before_lifting(task)
             return
         moving = self.phase in (Phase.GO_HOLD, Phase.GO_TARGET)
-        if moving and not task.acked and task.goal_msg is not None and time.monotonic() - task.sent_wall > ACK_WALL_S:
-            # no status for this goal yet (the driver may not have been matched when it was sent): send it again
-            task.sent_wall = time.monotonic()
-            self.pub_goal.publish(task.goal_msg)
-        if moving and task.acked:
+        if moving:
+            task.goal.resend_unacked(self.pub_goal.publish)
+        if moving and task.goal.acked:
             # the goal's age in sim time, counted tick by tick: the node's clock lags while it decides
             # (no /clock is handled then) and then jumps; a jump is not time the driver had
             now = self.now()
@@ -693,9 +703,17 @@ class ExecutiveNode(Node):
         """At the holding pose the camera sees the object from close by: when that estimate differs
         from the pose the approach was planned for (more than 1.5 cm or 1.5 deg), approach again.
 
-        The lift takes the object as it really stands, so this is what keeps placement errors small."""
-        fresh = self.object_updates > task.seen_at_arrival
+        The lift takes the object as it really stands, so this is what keeps placement errors small.
+        An object this node put down whose estimate has not changed since is not seen yet (perception
+        still has where it was before the carry, e.g. when the same object is carried again at once):
+        it is lifted where it was put."""
+        stale = task.oid in self.placed and not self._estimate_changed_since_placement(self.known[task.oid])
+        fresh = self.object_updates > task.seen_at_arrival and not stale
         if not fresh and self.now() - task.arrived_at < CHECK_WAIT_S:
+            return
+        if stale:
+            self.get_logger().info(f"{task.oid} not seen since it was put down: lifting it where it was put")
+            self._lift(True)
             return
         seen = self.known[task.oid].pose
         used = self.belief[task.oid]
@@ -763,14 +781,11 @@ class ExecutiveNode(Node):
     def _identify_go(self) -> None:
         ident = self.identify
         assert ident is not None
-        stamp = self.get_clock().now().to_msg()
-        ident.goal_key = stamp_key(stamp)
-        ident.goal_msg = pose_stamped(ident.poses[0], stamp)
-        ident.acked, ident.sent_wall, ident.reached_at = False, time.monotonic(), None
+        ident.reached_at = None
         self.phase = Phase.IDENTIFY
         self.get_logger().info(f"reading the code of the reflector at ({ident.cand[0]:.2f}, {ident.cand[1]:.2f}) from "
                                f"{np.round(ident.poses[0], 3).tolist()}")
-        self.pub_goal.publish(ident.goal_msg)
+        ident.goal.send(ident.poses[0], self.get_clock().now().to_msg(), self.pub_goal.publish)
 
     def _identify_next(self, why: str) -> None:
         """The next approach pose (the first one when `why` is empty), or give the candidate up."""
@@ -808,9 +823,7 @@ class ExecutiveNode(Node):
             self._end_identify(f"candidate ({ident.cand[0]:.2f}, {ident.cand[1]:.2f}) given up: no code read in "
                                f"{self.params.identify_timeout_s:g} s")
             return
-        if not ident.acked and ident.goal_msg is not None and time.monotonic() - ident.sent_wall > ACK_WALL_S:
-            ident.sent_wall = time.monotonic()
-            self.pub_goal.publish(ident.goal_msg)
+        ident.goal.resend_unacked(self.pub_goal.publish)
         if ident.reached_at is not None and now - ident.reached_at > IDENTIFY_LOOK_S:
             self._identify_next("no code read from there")
 
