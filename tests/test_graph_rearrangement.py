@@ -1,8 +1,9 @@
 """Issue 6's integration bar: the whole node graph (sim, driver, perception, explorer, executive,
-each its own process, under `subgoal-demo`) rearranges every object: on field3 and on the 2-object
-fixture tests/fixtures/scenarios/field2.yaml, so nothing is tied to one layout. The 4-object fixture
-field4.yaml (goals in a bay forcing the order A, B, C, D) is not run here: it succeeds in some runs
-only (`benchmarks/bench_graph.py` measures the rate; issue 6's note says why the others fail).
+each its own process, under `subgoal-demo`) rearranges every object: on field3, on the 2-object
+fixture tests/fixtures/scenarios/field2.yaml and on the 4-object fixture field4.yaml (goals in a
+bay forcing the order A, B, C, D), so nothing is tied to one layout. field4 is the slowest case
+(its series from random search are long: 3-8 min of wall time a run; `benchmarks/bench_graph.py`
+measures its rate over several seeds).
 
 Asserted from the run's summary.json (ground truth from /sim/objects and /sim/robot_pose) and the
 executive's events: every object ends within 5 cm and 5 deg of its goal; each was discovered once,
@@ -30,7 +31,7 @@ pytestmark = [pytest.mark.topic, pytest.mark.slow]
 FIXTURES = ROOT / "tests" / "fixtures" / "scenarios"
 # scenario -> initial states per goal set of the test's library (None: the repository's library,
 # built by the runner on first use with 2000, as `make demo` does)
-CASES = {"field3": None, "field2": 500}
+CASES = {"field3": None, "field2": 500, "field4": 100}
 
 
 def _scenario(name: str) -> str:
