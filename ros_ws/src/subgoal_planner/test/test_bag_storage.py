@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import shutil
 import sqlite3
+import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -326,3 +327,44 @@ def test_sqlite_integrity(tmp_path: Path) -> None:
     db.write_bytes(db.read_bytes()[:1500])
     with pytest.raises(sqlite3.DatabaseError):
         sqlite3.connect(db).execute("select count(*) from messages").fetchall()
+
+
+class _StalledWriter:
+    """A BagWriter stand-in whose first call blocks until released (the writer thread falls behind)."""
+
+    def __init__(self) -> None:
+        self.go = threading.Event()
+
+    def add_topic(self, *args: object) -> object:
+        self.go.wait(10.0)
+        return object()
+
+    def write(self, *args: object) -> None:
+        pass
+
+    def has_pending(self) -> bool:
+        return True
+
+    def flush(self) -> None:
+        pass
+
+    def close(self) -> None:
+        pass
+
+    def abort(self) -> None:
+        pass
+
+
+def test_a_backlog_of_large_messages_leaves_room_for_small_ones() -> None:
+    """Large messages fill at most 15/16 of the queue, so events still get in behind images."""
+    stalled = _StalledWriter()
+    sink = ThreadedBagWriter(stalled, max_cache_s=60.0, max_queue_bytes=1_600_000)  # type: ignore[arg-type]
+    sink.add_topic(1, "/camera/image_raw", "sensor_msgs/msg/Image", [SENSOR])
+    sink.add_topic(2, "/executive/events", "std_msgs/msg/String", [RELIABLE])
+    admitted = [sink.put(1, i + 1, b"x" * 100_000) for i in range(20)]
+    assert admitted == [True] * 15 + [False] * 5  # 1.5 MB: 15/16 of the queue
+    assert sink.put(2, 30, b"e" * 100)
+    stalled.go.set()
+    stats = sink.close(timeout=10.0)
+    assert stats.dropped == {"/camera/image_raw": 5, "/executive/events": 0}
+    assert stats.written == {"/camera/image_raw": 15, "/executive/events": 1}

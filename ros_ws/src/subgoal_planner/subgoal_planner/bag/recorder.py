@@ -28,6 +28,8 @@ from .qos import describe, is_weaker_request, qos_from_rclpy, subscription_qos
 from .runtime import ros_node, stop_on_signals
 from .writer import BagWriter, ThreadedBagWriter
 
+DRAIN_QUIET_S = 0.3  # after SIGINT: no message for this long means the delivered backlog is taken
+
 
 @dataclass(frozen=True)
 class TopicSelection:
@@ -80,6 +82,7 @@ class Recorder:
     warn: Callable[[str], None] = print
     _subscribed: dict[str, _Subscribed] = field(default_factory=dict)
     _skipped: set[str] = field(default_factory=set)
+    received: int = 0  # messages handed to the sink so far
 
     @property
     def topics(self) -> list[str]:
@@ -132,6 +135,7 @@ class Recorder:
         put = self.sink.put
 
         def on_message(data: bytes) -> None:
+            self.received += 1
             put(key, clock.now().nanoseconds, data)
 
         def on_incompatible(event: Any) -> None:
@@ -181,6 +185,7 @@ class RecordOptions:
     rescan_s: float = 1.0
     use_sim_time: bool = False
     max_queue_mb: float = 1024.0
+    drain_s: float = 5.0  # at most this long taking already delivered messages after SIGINT
     node_name: str = "subgoal_bag_recorder"
     ros_args: tuple[str, ...] = ()
     executor: str = "events"
@@ -195,6 +200,22 @@ def _executor(kind: str, context: Any) -> Any:
     from rclpy.executors import SingleThreadedExecutor
 
     return SingleThreadedExecutor(context=context)
+
+
+def _drain(executor: Any, rec: Recorder, quiet_s: float, max_s: float) -> None:
+    """Take what DDS has already delivered before the subscriptions go. Under load the executor runs
+    behind (in a whole-graph run at 10x real time, up to 16 s of wall time), and the samples still
+    waiting would go with the subscriptions: one run lost the executive's last two events that way.
+    Stops after `quiet_s` without a message, or after `max_s` (publishers still running)."""
+    end = time.monotonic() + max_s
+    last, quiet_since = rec.received, time.monotonic()
+    while time.monotonic() < end:
+        executor.spin_once(timeout_sec=0.05)
+        now = time.monotonic()
+        if rec.received != last:
+            last, quiet_since = rec.received, now
+        elif now - quiet_since >= quiet_s:
+            return
 
 
 def record(opts: RecordOptions) -> int:
@@ -227,6 +248,8 @@ def record(opts: RecordOptions) -> int:
             while not stop.is_set() and sink.error is None:
                 executor.spin_once(timeout_sec=0.1)
         finally:
+            if sink.error is None:
+                _drain(executor, rec, DRAIN_QUIET_S, opts.drain_s)
             rec.stop()
             executor.shutdown(timeout_sec=1.0)
             stats = sink.close()

@@ -119,10 +119,16 @@ class WriterStats:
 _STOP = object()
 
 
+LARGE_MESSAGE_BYTES = 64 * 1024
+"""Messages at least this big (camera images) may fill only 15/16 of the queue; the rest is kept for
+small ones (events, status, /clock), so a backlog of images does not crowd them out."""
+
+
 class ThreadedBagWriter:
     """Queue in front of a ``BagWriter``: callbacks enqueue, one thread writes and flushes.
 
-    ``put`` never blocks; beyond ``max_queue_bytes`` queued messages are dropped (and counted).
+    ``put`` never blocks; beyond ``max_queue_bytes`` queued messages are dropped (and counted),
+    large ones already beyond 15/16 of it.
     With ``hold_zero_stamps`` (sim time before the first /clock), messages stamped 0 are held and
     written with the first non-zero stamp.
     """
@@ -163,7 +169,8 @@ class ThreadedBagWriter:
         """Enqueue one message received now; False if it was dropped (queue full or writer failed)."""
         size = len(data)
         with self._lock:
-            if self.error is not None or self._queued_bytes + size > self._max_queue_bytes:
+            limit = self._max_queue_bytes - (self._max_queue_bytes // 16 if size >= LARGE_MESSAGE_BYTES else 0)
+            if self.error is not None or self._queued_bytes + size > limit:
                 topic = self._topics[key]
                 self.stats.dropped[topic] += 1
                 return False
