@@ -2,8 +2,8 @@
 each its own process, under `subgoal-demo`) rearranges every object: on field3, on the 2-object
 fixture tests/fixtures/scenarios/field2.yaml and on the 4-object fixture field4.yaml (goals in a
 bay forcing the order A, B, C, D), so nothing is tied to one layout. field4 is the slowest case
-(its series from random search are long: 3-8 min of wall time a run; `benchmarks/bench_graph.py`
-measures its rate over several seeds).
+(43-130 s of wall time a run on the development machine, about 1.7 times that on CI;
+`benchmarks/bench_graph.py` measures its rate over several seeds).
 
 Asserted from the run's summary.json (ground truth from /sim/objects and /sim/robot_pose) and the
 executive's events: every object ends within 5 cm and 5 deg of its goal; each was discovered once,
@@ -32,17 +32,24 @@ FIXTURES = ROOT / "tests" / "fixtures" / "scenarios"
 # scenario -> initial states per goal set of the test's library (None: the repository's library,
 # built by the runner on first use with 2000, as `make demo` does)
 CASES = {"field3": None, "field2": 500, "field4": 100}
+# The run gives up at RUN_TIMEOUT_S wall seconds with a summary naming why; pytest's own limit
+# (TEST_TIMEOUT_S, above the default 900 s) leaves room for the library build and the shutdown, so a
+# slow machine fails with that summary rather than a bare pytest-timeout.
+RUN_TIMEOUT_S = 1200
+TEST_TIMEOUT_S = 1500
 
 
 def _scenario(name: str) -> str:
     return name if name == "field3" else str(FIXTURES / f"{name}.yaml")
 
 
+@pytest.mark.timeout(TEST_TIMEOUT_S)
 @pytest.mark.parametrize("name", list(CASES))
 def test_the_whole_graph_rearranges_every_object(tmp_path: Path, name: str) -> None:
     scen = load_scenario(_scenario(name))
     record = name == "field3"
-    args = ["--scenario", _scenario(name), "--out", str(tmp_path / "run"), "--timeout-s", "1200", "--no-progress"]
+    args = ["--scenario", _scenario(name), "--out", str(tmp_path / "run"), "--timeout-s", str(RUN_TIMEOUT_S),
+            "--no-progress"]
     if not record:
         args.append("--no-bag")
     states = CASES[name]
@@ -51,7 +58,7 @@ def test_the_whole_graph_rearranges_every_object(tmp_path: Path, name: str) -> N
         build_library(scen, initial_states=states, seed=1).save(lib)
         args += ["--library", str(lib)]
     runner = Runner(*args)
-    rc = runner.wait(2400)
+    rc = runner.wait(RUN_TIMEOUT_S + 120)
     summary = json.loads((tmp_path / "run" / "summary.json").read_text())
     assert rc == 0, f"{summary['reason']}\n" + "\n".join(runner.err[-15:])
     assert runner.out[-1].startswith("subgoal-demo: SUCCESS"), runner.out
@@ -106,6 +113,7 @@ def test_the_whole_graph_rearranges_every_object(tmp_path: Path, name: str) -> N
         assert_same_timeline(summary["timeline"], offline["timeline"], tol_s=25.0)
 
 
+@pytest.mark.timeout(TEST_TIMEOUT_S)
 def test_killing_the_executive_mid_run_and_starting_it_again_finishes_the_job(tmp_path: Path) -> None:
     """Issue 6's robustness bar in the whole graph: the runner starts every node but the executive
     (field2); the test starts the executive as `ros2 run` would, SIGKILLs it while an object is on
@@ -119,7 +127,7 @@ def test_killing_the_executive_mid_run_and_starting_it_again_finishes_the_job(tm
     lib = tmp_path / "field2.npz"
     build_library(scen, initial_states=CASES["field2"], seed=1).save(lib)
     runner = Runner("--scenario", scen_path, "--out", str(tmp_path / "run"), "--library", str(lib), "--timeout-s",
-                    "1200", "--no-progress", "--no-bag", "--external", "executive")
+                    str(RUN_TIMEOUT_S), "--no-progress", "--no-bag", "--external", "executive")
     domain = runner.domain()
     params = {"use_sim_time": True, "scenario": scen_path, "seed": 1, "library": str(lib)}
     probe = TopicProbe(domain)
@@ -140,7 +148,7 @@ def test_killing_the_executive_mid_run_and_starting_it_again_finishes_the_job(tm
         assert "Traceback" not in first.log()
         (tmp_path / "second").mkdir()
         second = NodeProcess("subgoal_planner", "executive", domain, tmp_path / "second", params)
-        rc = runner.wait(1500)
+        rc = runner.wait(RUN_TIMEOUT_S + 120)
         summary = json.loads((tmp_path / "run" / "summary.json").read_text())
         assert rc == 0, f"{summary['reason']}\n" + second.log()[-3000:]
         assert second.alive(), second.log()[-2000:]

@@ -220,3 +220,18 @@ def test_an_object_set_down_in_the_door_cuts_the_free_space_and_one_beside_it_do
     assert world.cuts_free_space(state, 0, np.array([1.0, 0.8, 0.0]), robot)  # in the 0.4 m door
     assert not world.cuts_free_space(state, 0, np.array([0.5, 0.5, 0.0]), robot)
     assert not world.cuts_free_space(state, 0, np.array([1.6, 0.3, 0.0]), robot)
+
+
+def test_the_farthest_goal_one_transition_reaches_is_found_past_an_unreachable_one() -> None:
+    """Goals 0 and 2 are free places, goal 1 lies in the wall: the scan from the far end takes 2
+    (stopping at the first unreachable goal would take 0); bounded by `last` it takes 0."""
+    from subgoal_planner.core.execute import farthest_transition
+
+    w = world(WALL_WITH_DOOR)
+    state = np.array([[0.5, 0.7, 0.0]])
+    robot = np.array([0.2, 0.2, 0.0])
+    goals = np.array([[[0.5, 0.4, 0.0]], [[1.0, 0.3, 0.0]], [[1.6, 0.7, 0.0]]])
+    assert w.transfer(state, robot, 0, goals[1][0]).status is not TransferStatus.DONE
+    assert farthest_transition(w, state, robot, goals, 0) == (2, [0])
+    assert farthest_transition(w, state, robot, goals, 0, last=1) == (0, [0])
+    assert farthest_transition(w, state, robot, goals[1:2], 0) is None

@@ -101,6 +101,30 @@ def plan_transition(
     return best[0][1] if best else None
 
 
+def farthest_transition(
+    world: World,
+    state: FloatArray,
+    robot: FloatArray,
+    states: FloatArray,
+    start: int,
+    last: int | None = None,
+) -> tuple[int, list[int]] | None:
+    """The farthest goal `states[b]`, start <= b <= last (default: the end), that one planned
+    transition reaches from `state`, with the cheapest order for it; None when none does.
+
+    Scanned from the far end: a goal that no single transition reaches can lie between two that
+    one does (a temporary move made and undone later), so stopping at the first unreachable goal
+    would follow such detours for nothing."""
+    every = np.arange(len(state))
+    last = len(states) - 1 if last is None else min(last, len(states) - 1)
+    for b in range(last, start - 1, -1):
+        if plan_transition(world, state, robot, states[b], every, first=True) is not None:
+            order = plan_transition(world, state, robot, states[b], every)
+            assert order is not None
+            return b, order
+    return None
+
+
 def plan_with_detour(
     world: World,
     state: FloatArray,
@@ -151,8 +175,8 @@ def follow_series_planned(
     reached = 0
     m = start
     while m < len(series):
-        order = plan_transition(world, state, robot, series.states[m], all_tasks)
-        if order is None:
+        found = farthest_transition(world, state, robot, series.states, m)
+        if found is None:
             # from an arbitrary state (the first goal) every task may be needed; between goals, eq. 7
             allowed = all_tasks if m == start else series.allowed_tasks(m)
             sr = random_search(world, state, robot, series.states[m], rng, allowed, max_steps - steps, escape=True)
@@ -165,12 +189,7 @@ def follow_series_planned(
             reached += 1
             m += 1
             continue
-        b = m
-        while b + 1 < len(series):
-            nxt = plan_transition(world, state, robot, series.states[b + 1], all_tasks)
-            if nxt is None:
-                break
-            b, order = b + 1, nxt
+        b, order = found
         for i in order:
             res = world.transfer(state, robot, i, series.states[b][i])
             state, robot = res.state, res.robot

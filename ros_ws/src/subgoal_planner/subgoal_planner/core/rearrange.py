@@ -14,7 +14,7 @@ from enum import Enum
 
 import numpy as np
 
-from .execute import plan_transition, plan_with_detour
+from .execute import farthest_transition, plan_transition, plan_with_detour
 from .geometry import FloatArray
 from .library import Library, LibraryError, Selection, set_key
 from .world import TransferStatus, World, same_configs
@@ -89,7 +89,7 @@ class Rearranger:
                 self.library = None
         self.rng = rng
         self.candidates = candidates
-        # how many goals past the first reachable one a transition may skip (None: to the series' end).
+        # how many goals past the next one a transition may reach at most (None: to the series' end).
         # Each further goal costs a planned transition; long series of many objects make that slow
         self.lookahead = lookahead
         self.selection: Selection | None = None
@@ -169,17 +169,11 @@ class Rearranger:
         start = sel.index if at is None else at + 1
         if start >= len(series):
             return None  # at the series' goal: nothing left to follow
-        every = np.arange(len(state))
-        order = plan_transition(self.world, state, robot, series.states[start], every)
-        if order is None:
+        last = None if self.lookahead is None else start + self.lookahead
+        found = farthest_transition(self.world, state, robot, series.states, start, last)
+        if found is None:
             return self._detour_or_stuck(state, robot, series.states[start], start, reselected)
-        b = start
-        last = len(series) - 1 if self.lookahead is None else min(len(series) - 1, start + self.lookahead)
-        while b < last:
-            nxt = plan_transition(self.world, state, robot, series.states[b + 1], every)
-            if nxt is None:
-                break
-            b, order = b + 1, nxt
+        b, order = found
         i = order[0]
         target = series.states[b][i]
         expected = state.copy()

@@ -60,7 +60,6 @@ from .conversions import (
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 EVENTS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
 WARN_PERIOD_S = 5.0
-LOOKAHEAD = 12  # goals of a series one planned transition may skip ahead (bounds a decision's time)
 MAX_TICK_S = 2.0  # sim seconds between two decision ticks beyond which the gap is a clock jump, not age
 ACK_WALL_S = 2.0  # wall seconds without a driver status for a goal before it is sent again
 STARTUP_WALL_S = 10.0  # wall seconds to wait for the answer to the start-up lower request
@@ -489,7 +488,7 @@ class ExecutiveNode(Node):
         self.world = self.cspaces.world(ids, np.array([o.size for o in objs]), np.array([o.holding for o in objs]))
         self.order = ids
         goals = np.array([o.target for o in objs])
-        self.rearranger = Rearranger(self.world, goals, self.library, self.rng, lookahead=LOOKAHEAD)
+        self.rearranger = Rearranger(self.world, goals, self.library, self.rng)
 
     def _state(self) -> FloatArray:
         return np.array([self.belief[i] for i in self.order])
