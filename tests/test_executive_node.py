@@ -24,6 +24,7 @@ from subgoal_planner.core.world import occupancy_from_scenario
 from subgoal_planner.nodes.conversions import pose_msg, pose_stamped, stamp_key
 from visualization_msgs.msg import Marker, MarkerArray
 
+AT_GOAL_ERROR = np.array([0.008, -0.006, math.radians(1.2)])  # 1.0 cm, 1.2 deg: within the executive's default
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 pytestmark = pytest.mark.topic
 
@@ -31,12 +32,21 @@ pytestmark = pytest.mark.topic
 class FakeRobot:
     """Driver + perception stand-in: exact poses, instant motion."""
 
-    def __init__(self, probe: Any, scenario: str, known: list[str], lagging: bool = False) -> None:
+    def __init__(self, probe: Any, scenario: str, known: list[str], lagging: bool = False,
+                 late: bool = False) -> None:
         self.scen = load_scenario(scenario)
         # lagging: like the real perception, which sees a carried object moving and the placed one
         # only when it looks again, /objects gives a carried object a mid-carry estimate, repeated
         # after it is set down (on any change) until the robot drives off (a goal where it stands is not)
         self.lagging = lagging
+        # late: like the real perception on a busy machine, /objects gives each object's "stamp" (of
+        # the sighting in its estimate), says nothing of a carried object while it is carried, and a
+        # mid-carry estimate (stamped mid-carry) reaches the executive only after the set-down; until
+        # the robot drives off. Objects at their goals are perceived AT_GOAL_ERROR off (never exact)
+        self.late = late
+        self.stamps: dict[str, float] = {}
+        self.late_due: tuple[str, float, np.ndarray, float] | None = None  # object, when, estimate, its stamp
+        self.late_mid: tuple[np.ndarray, float] = (np.zeros(3), 0.0)  # the last carry's mid-way pose and when
         self.reported: dict[str, np.ndarray] = {}
         self.stale: set[str] = set()
         self.node = probe.node
@@ -77,18 +87,36 @@ class FakeRobot:
         for k, oid in enumerate(self.known):
             obj = self.scen.objects[self.scen.index(oid)]
             p = self.reported.get(oid, self.poses[oid])
+            if self.late and oid not in self.reported and self.at_goal(oid):
+                p = p + AT_GOAL_ERROR
             cube = Marker(ns="objects", id=k, type=Marker.CUBE, action=Marker.ADD, text=oid)
             cube.header.frame_id = "map"
             cube.pose = pose_msg(p[0], p[1], p[2], 0.125)
             cube.scale.x, cube.scale.y, cube.scale.z = obj.size[0], obj.size[1], 0.25
             text = Marker(ns="objects_info", id=k, type=Marker.TEXT_VIEW_FACING, action=Marker.ADD)
             text.header.frame_id = "map"
-            text.text = json.dumps({"id": oid, "target": list(obj.goal), "holding": list(obj.holding),
-                                    "size": list(obj.size), "faces": [0], "seen": 1})
+            info = {"id": oid, "target": list(obj.goal), "holding": list(obj.holding), "size": list(obj.size),
+                    "faces": [0], "seen": 1}
+            if self.late:
+                info["stamp"] = self.stamps.get(oid, 0.0)
+            text.text = json.dumps(info)
             out.markers += [cube, text]
         self.pub_objects.publish(out)
 
+    def now(self) -> float:
+        return float(self.node.get_clock().now().nanoseconds) * 1e-9
+
     def tick(self) -> None:
+        late = None
+        with self.lock:
+            if self.late_due is not None and time.monotonic() >= self.late_due[1]:
+                oid, _, estimate, stamp = self.late_due
+                self.late_due = None
+                self.reported[oid], self.stamps[oid] = estimate, stamp
+                self.stale.add(oid)
+                late = oid
+        if late is not None:
+            self.publish_objects()
         with self.lock:
             self.pub_pose.publish(pose_stamped(self.robot, self.node.get_clock().now().to_msg()))
             cands = PoseArray()
@@ -123,6 +151,7 @@ class FakeRobot:
             if drives_off:  # perception sees the placed object again; a goal where the robot stands does not
                 for oid in self.stale:
                     self.reported.pop(oid, None)
+                    self.stamps[oid] = self.now()
                 self.stale.clear()
             if self.carrying is not None:
                 obj = self.scen.objects[self.scen.index(self.carrying)]
@@ -133,6 +162,9 @@ class FakeRobot:
                     mid[2] = self.poses[self.carrying][2]
                     self.reported[self.carrying] = mid
                     refresh = True
+                if self.late:
+                    mid = (before + self.poses[self.carrying]) / 2.0
+                    self.late_mid = (mid, self.now())
         if refresh:
             self.publish_objects()
         with self.lock:
@@ -170,6 +202,10 @@ class FakeRobot:
             if oid in self.reported:
                 self.stale.add(oid)
             res.success, res.message = True, f"lowered object {oid}"
+            if self.late:
+                mid, stamp = self.late_mid
+                self.late_due = (oid, time.monotonic() + 0.5, mid, stamp)
+                return res  # nothing new is seen at once
         self.publish_objects()
         return res
 
@@ -243,6 +279,44 @@ def test_a_stale_estimate_of_a_placed_object_does_not_override_where_it_was_put(
     assert "not where it was put" not in exe.log()
     done = [e for e in events(probe) if e["type"] == "task_done"]
     assert len(done) >= 3 and all(e["ok"] for e in done)
+
+
+def test_a_mid_carry_estimate_handled_after_the_set_down_is_not_a_moved_object(launch: Any, probe: Any,
+                                                                               library: Path) -> None:
+    """A CI run of the whole graph: an /objects message with a mid-carry estimate of C, published
+    before C was set down, was handled after it; the executive took C for moved by someone, then
+    took perception's next estimate (0.8 cm / 1.8 deg off C's goal) for 'not at the goal' and looped
+    on an infeasible move once D stood on C's holding pose. The estimate's stamp now says it predates
+    the set-down, and an estimate within the at-goal tolerance counts as at the goal."""
+    probe.subscribe("/executive/state", String, LATCHED)
+    probe.subscribe("/executive/events", String, QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
+    fake = FakeRobot(probe, "field3", ["A", "B", "C"], late=True)
+    exe = launch("subgoal_planner", "executive", params={"scenario": "field3", "library": str(library)})
+    probe.wait_for(lambda: all(fake.at_goal(o) for o in "ABC") and fake.carrying is None
+                   and (state(probe) or {}).get("all_at_goal"), 180, "all objects at their goals")
+    assert exe.alive()
+    assert "not where it was put" not in exe.log()
+    ev = events(probe)
+    done = [e for e in ev if e["type"] == "task_done"]
+    assert len(done) >= 3 and all(e["ok"] for e in done)
+    assert any(e["type"] == "finished" for e in ev)
+
+
+def test_objects_perceived_near_their_goals_count_as_there(launch: Any, probe: Any, library: Path) -> None:
+    """A new executive (e.g. restarted after the job was done) sees every object 1 cm / 1.2 deg off its
+    goal, as perception never gives a placed object exactly: nothing is to be done, nothing lifted."""
+    probe.subscribe("/executive/state", String, LATCHED)
+    probe.subscribe("/executive/events", String, QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
+    fake = FakeRobot(probe, "field3", ["A", "B", "C"], late=True)
+    with fake.lock:
+        for o in fake.scen.objects:
+            fake.poses[o.id] = np.array(o.goal)
+    fake.publish_objects()
+    exe = launch("subgoal_planner", "executive", params={"scenario": "field3", "library": str(library)})
+    probe.wait_for(lambda: any(e["type"] == "finished" for e in events(probe)), 60, "the executive to finish")
+    time.sleep(2.0)  # a decision that would re-place an object comes within a few ticks
+    assert exe.alive() and (state(probe) or {}).get("all_at_goal")
+    assert True not in fake.lift_calls and not [e for e in events(probe) if e["type"] == "task_started"]
 
 
 def test_restart_resumes_from_transient_local_topics(launch: Any, probe: Any, library: Path) -> None:

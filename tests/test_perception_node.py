@@ -156,6 +156,7 @@ def test_recognized_once_across_faces_with_the_right_pose(launch: Any, probe: An
         "size": [0.4, 0.3],
         "faces": [0, 2],
         "seen": a.info["seen"],
+        "stamp": a.info["stamp"],
     }
     msg = probe.latest("/objects")
     cubes = [m for m in msg.markers if m.ns == "objects"]

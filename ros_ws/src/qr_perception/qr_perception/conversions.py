@@ -181,12 +181,13 @@ def object_info(obj: TrackedObject) -> dict[str, Any]:
         "size": list(p.size),
         "faces": sorted(obj.faces),
         "seen": obj.seen,
+        "stamp": round(obj.pose_stamp, 6),
     }
 
 
 def objects_to_markers(objects: Iterable[TrackedObject], frame_id: str, stamp: Time, height: float) -> MarkerArray:
     """Per object a CUBE (ns "objects", pose, scale = size x height) and a TEXT_VIEW_FACING
-    (ns "objects_info", same id, text = JSON {"id","target","holding","size","faces","seen"})."""
+    (ns "objects_info", same id, text = JSON {"id","target","holding","size","faces","seen","stamp"})."""
     out = MarkerArray()
     for obj in sorted(objects, key=lambda o: o.index):
         cube = Marker()

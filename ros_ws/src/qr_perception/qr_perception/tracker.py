@@ -35,6 +35,7 @@ class TrackedObject:
     seen: int = 0
     last_stamp: float = 0.0
     pending: Pose2D | None = None  # a sighting far from the estimate, waiting for a second one
+    pose_stamp: float = 0.0  # stamp of the latest sighting the pose estimate includes (not a pending one)
 
 
 @dataclass(frozen=True)
@@ -67,7 +68,8 @@ class ObjectTracker:
             return "invalid"
         obj = self.objects.get(payload.id)
         if obj is None:
-            self.objects[payload.id] = TrackedObject(payload, pose, weight, len(self.objects), {payload.face}, 1, stamp)
+            self.objects[payload.id] = TrackedObject(payload, pose, weight, len(self.objects), {payload.face}, 1, stamp,
+                                                     pose_stamp=stamp)
             self.version += 1
             return "new"
         if not self._same_object(obj.payload, payload):
@@ -80,6 +82,7 @@ class ObjectTracker:
             # one far sighting may be an outlier; two consecutive ones that agree mean it moved
             if obj.pending is not None and self._near(pose, obj.pending):
                 obj.pose, obj.weight, obj.pending = pose, weight, None
+                obj.pose_stamp = max(obj.pose_stamp, stamp)
                 return "moved"
             obj.pending = pose
             return "pending"
@@ -92,6 +95,7 @@ class ObjectTracker:
             wrap_angle(obj.pose.yaw + f * angle_diff(pose.yaw, obj.pose.yaw)),
         )
         obj.weight = min(total, self.params.max_weight)
+        obj.pose_stamp = max(obj.pose_stamp, stamp)
         return "updated"
 
     def _near(self, a: Pose2D, b: Pose2D) -> bool:

@@ -127,7 +127,7 @@ def test_pose_round_trip_and_hostile_poses() -> None:
 def test_markers_follow_the_contract() -> None:
     p = Payload("A", 1, (0.4, 0.3), (2.0, 3.0, 1.0), (-0.45, 0.0, 0.0))
     objs = [
-        TrackedObject(p, Pose2D(1.0, 1.2, 0.4), 1.0, 0, {1, 3}, 5),
+        TrackedObject(p, Pose2D(1.0, 1.2, 0.4), 1.0, 0, {1, 3}, 5, last_stamp=13.0, pose_stamp=12.5),
         TrackedObject(Payload("B", 0, (0.3, 0.3), (0.5, 0.5, 0.0), (0.0, 0.0, 0.0)), Pose2D(2, 2, 0), 1.0, 1, {0}, 1),
     ]
     msg = conv.objects_to_markers(objs, "map", STAMP, 0.25)
@@ -147,6 +147,7 @@ def test_markers_follow_the_contract() -> None:
         "size": [0.4, 0.3],
         "faces": [1, 3],
         "seen": 5,
+        "stamp": 12.5,
     }
     views = conv.objects_from_markers(msg)
     assert [v.id for v in views] == ["A", "B"]

@@ -81,7 +81,7 @@ def test_one_face_recognizes_the_object_once_with_the_right_pose(node: Perceptio
     markers = conv.objects_to_markers(node.objects.objects.values(), "map", conv.sec_to_stamp(0.0), 0.25)
     (view,) = conv.objects_from_markers(markers)
     assert view.id == "A" and view.size == (0.4, 0.3)
-    assert set(view.info) == {"id", "target", "holding", "size", "faces", "seen"}
+    assert set(view.info) == {"id", "target", "holding", "size", "faces", "seen", "stamp"}
     assert view.info["target"] == [2.0, 3.0, 1.0] and view.info["faces"] == [0]
 
 

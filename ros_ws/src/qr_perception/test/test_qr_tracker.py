@@ -64,8 +64,9 @@ def test_two_consecutive_far_sightings_mean_the_object_was_moved() -> None:
     t.observe(payload(0), Pose2D(0.0, 0.0, 0.0), 1.0, 0.0)
     assert t.observe(payload(2), Pose2D(1.0, 0.0, 0.0), 1.0, 1.0) == "pending"
     assert t.objects["A"].pose == Pose2D(0.0, 0.0, 0.0)  # one far sighting changes nothing
+    assert t.objects["A"].pose_stamp == 0.0 and t.objects["A"].last_stamp == 1.0  # nor the pose's stamp
     assert t.observe(payload(2), Pose2D(1.01, 0.0, 0.0), 1.0, 1.1) == "moved"
-    assert t.objects["A"].pose == Pose2D(1.01, 0.0, 0.0)
+    assert t.objects["A"].pose == Pose2D(1.01, 0.0, 0.0) and t.objects["A"].pose_stamp == 1.1
     assert t.observe(payload(2), Pose2D(1.01, 0.0, 0.5), 1.0, 1.2) == "pending"  # turned by > 12 deg
     assert t.observe(payload(2), Pose2D(1.01, 0.0, 0.5), 1.0, 1.3) == "moved"
 

@@ -29,6 +29,7 @@ class RecognizedObject:
     size: tuple[float, float]
     target: FloatArray  # (3,) its goal configuration
     holding: FloatArray  # (3,) robot pose in the object frame when lifting
+    stamp: float | None = None  # s (ROS time) of the latest sighting in the pose; None: not given
 
 
 class ConversionError(ValueError):
@@ -111,12 +112,14 @@ def objects_from_markers(msg: MarkerArray) -> list[RecognizedObject]:
             target = np.array(info["target"], dtype=np.float64).reshape(3)
             holding = np.array(info["holding"], dtype=np.float64).reshape(3)
             size = (float(info["size"][0]), float(info["size"][1]))
+            stamp = None if info.get("stamp") is None else float(info["stamp"])
         except (ValueError, KeyError, TypeError, IndexError) as exc:
             raise ConversionError(f"object marker {mid}: bad info JSON ({type(exc).__name__})") from None
         pose = pose_from_msg(cube.pose)
-        if not (np.isfinite(target).all() and np.isfinite(holding).all() and all(map(math.isfinite, size))):
+        if not (np.isfinite(target).all() and np.isfinite(holding).all() and all(map(math.isfinite, size))
+                and (stamp is None or math.isfinite(stamp))):
             raise ConversionError(f"object {oid}: non-finite values")
-        out.append(RecognizedObject(oid, pose, size, target, holding))
+        out.append(RecognizedObject(oid, pose, size, target, holding, stamp))
     return out
 
 

@@ -99,6 +99,8 @@ class ExecutiveParams:
     interrupt_on_candidates: bool
     candidate_margin_m: float
     identify_timeout_s: float
+    at_goal_tolerance_m: float
+    at_goal_tolerance_deg: float
 
 
 DEFAULTS: dict[str, Any] = {
@@ -115,6 +117,8 @@ DEFAULTS: dict[str, Any] = {
     "interrupt_on_candidates": True,
     "candidate_margin_m": 0.3,
     "identify_timeout_s": 60.0,
+    "at_goal_tolerance_m": 0.02,
+    "at_goal_tolerance_deg": 2.0,
 }
 # What each parameter means (the README's parameter table is generated from this and DEFAULTS).
 PARAM_DOCS: dict[str, str] = {
@@ -132,6 +136,10 @@ PARAM_DOCS: dict[str, str] = {
                                "goes to read its code (before lifting: at once; while carrying: after the transfer)",
     "candidate_margin_m": "m, a candidate this close to a recognized (or the carried) object belongs to it",
     "identify_timeout_s": "s (sim) to read a candidate's code before it is given up",
+    "at_goal_tolerance_m": "m, an object perceived this close to its goal (and within at_goal_tolerance_deg) counts as "
+                           "there: a perceived pose is never exact, and re-placing it would cost travel, or be "
+                           "impossible once the next object stands on its holding pose",
+    "at_goal_tolerance_deg": "deg, the angle part of at_goal_tolerance_m",
 }
 
 
@@ -141,7 +149,7 @@ def read_params(node: Node) -> ExecutiveParams:
         node.declare_parameter(name, default)
     v = {name: node.get_parameter(name).value for name in DEFAULTS}
     for name in ("decision_period_s", "goal_timeout_s", "moved_tolerance_m", "object_settle_s", "candidate_margin_m",
-                 "identify_timeout_s"):
+                 "identify_timeout_s", "at_goal_tolerance_m", "at_goal_tolerance_deg"):
         if not isinstance(v[name], int | float) or not math.isfinite(v[name]) or v[name] <= 0:
             raise ParameterError(f"parameter {name} = {v[name]!r}: must be a finite number > 0")
     if not isinstance(v["robot_radius"], int | float) or not math.isfinite(v["robot_radius"]) or v["robot_radius"] < 0:
@@ -158,7 +166,9 @@ def read_params(node: Node) -> ExecutiveParams:
                            object_settle_s=float(v["object_settle_s"]),
                            interrupt_on_candidates=bool(v["interrupt_on_candidates"]),
                            candidate_margin_m=float(v["candidate_margin_m"]),
-                           identify_timeout_s=float(v["identify_timeout_s"]))
+                           identify_timeout_s=float(v["identify_timeout_s"]),
+                           at_goal_tolerance_m=float(v["at_goal_tolerance_m"]),
+                           at_goal_tolerance_deg=float(v["at_goal_tolerance_deg"]))
 
 
 class Phase(Enum):
@@ -249,10 +259,11 @@ class ExecutiveNode(Node):
         self.known: dict[str, RecognizedObject] = {}
         self.belief: dict[str, FloatArray] = {}
         self.placed: set[str] = set()  # objects this node has moved (belief = where it put them)
-        # perception's estimate of a placed object when it was put down: /objects repeats every
-        # object on any change, and an estimate from before (e.g. a sighting while it was carried)
-        # says nothing about where it stands now
+        # perception's estimate of a placed object when it was put down, and when (ROS time): /objects
+        # repeats every object on any change, and an estimate from before (e.g. a sighting while it
+        # was carried) says nothing about where it stands now
         self.perceived_at_placement: dict[str, FloatArray] = {}
+        self.placed_at: dict[str, float] = {}
         self.cspaces: CSpacePool | None = None  # C-spaces of the map, kept across recognized sets
         self.world: World | None = None
         self.rearranger: Rearranger | None = None
@@ -410,12 +421,12 @@ class ExecutiveNode(Node):
                 continue
             if obj.id not in self.placed:
                 if obj.id not in self.belief:
-                    self.belief[obj.id] = obj.pose
+                    self.belief[obj.id] = self._perceived(obj)
                 # otherwise refreshed from perception between tasks (_refresh_beliefs)
             elif self._estimate_changed_since_placement(obj) and (
                     np.hypot(*(obj.pose[:2] - self.belief[obj.id][:2])) > self.params.moved_tolerance_m):
                 self.warn("moved", f"object {obj.id} is not where it was put: using the perceived pose")
-                self.belief[obj.id] = obj.pose
+                self.belief[obj.id] = self._perceived(obj)
                 self.placed.discard(obj.id)
                 self.reselect = True
         for obj in new:
@@ -574,9 +585,24 @@ class ExecutiveNode(Node):
         self.pub_markers.publish(marker_array(markers))
 
     def _estimate_changed_since_placement(self, obj: RecognizedObject) -> bool:
-        """Whether perception has a new estimate of a placed object since it was put down."""
+        """Whether perception has a new estimate of a placed object since it was put down.
+
+        By the stamp of the latest sighting in the estimate where perception gives one: the executive
+        may handle an /objects message published before the set-down after it (its callbacks queue
+        behind a long decision), and such a message can carry a mid-carry estimate it never saw."""
+        placed_at = self.placed_at.get(obj.id)
+        if obj.stamp is not None and placed_at is not None:
+            return obj.stamp > placed_at
         before = self.perceived_at_placement.get(obj.id)
         return before is None or not np.allclose(obj.pose, before, atol=1e-4)
+
+    def _perceived(self, obj: RecognizedObject) -> FloatArray:
+        """Perception's estimate as a belief: its goal when within the at-goal tolerance."""
+        dth = abs(float(np.remainder(obj.pose[2] - obj.target[2] + np.pi, 2 * np.pi) - np.pi))
+        if (np.hypot(*(obj.pose[:2] - obj.target[:2])) <= self.params.at_goal_tolerance_m
+                and dth <= math.radians(self.params.at_goal_tolerance_deg)):
+            return np.asarray(obj.target, dtype=np.float64).copy()
+        return obj.pose
 
     def _refresh_beliefs(self) -> None:
         """Objects this node has not moved: take perception's latest estimate when it differs by more
@@ -587,7 +613,7 @@ class ExecutiveNode(Node):
             old = self.belief[oid]
             dth = abs(float(np.remainder(obj.pose[2] - old[2] + np.pi, 2 * np.pi) - np.pi))
             if np.hypot(*(obj.pose[:2] - old[:2])) > 0.02 or dth > 0.035:
-                self.belief[oid] = obj.pose
+                self.belief[oid] = self._perceived(obj)
 
     def _banned(self) -> set[tuple[int, bytes]]:
         """Moves that failed twice from the current state: the rearranger looks for another."""
@@ -930,6 +956,7 @@ class ExecutiveNode(Node):
         self.belief[task.oid] = np.asarray(task.move.target, dtype=np.float64)
         self.placed.add(task.oid)
         self.perceived_at_placement[task.oid] = self.known[task.oid].pose.copy()
+        self.placed_at[task.oid] = self.now()
         if not task.failed:
             # the state changed: earlier failures say nothing about it. A set-down after a failure
             # does not count: the same move would fail again (e.g. an object not recognized yet in
