@@ -2,7 +2,7 @@
 each its own process, under `subgoal-demo`) rearranges every object: on field3, on the 2-object
 fixture tests/fixtures/scenarios/field2.yaml and on the 4-object fixture field4.yaml (goals in a
 bay forcing the order A, B, C, D), so nothing is tied to one layout. field4 is the slowest case
-(43-130 s of wall time a run on the development machine, about 1.7 times that on CI;
+(43-150 s of wall time a run on the development machine, about 1.7 times that on CI;
 `benchmarks/bench_graph.py` measures its rate over several seeds).
 
 Asserted from the run's summary.json (ground truth from /sim/objects and /sim/robot_pose) and the
