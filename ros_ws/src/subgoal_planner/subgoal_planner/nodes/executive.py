@@ -117,8 +117,8 @@ DEFAULTS: dict[str, Any] = {
     "interrupt_on_candidates": True,
     "candidate_margin_m": 0.3,
     "identify_timeout_s": 60.0,
-    "at_goal_tolerance_m": 0.02,
-    "at_goal_tolerance_deg": 2.0,
+    "at_goal_tolerance_m": 0.03,
+    "at_goal_tolerance_deg": 4.0,
 }
 # What each parameter means (the README's parameter table is generated from this and DEFAULTS).
 PARAM_DOCS: dict[str, str] = {
@@ -138,7 +138,8 @@ PARAM_DOCS: dict[str, str] = {
     "identify_timeout_s": "s (sim) to read a candidate's code before it is given up",
     "at_goal_tolerance_m": "m, an object perceived this close to its goal (and within at_goal_tolerance_deg) counts as "
                            "there: a perceived pose is never exact, and re-placing it would cost travel, or be "
-                           "impossible once the next object stands on its holding pose",
+                           "impossible once the next object stands on its holding pose (default: above perception's "
+                           "p95 error, below the task's 5 cm / 5 deg)",
     "at_goal_tolerance_deg": "deg, the angle part of at_goal_tolerance_m",
 }
 
