@@ -253,3 +253,27 @@ def test_any_non_idle_executive_state_stops_the_explorer(state: str) -> None:
     assert sim.explorer.state_dict()["state"] == "waiting"
     sim.explorer.on_executive("done")
     assert sim.explorer.tick(2 * DT) is not None
+
+
+def test_a_stale_estimate_over_the_robot_does_not_wall_it_in() -> None:
+    """A make demo run: C just set down at its goal, the robot at C's holding pose (1.0, 3.175), and
+    perception's /objects still held C where the robot stands (seen while carried). Planning around
+    that estimate left the robot no way out, A's reflector looked unreachable and was skipped for
+    good. An estimate overlapping the robot is not planned around: the approach starts."""
+    scen = load_scenario("field3")
+    ex = Explorer(MissionConfig(), log=lambda _m: None)
+    ex.set_map(MapGrid(occupancy_from_scenario(scen), scen.cell))
+    ex.on_pose(0.4, 0.4, 0.0, 0)  # the start
+    ex.on_pose(1.0, 3.175, 0.0, 1)
+    stale = KnownObject("C", (0.997, 3.144, 0.016), (0.4, 0.3))
+    placed = KnownObject("B", (1.951, 3.177, 0.02), (0.4, 0.3))
+    ex.on_objects([placed, stale], 2)
+    assert [o.object_id for o in ex.obstacles()] == ["B"]
+    ex.on_candidates([Candidate(0.55, 1.80, math.pi / 2)])  # A's +y face
+    ns = 1_000_000_000
+    for k in range(50):
+        ex.tick(10 * ns + k * ns // 10)
+        if ex.task is not None:
+            break
+    assert ex.task is not None and ex.task.cand == Candidate(0.55, 1.80, math.pi / 2)
+    assert ex.handled == []  # not skipped

@@ -378,7 +378,7 @@ class Explorer:
             return
         cand = min(fresh, key=lambda c: math.hypot(c.x - rx, c.y - ry))
         space = self.planner.space
-        free = space.free_mask(self.objects)
+        free = space.free_mask(self.obstacles())
         reach = space.reachable(free, rx, ry)
         poses = approach_poses(cand, space, free, reach, self.cfg.approach_distance)
         resume = Phase.EXPLORING if self.phase is Phase.EXPLORING else Phase.RETURNING
@@ -391,6 +391,17 @@ class Explorer:
         self.goal = None
         self.phase = Phase.APPROACHING
         self._log(f"new candidate ({cand.x:.2f}, {cand.y:.2f}): approaching {_fmt(poses[0].pose)}")
+
+    def obstacles(self) -> list[KnownObject]:
+        """The recognized objects to plan around: not one whose estimate overlaps the robot itself.
+
+        The robot cannot stand inside an object, so such an estimate is stale (perception saw it
+        while it was carried, e.g. just after it was set down); planning around it would wall the
+        robot in, and a reflector then looked unreachable and was skipped for good."""
+        if self.robot is None or self.planner is None:
+            return list(self.objects)
+        r = self.planner.space.robot_radius
+        return [o for o in self.objects if not near_known_object(self.robot[0], self.robot[1], [o], r)]
 
     def _is_new(self, c: Candidate) -> bool:
         if near_known_object(c.x, c.y, self.objects, self.cfg.object_margin):
@@ -448,7 +459,7 @@ class Explorer:
         entry = self.points[i]
         if entry.retried:
             return False
-        moved = self.planner.relocate(entry.point, self.robot, self.objects, self.coverage.uncovered.reshape(-1))
+        moved = self.planner.relocate(entry.point, self.robot, self.obstacles(), self.coverage.uncovered.reshape(-1))
         if moved is None or moved is entry.point:
             return False
         self._log(f"tour point {i} moved off a recognized object after a failure: {_fmt(entry.point.pose)} -> "
@@ -462,7 +473,7 @@ class Explorer:
         if self.planner is None or self.robot is None or self.coverage is None:
             return True
         entry = self.points[i]
-        moved = self.planner.relocate(entry.point, self.robot, self.objects, self.coverage.uncovered.reshape(-1))
+        moved = self.planner.relocate(entry.point, self.robot, self.obstacles(), self.coverage.uncovered.reshape(-1))
         if moved is None:
             self._mark(i, PointStatus.SKIPPED, "no free position senses its cells")
             self._log(f"tour point {i} skipped: a recognized object leaves no free position sensing its cells")
@@ -491,7 +502,7 @@ class Explorer:
         if not left.any() or self.mop_ups >= self.cfg.mop_up_rounds:
             return False
         self.mop_ups += 1
-        plan = self.planner.plan(self.robot, objects=self.objects, target=left, closed=False,
+        plan = self.planner.plan(self.robot, objects=self.obstacles(), target=left, closed=False,
                                  method=CoverMethod.GREEDY)
         if not plan.points:
             self._log(f"{int(left.sum())} cells not sensed and no reachable position senses them")
