@@ -157,13 +157,12 @@ class FakeRobot:
                 obj = self.scen.objects[self.scen.index(self.carrying)]
                 before = self.poses[self.carrying]
                 self.poses[self.carrying] = compose(self.robot, inverse(np.array(obj.holding)))
+                mid = (before + self.poses[self.carrying]) / 2.0
+                mid[2] = self.poses[self.carrying][2]
                 if self.lagging:
-                    mid = (before + self.poses[self.carrying]) / 2.0
-                    mid[2] = self.poses[self.carrying][2]
                     self.reported[self.carrying] = mid
                     refresh = True
                 if self.late:
-                    mid = (before + self.poses[self.carrying]) / 2.0
                     self.late_mid = (mid, self.now())
         if refresh:
             self.publish_objects()
@@ -234,6 +233,20 @@ def state(probe: Any) -> dict[str, Any] | None:
     return None if msg is None else json.loads(msg.data)
 
 
+def finish_keeping_placements(launch: Any, probe: Any, library: Path, fake: FakeRobot) -> None:
+    """The executive on field3 with this perception double finishes every object, never taking an
+    object it placed for moved, with every task done."""
+    probe.subscribe("/executive/state", String, LATCHED)
+    probe.subscribe("/executive/events", String, QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
+    exe = launch("subgoal_planner", "executive", params={"scenario": "field3", "library": str(library)})
+    probe.wait_for(lambda: all(fake.at_goal(o) for o in "ABC") and fake.carrying is None
+                   and (state(probe) or {}).get("all_at_goal"), 180, "all objects at their goals")
+    assert exe.alive()
+    assert "not where it was put" not in exe.log()
+    done = [e for e in events(probe) if e["type"] == "task_done"]
+    assert len(done) >= 3 and all(e["ok"] for e in done)
+
+
 def test_one_object_then_reselection_for_three(launch: Any, probe: Any, library: Path) -> None:
     probe.subscribe("/executive/events", String, QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
     probe.subscribe("/executive/state", String, LATCHED)
@@ -269,16 +282,7 @@ def test_a_stale_estimate_of_a_placed_object_does_not_override_where_it_was_put(
     (until the robot drives off): the executive keeps the pose it put the object at and finishes. The
     run carries one object twice in a row, so the close look before the second lift sees only that
     stale estimate (it once sent the robot to the old place, where the lift was refused)."""
-    probe.subscribe("/executive/state", String, LATCHED)
-    probe.subscribe("/executive/events", String, QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
-    fake = FakeRobot(probe, "field3", ["A", "B", "C"], lagging=True)
-    exe = launch("subgoal_planner", "executive", params={"scenario": "field3", "library": str(library)})
-    probe.wait_for(lambda: all(fake.at_goal(o) for o in "ABC") and fake.carrying is None
-                   and (state(probe) or {}).get("all_at_goal"), 180, "all objects at their goals")
-    assert exe.alive()
-    assert "not where it was put" not in exe.log()
-    done = [e for e in events(probe) if e["type"] == "task_done"]
-    assert len(done) >= 3 and all(e["ok"] for e in done)
+    finish_keeping_placements(launch, probe, library, FakeRobot(probe, "field3", ["A", "B", "C"], lagging=True))
 
 
 def test_a_mid_carry_estimate_handled_after_the_set_down_is_not_a_moved_object(launch: Any, probe: Any,
@@ -288,18 +292,8 @@ def test_a_mid_carry_estimate_handled_after_the_set_down_is_not_a_moved_object(l
     took perception's next estimate (0.8 cm / 1.8 deg off C's goal) for 'not at the goal' and looped
     on an infeasible move once D stood on C's holding pose. The estimate's stamp now says it predates
     the set-down, and an estimate within the at-goal tolerance counts as at the goal."""
-    probe.subscribe("/executive/state", String, LATCHED)
-    probe.subscribe("/executive/events", String, QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
-    fake = FakeRobot(probe, "field3", ["A", "B", "C"], late=True)
-    exe = launch("subgoal_planner", "executive", params={"scenario": "field3", "library": str(library)})
-    probe.wait_for(lambda: all(fake.at_goal(o) for o in "ABC") and fake.carrying is None
-                   and (state(probe) or {}).get("all_at_goal"), 180, "all objects at their goals")
-    assert exe.alive()
-    assert "not where it was put" not in exe.log()
-    ev = events(probe)
-    done = [e for e in ev if e["type"] == "task_done"]
-    assert len(done) >= 3 and all(e["ok"] for e in done)
-    assert any(e["type"] == "finished" for e in ev)
+    finish_keeping_placements(launch, probe, library, FakeRobot(probe, "field3", ["A", "B", "C"], late=True))
+    assert any(e["type"] == "finished" for e in events(probe))
 
 
 def test_objects_perceived_near_their_goals_count_as_there(launch: Any, probe: Any, library: Path) -> None:

@@ -36,7 +36,7 @@ from std_msgs.msg import ColorRGBA, String
 from std_srvs.srv import SetBool, Trigger
 from visualization_msgs.msg import MarkerArray
 
-from ..core.geometry import FloatArray, compose, inverse, point_rect_distance, rect_corners, rects_overlap
+from ..core.geometry import FloatArray, compose, inverse, point_rect_distance, rect_corners, rects_overlap, wrap_angle
 from ..core.library import Library, LibraryError, load_library
 from ..core.rearrange import Decision, DecisionKind, Move, Purpose, Rearranger, canonical_order
 from ..core.scenario import ScenarioError, load_scenario
@@ -599,7 +599,7 @@ class ExecutiveNode(Node):
 
     def _perceived(self, obj: RecognizedObject) -> FloatArray:
         """Perception's estimate as a belief: its goal when within the at-goal tolerance."""
-        dth = abs(float(np.remainder(obj.pose[2] - obj.target[2] + np.pi, 2 * np.pi) - np.pi))
+        dth = abs(float(wrap_angle(obj.pose[2] - obj.target[2])))
         if (np.hypot(*(obj.pose[:2] - obj.target[:2])) <= self.params.at_goal_tolerance_m
                 and dth <= math.radians(self.params.at_goal_tolerance_deg)):
             return np.asarray(obj.target, dtype=np.float64).copy()
