@@ -225,7 +225,7 @@ def test_successful_run_summary_and_round_trip_through_the_bag(tmp_path: Path) -
     assert offline["moving_distance_m"] == pytest.approx(live["moving_distance_m"], rel=0.01)
     assert offline["scenario"] == "demo_test_ok"  # from the bag's /demo/run
     assert offline["success"] and offline["objects"] == live["objects"]
-    assert_same_timeline(live["timeline"], offline["timeline"], tol_s=0.5)
+    assert_same_timeline(live["timeline"], offline["timeline"], milestone_tol_s=0.5)
     assert (out / "analysis" / "trajectory.png").is_file()
     assert list((out / "analysis").glob("snapshot_*.png"))
 

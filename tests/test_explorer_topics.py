@@ -28,6 +28,7 @@ pytestmark = pytest.mark.topic
 
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+EVENTS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 START_TIMEOUT = 60.0  # s wall: process start, imports, discovery on a loaded machine
 STEP = 0.05  # m per fake pose update
 PERIOD = 0.02  # s wall between fake pose updates (2.5 m/s)
@@ -62,6 +63,7 @@ class FakeGraph:
         self.exec_pub = n.create_publisher(String, "/executive/state", LATCHED)
         probe.subscribe("/goal_pose", PoseStamped, RELIABLE)
         probe.subscribe("/exploration/state", String, LATCHED)
+        probe.subscribe("/exploration/events", String, EVENTS)
         probe.subscribe("/exploration/coverage", OccupancyGrid, LATCHED)
         probe.subscribe("/exploration/path", Path, LATCHED)
         self.robot = np.array(self.scen.robot_start, dtype=np.float64)
@@ -114,6 +116,10 @@ class FakeGraph:
     def state(self) -> dict[str, Any]:
         msg = self.probe.latest("/exploration/state")
         return {} if msg is None else json.loads(msg.data)
+
+    def events(self) -> list[dict[str, Any]]:
+        with self.probe._lock:
+            return [json.loads(m.data) for m in self.probe.messages.get("/exploration/events") or []]
 
     def path(self) -> list[tuple[float, float]]:
         msg = self.probe.latest("/exploration/path")
@@ -276,6 +282,14 @@ def _tour_with_interruptions(proc: Any, fake: FakeGraph, probe: Any) -> None:
     cov = probe.latest("/exploration/coverage")
     occ = np.asarray(cov.data, dtype=np.int8).reshape(cov.info.height, cov.info.width)
     assert ((occ == -1) == fake.occ).all()
+    # the milestones, once each although the tour was interrupted and waited (stamped on the
+    # explorer's clock)
+    probe.wait_for(lambda: len(fake.events()) >= 3, 10.0, "three /exploration/events")
+    events = fake.events()
+    assert [e["type"] for e in events] == ["exploration_started", "returning", "returned"], events
+    assert all(isinstance(e["t"], float) for e in events)
+    assert [e["t"] for e in events] == sorted(e["t"] for e in events)
+    assert events[0]["coverage"] < 1.0 and events[2]["coverage"] == 1.0
     print(f"\nexplorer: {st}")
     assert proc.alive()
     assert proc.stop(signal.SIGTERM) == 0, proc.log()

@@ -107,10 +107,9 @@ def test_the_whole_graph_rearranges_every_object(tmp_path: Path, name: str) -> N
         assert offline["moving_distance_m"] == pytest.approx(summary["moving_distance_m"], rel=0.01)
         assert offline["objects"] == summary["objects"]
         assert offline["robot_final"] == pytest.approx(summary["robot_final"], abs=0.01)
-        # executive events and perception's recognitions carry their own stamps: identical; the
-        # exploration milestones have receive times only (measured up to 17.5 s of sim time apart
-        # on a machine at load 10)
-        assert_same_timeline(summary["timeline"], offline["timeline"], tol_s=25.0)
+        # executive events and the explorer's milestones (/exploration/events) carry their own
+        # stamps: identical; perception's first recognitions within one snapshot
+        assert_same_timeline(summary["timeline"], offline["timeline"])
 
 
 @pytest.mark.timeout(TEST_TIMEOUT_S)

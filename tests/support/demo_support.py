@@ -95,16 +95,18 @@ def pids_gone(summary: dict[str, Any]) -> bool:
 EXECUTIVE_EVENTS = ("discovered", "selected", "task_started", "task_done", "interrupted", "finished")
 
 
-def assert_same_timeline(live: list[dict[str, Any]], offline: list[dict[str, Any]], tol_s: float,
+def assert_same_timeline(live: list[dict[str, Any]], offline: list[dict[str, Any]], milestone_tol_s: float = 0.0,
                          recognized_tol_s: float = 5.0) -> None:
     """The issue-7 round-trip bar on timelines. The executive's events carry their own `t` and come
     on a reliable depth-100 topic: identical. Perception's first recognitions (the /objects stamp)
     are the same objects in the same order, at most `recognized_tol_s` apart with poses within
     0.1 m: /objects is latched with depth 1 and republished at 5 Hz while a pose is refined, so each
     subscriber is only promised the latest snapshot, and under load the recorder or the runner can
-    first see an object one snapshot later (a CI run did). The exploration milestones (receive
-    times: /exploration/state has no stamp) are the same entries in the same order, with times
-    within `tol_s` (the runner's and the recorder's deliveries differ)."""
+    first see an object one snapshot later (a CI run did). The exploration milestones are the same
+    entries in the same order with times at most `milestone_tol_s` apart: 0 for the explorer's own
+    /exploration/events; more for a graph that publishes only /exploration/state without `t`
+    (receive times). The ground-truth robot pose at `returned` within 1 cm (the runner and the
+    recorder each miss some /sim/robot_pose samples)."""
     def part(tl: list[dict[str, Any]], kinds: tuple[str, ...]) -> list[dict[str, Any]]:
         return [e for e in tl if e["type"] in kinds]
 
@@ -124,4 +126,8 @@ def assert_same_timeline(live: list[dict[str, Any]], offline: list[dict[str, Any
     b = [e for e in offline if e["type"] not in other]
     assert [e["type"] for e in b] == [e["type"] for e in a], (a, b)
     for x, y in zip(a, b, strict=True):
-        assert abs(x["t"] - y["t"]) <= tol_s, (x, y)
+        assert abs(x["t"] - y["t"]) <= milestone_tol_s, (x, y)
+        if milestone_tol_s == 0.0:
+            assert x.get("coverage") == y.get("coverage"), (x, y)
+        if "robot" in x and "robot" in y:
+            assert math.hypot(x["robot"][0] - y["robot"][0], x["robot"][1] - y["robot"][1]) <= 0.01, (x, y)

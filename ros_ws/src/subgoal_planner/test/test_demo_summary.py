@@ -203,6 +203,26 @@ def test_exploration_milestones_are_transitions() -> None:
     assert "robot" not in out[-1]  # no poses known
 
 
+def test_exploration_milestones_come_from_the_explorers_events_when_there_are_any() -> None:
+    # the state list missed the first states (a slow subscriber of the depth-1 latched topic);
+    # the events, with their own t, are what counts; other types are not milestones
+    states = [JsonRecord(50.0, {"state": "exploring", "t": 49.0}), JsonRecord(80.0, {"state": "done", "t": 79.0})]
+    events = [JsonRecord(t_recv, data) for t_recv, data in [
+        (12.0, {"t": 10.0, "type": "exploration_started", "coverage": 0.13}),
+        (70.0, {"t": 60.5, "type": "returning", "coverage": 1.0}),
+        (71.0, {"t": 61.0, "type": "something_else"}),
+        (80.0, {"t": 79.0, "type": "returned", "coverage": 1.0})]]
+    robot = [PoseRecord(78.0, (0.4, 0.41, 0.0)), PoseRecord(79.5, (0.4, 0.4, 0.0))]
+    out = exploration_milestones(states, robot, events)
+    assert [(e["t"], e["type"], e["coverage"]) for e in out] == [
+        (10.0, "exploration_started", 0.13), (60.5, "returning", 1.0), (79.0, "returned", 1.0)]
+    assert out[-1]["robot"] == pytest.approx([0.4, 0.41 - 0.01 / 1.5, 0.0], abs=1e-4)  # ground truth at t = 79.0
+    assert "robot" not in out[0]
+    # without events: from the states, as before
+    assert [(e["t"], e["type"]) for e in exploration_milestones(states, robot)] == [(49.0, "exploration_started"),
+                                                                                   (79.0, "returned")]
+
+
 def test_timeline_sorts_by_time_and_skips_untyped_events() -> None:
     rec = RunRecords(events=[JsonRecord(5.0, {"t": 4.0, "type": "finished", "all_at_goal": True}),
                              JsonRecord(1.0, {"type": "selected"}),  # no t: its receive time

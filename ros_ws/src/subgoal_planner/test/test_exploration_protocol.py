@@ -9,6 +9,8 @@ from subgoal_planner.exploration.params import ParamError, defaults, parse_start
 from subgoal_planner.exploration.planner import CoverMethod
 from subgoal_planner.exploration.protocol import (
     DriverState,
+    Milestone,
+    MilestoneTracker,
     ProtocolError,
     ns_to_stamp_text,
     parse_driver_status,
@@ -50,6 +52,20 @@ def test_executive_state_parsing() -> None:
     for bad in ("busy", '{"state": ""}', '{"state": 3}', "[]"):
         with pytest.raises(ProtocolError):
             parse_executive_state(bad)
+
+
+def test_milestones_of_a_mission_with_interruptions_and_a_second_return() -> None:
+    tracker = MilestoneTracker()
+    states = ["waiting", "waiting", "exploring", "approaching", "waiting", "exploring", "returning", "waiting",
+              "returning", "done", "done", "approaching", "returning", "done"]
+    got = [(i, m) for i, s in enumerate(states) for m in tracker.update(s)]
+    # started once (the first non-waiting state), returning once (the first), returned at every
+    # change into done
+    assert got == [(2, Milestone.STARTED), (6, Milestone.RETURNING), (9, Milestone.RETURNED),
+                   (13, Milestone.RETURNED)]
+    # straight from waiting to done (a field already covered): both at once, in that order
+    assert MilestoneTracker().update("done") == [Milestone.STARTED, Milestone.RETURNED]
+    assert [m.value for m in Milestone] == ["exploration_started", "returning", "returned"]
 
 
 def test_parameters_defaults_and_errors() -> None:

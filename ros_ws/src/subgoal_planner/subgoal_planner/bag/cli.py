@@ -71,6 +71,9 @@ def _record_args(p: argparse.ArgumentParser) -> None:
                    help="stamp messages with /clock time instead of system time")
     p.add_argument("--max-queue-mb", type=_positive, default=1024.0, metavar="MB",
                    help="drop (and count) messages beyond this much unwritten data (default 1024)")
+    p.add_argument("--drain-s", type=_non_negative, default=5.0, metavar="S",
+                   help="after Ctrl-C, take messages already delivered until none came for 0.3 s, at most "
+                        "this long (default 5.0; a recorder that runs behind needs longer)")
     p.add_argument("--executor", choices=["events", "single"], default="events",
                    help="rclpy executor: events (rclpy.experimental.EventsExecutor, default) or single "
                         "(SingleThreadedExecutor)")
@@ -100,6 +103,7 @@ def _record_run(ns: argparse.Namespace, ros_args: list[str]) -> int:
         rescan_s=ns.rescan_s,
         use_sim_time=ns.use_sim_time,
         max_queue_mb=ns.max_queue_mb,
+        drain_s=ns.drain_s,
         node_name=ns.node_name,
         ros_args=tuple(ros_args),
         executor=ns.executor,

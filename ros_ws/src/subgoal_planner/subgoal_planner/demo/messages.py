@@ -25,8 +25,8 @@ the run says which scenario it was."""
 
 @dataclass(frozen=True)
 class Watched:
-    """A topic the evaluation reads: its type, QoS kind ("latched", "reliable", "events") and the
-    `RunRecords` list its messages go to."""
+    """A topic the evaluation reads: its type, QoS kind ("latched", "reliable", "events",
+    "latched_events") and the `RunRecords` list its messages go to."""
 
     topic: str
     msgtype: str
@@ -42,6 +42,7 @@ WATCHED: tuple[Watched, ...] = (
     Watched("/executive/events", "std_msgs/msg/String", "events", "events"),
     Watched("/executive/state", "std_msgs/msg/String", "latched", "executive"),
     Watched("/exploration/state", "std_msgs/msg/String", "latched", "exploration"),
+    Watched("/exploration/events", "std_msgs/msg/String", "latched_events", "exploration_events"),
     Watched("/executive/markers", "visualization_msgs/msg/MarkerArray", "latched", "intermediate"),
     Watched("/sim/odometer", "std_msgs/msg/Float64", "latched", "odometer"),
 )

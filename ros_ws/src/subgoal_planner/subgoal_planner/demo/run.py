@@ -9,8 +9,10 @@ use, starts the recorder (`subgoal-bag record --all --use-sim-time -o <out>/bag`
 `driver`, `perception`, `explorer` and `executive`, and watches the run from its own node. The
 run ends when the explorer is `done` (field covered, back at the start) and the executive is
 `done` (or idle with every object at its goal), when a node dies, at `--timeout-s` (wall seconds) or
-on Ctrl-C / SIGTERM; then every node gets SIGINT (SIGKILL after a grace period), the recorder
-last, and `<out>/` receives `summary.json`, `trajectory.png`, the bag and `logs/<node>.log`.
+on Ctrl-C / SIGTERM. Then the nodes get SIGINT (SIGKILL after a grace period): the simulator first
+(the clock and the sensor streams stop, so nothing moves), then the recorder, which takes what
+it has fallen behind on while every other publisher is still there, then the rest. `<out>/`
+receives `summary.json`, `trajectory.png`, the bag and `logs/<node>.log`.
 
 Exit code 0 only when the rearrangement succeeded (ground truth: every object within 5 cm and
 5 deg of its goal, the robot back within 0.15 m of its start); 1 when it did not (one line says
@@ -41,7 +43,8 @@ PROG = "subgoal-demo"
 NODE_NAMES = ("sim", "driver", "perception", "explorer", "executive")
 FINISH_HOLD_S = 2.0  # wall s the end condition must hold (the last messages arrive meanwhile)
 STOP_GRACE_S = 15.0  # wall s a node gets after SIGINT before SIGKILL
-RECORDER_GRACE_S = 60.0  # the recorder writes its cache and metadata.yaml
+RECORDER_DRAIN_S = 60.0  # wall s the recorder may take to catch up after SIGINT (`subgoal-bag record --drain-s`)
+RECORDER_GRACE_S = 120.0  # the recorder catches up, writes its cache and metadata.yaml
 RECORDER_READY_S = 30.0
 RECORDER_NODE = "subgoal_bag_recorder"
 SIM_TOPICS = ("/sim/robot_pose", "/clock", "/sim/objects")  # in the bag before anything moves the robot
@@ -116,7 +119,8 @@ def node_specs(opts: RunOptions) -> list[NodeSpec]:
     specs: list[NodeSpec] = []
     if opts.bag:
         specs.append(NodeSpec("recorder", "subgoal_planner", "subgoal-bag", {},
-                              ("record", "--all", "--use-sim-time", "-o", str(opts.out / "bag"))))
+                              ("record", "--all", "--use-sim-time", "--drain-s", f"{RECORDER_DRAIN_S:g}",
+                               "-o", str(opts.out / "bag"))))
     nodes = [
         # the simulator is the clock source: use_sim_time must stay false there
         NodeSpec("sim", "omni_robot_sim", "sim", {"scenario": opts.scenario_param, "seed": opts.seed,
@@ -327,12 +331,16 @@ def _supervise(opts: RunOptions, specs: Sequence[NodeSpec], install: Path, env: 
             if tty:
                 print(file=sys.stderr)
             grace = 3.0 if sigs.hurry else STOP_GRACE_S
-            ended = stop_processes(list(reversed(procs)), grace)
+            ended = stop_processes([p for p in procs if p.name == "sim"], grace)
+            if recorder is not None:
+                # the recorder may run many seconds behind (images); what it has not taken yet from
+                # DDS still arrives while the publishers live (a run's last /exploration/state was
+                # missing from its bag when the recorder was stopped after them)
+                ended.update(stop_processes([recorder], 10.0 if sigs.hurry else RECORDER_GRACE_S))
+            ended.update(stop_processes([p for p in reversed(procs) if p.name != "sim"], grace))
             records = watcher.snapshot()
             bad = watcher.bad_messages()
             watcher.close()
-            if recorder is not None:
-                ended.update(stop_processes([recorder], 10.0 if sigs.hurry else RECORDER_GRACE_S))
             wall = time.monotonic() - t0
     summary = build_summary(records, opts.scenario, wall_time_s=wall, interrupted=interrupted, stopped_by=stopped_by)
     summary["processes"] = ended

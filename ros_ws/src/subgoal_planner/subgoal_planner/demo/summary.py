@@ -22,6 +22,7 @@ from typing import Any, TypeVar
 
 from ..core.geometry import rect_corners
 from ..core.scenario import Scenario
+from ..exploration.protocol import Milestone, MilestoneTracker
 
 AT_GOAL_POSITION_M = 0.05
 AT_GOAL_ANGLE_DEG = 5.0
@@ -53,7 +54,8 @@ class ObjectsRecord:
 
 @dataclass(frozen=True)
 class JsonRecord:
-    """One JSON message (/executive/state, /executive/events, /exploration/state) received at t."""
+    """One JSON message (/executive/state, /executive/events, /exploration/state,
+    /exploration/events) received at t."""
 
     t: float
     data: Mapping[str, Any]
@@ -86,6 +88,7 @@ class RunRecords:
     events: list[JsonRecord] = field(default_factory=list)  # /executive/events
     executive: list[JsonRecord] = field(default_factory=list)  # /executive/state
     exploration: list[JsonRecord] = field(default_factory=list)  # /exploration/state
+    exploration_events: list[JsonRecord] = field(default_factory=list)  # /exploration/events
     intermediate: list[OutlineRecord] = field(default_factory=list)  # /executive/markers
     odometer: list[DistanceRecord] = field(default_factory=list)  # /sim/odometer (ground truth)
 
@@ -97,12 +100,12 @@ class RunRecords:
     def end_time(self) -> float | None:
         """The latest time of any record, or None when there is none."""
         times = [getattr(self, name)[-1].t for name in _LISTS if getattr(self, name)]
-        times += [event_time(e) for e in self.events]
+        times += [event_time(e) for e in (*self.events, *self.exploration_events)]
         return max(times) if times else None
 
 
-_LISTS = ("robot", "localized", "sim_objects", "recognized", "events", "executive", "exploration", "intermediate",
-          "odometer")
+_LISTS = ("robot", "localized", "sim_objects", "recognized", "events", "executive", "exploration",
+          "exploration_events", "intermediate", "odometer")
 _R = TypeVar("_R", PoseRecord, ObjectsRecord, JsonRecord, OutlineRecord, DistanceRecord)
 
 
@@ -211,35 +214,35 @@ def _coverage(rec: JsonRecord) -> float | None:
     return _r(c) if isinstance(c, int | float) and not isinstance(c, bool) and math.isfinite(c) else None
 
 
-def exploration_milestones(states: Sequence[JsonRecord], robot: Sequence[PoseRecord] = ()) -> list[dict[str, Any]]:
-    """Timeline entries from /exploration/state changes (records in time order).
+def exploration_milestones(states: Sequence[JsonRecord], robot: Sequence[PoseRecord] = (),
+                           events: Sequence[JsonRecord] = ()) -> list[dict[str, Any]]:
+    """Timeline entries of the explorer's milestones (`exploration.protocol.Milestone`):
+    `exploration_started`, `returning` (the tour is done), `returned` (field covered and back at
+    the start; with the ground-truth robot pose when known).
 
-    `exploration_started` (the first state other than `waiting`), `returning` (the first
-    `returning`: the tour is done), `returned` (each change into `done`: field covered and back
-    at the start; with the ground-truth robot pose when known). Only long-lived states are used:
-    a latched depth-1 topic may skip a short state for a slow subscriber (the recorder).
+    From /exploration/events when there are any (each with its own `t`: a run and its bag give the
+    same entries); else, for a bag of an older explorer, by the same rules from the
+    /exploration/state changes (records in time order), where a slow subscriber of that depth-1
+    latched topic may have skipped a state.
     """
     out: list[dict[str, Any]] = []
-    prev: str | None = None
-    started = returning = False
-    for rec in states:
-        state = _state_of(rec)
-        if state is None:
-            continue
-        t = _r(event_time(rec), 3)  # the message's own "t" if the explorer sends one, else receive time
-        if state != "waiting" and not started:
-            started = True
-            out.append({"t": t, "type": "exploration_started", "coverage": _coverage(rec)})
-        if state == "returning" and not returning:
-            returning = True
-            out.append({"t": t, "type": "returning", "coverage": _coverage(rec)})
-        if state != prev and state == "done":
-            entry: dict[str, Any] = {"t": t, "type": "returned", "coverage": _coverage(rec)}
-            pose = pose_at(robot, event_time(rec))
-            if pose is not None:
-                entry["robot"] = _pose_list(pose)
-            out.append(entry)
-        prev = state
+    kinds = {m.value for m in Milestone}
+    if events:
+        for rec in events:
+            kind = rec.data.get("type")
+            if kind in kinds:
+                out.append({"t": _r(event_time(rec), 3), "type": kind, "coverage": _coverage(rec)})
+    else:
+        tracker = MilestoneTracker()
+        for rec in states:
+            state = _state_of(rec)
+            if state is not None:
+                out += [{"t": _r(event_time(rec), 3), "type": m.value, "coverage": _coverage(rec)}
+                        for m in tracker.update(state)]
+    for entry in out:
+        pose = pose_at(robot, entry["t"]) if entry["type"] == Milestone.RETURNED.value else None
+        if pose is not None:
+            entry["robot"] = _pose_list(pose)
     return out
 
 
@@ -267,7 +270,7 @@ def timeline(records: RunRecords) -> list[dict[str, Any]]:
         entry["t"] = _r(event_time(e), 3)
         items.append(entry)
     items += first_recognitions(rec.recognized)
-    items += exploration_milestones(rec.exploration, rec.robot)
+    items += exploration_milestones(rec.exploration, rec.robot, rec.exploration_events)
     items.sort(key=lambda d: d["t"])
     return items
 

@@ -55,6 +55,9 @@ class Watcher:
                                    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE),
             "events": QoSProfile(depth=EVENTS_DEPTH, history=HistoryPolicy.KEEP_LAST,
                                  reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE),
+            "latched_events": QoSProfile(depth=EVENTS_DEPTH, history=HistoryPolicy.KEEP_LAST,
+                                         reliability=ReliabilityPolicy.RELIABLE,
+                                         durability=DurabilityPolicy.TRANSIENT_LOCAL),
         }
         for w in WATCHED:
             self.node.create_subscription(import_message_type(w.msgtype), w.topic, self._callback(w.field),

@@ -98,3 +98,38 @@ def parse_executive_state(text: str) -> str:
     if not isinstance(state, str) or not state:
         raise ProtocolError(f"/executive/state: no state string in {text[:80]!r}")
     return state
+
+
+class Milestone(Enum):
+    """An /exploration/events `type`: the points of a mission the run's timeline shows."""
+
+    STARTED = "exploration_started"  # the first state other than `waiting`
+    RETURNING = "returning"  # the first `returning`: the tour is done
+    RETURNED = "returned"  # each change into `done`: field covered and back at the start
+
+
+@dataclass
+class MilestoneTracker:
+    """Turns the explorer's successive /exploration/state names into milestones.
+
+    The explorer publishes them as events (reliable, depth 100), because a depth-1 latched state
+    lets a slow subscriber skip states; the run evaluation applies the same rules to the states
+    of a bag recorded before /exploration/events existed."""
+
+    started: bool = False
+    returning: bool = False
+    previous: str | None = None
+
+    def update(self, state: str) -> list[Milestone]:
+        """The milestones reached by changing into `state` (usually none)."""
+        out: list[Milestone] = []
+        if state != "waiting" and not self.started:
+            self.started = True
+            out.append(Milestone.STARTED)
+        if state == "returning" and not self.returning:
+            self.returning = True
+            out.append(Milestone.RETURNING)
+        if state == "done" and state != self.previous:
+            out.append(Milestone.RETURNED)
+        self.previous = state
+        return out

@@ -9,7 +9,9 @@ Topics (docs/interfaces.md):
        /driver/status (String JSON, latched), /perception/candidates (PoseArray, reliable),
        /objects (MarkerArray, latched), /executive/state (String JSON, latched)
   out  /goal_pose (PoseStamped, reliable), only while the executive is "idle"/"done" or silent;
-       /exploration/state (String JSON, latched), /exploration/coverage (OccupancyGrid, latched:
+       /exploration/state (String JSON, latched), /exploration/events (String JSON, reliable,
+       transient local, depth 100: the milestones `exploration_started`, `returning`, `returned`),
+       /exploration/coverage (OccupancyGrid, latched:
        0 sensed, 100 free and not yet sensed, -1 occupied), /exploration/path (Path, latched:
        the tour's waypoints, start first and last)
 
@@ -41,10 +43,12 @@ from ..exploration.approach import Candidate
 from ..exploration.grid import KnownObject, MapGrid
 from ..exploration.mission import Explorer, GoalCommand
 from ..exploration.params import SPECS, NodeConfig, ParamError, validate
-from ..exploration.protocol import ProtocolError, parse_driver_status, parse_executive_state
+from ..exploration.protocol import MilestoneTracker, ProtocolError, parse_driver_status, parse_executive_state
 
 LATCHED = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+EVENTS = QoSProfile(depth=100, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
+                    durability=DurabilityPolicy.TRANSIENT_LOCAL)  # a late subscriber still gets every milestone
 RELIABLE = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE)
 OBJECTS_NS = "objects"
@@ -95,6 +99,8 @@ class ExplorerNode(Node):
         self._last_now = 0
         self.goal_pub = self.create_publisher(PoseStamped, "/goal_pose", RELIABLE)
         self.state_pub = self.create_publisher(String, "/exploration/state", LATCHED)
+        self.events_pub = self.create_publisher(String, "/exploration/events", EVENTS)
+        self._milestones = MilestoneTracker()
         self.coverage_pub = self.create_publisher(OccupancyGrid, "/exploration/coverage", LATCHED)
         self.path_pub = self.create_publisher(Path, "/exploration/path", LATCHED)
         self.create_subscription(OccupancyGrid, "/map", self._guard("map", self.on_map), LATCHED)
@@ -216,8 +222,11 @@ class ExplorerNode(Node):
         if text != self._published_state:
             self._published_state = text
             # stamped with the (sim) time of the change, so a bag's timeline needs no receive times
-            stamped = {**state, "t": round(self.get_clock().now().nanoseconds * 1e-9, 3)}
-            self.state_pub.publish(String(data=json.dumps(stamped)))
+            t = round(self.get_clock().now().nanoseconds * 1e-9, 3)
+            self.state_pub.publish(String(data=json.dumps({**state, "t": t})))
+            for milestone in self._milestones.update(str(state["state"])):
+                event = {"t": t, "type": milestone.value, "coverage": state["coverage"]}
+                self.events_pub.publish(String(data=json.dumps(event)))
 
     def _publish_coverage(self, now: int) -> None:
         cov = self.mission.coverage
