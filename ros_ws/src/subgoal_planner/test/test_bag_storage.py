@@ -368,3 +368,35 @@ def test_a_backlog_of_large_messages_leaves_room_for_small_ones() -> None:
     stats = sink.close(timeout=10.0)
     assert stats.dropped == {"/camera/image_raw": 5, "/executive/events": 0}
     assert stats.written == {"/camera/image_raw": 15, "/executive/events": 1}
+
+
+class _SlowWriter(_StalledWriter):
+    """Blocks the first topic until released, then takes 1 ms per message and counts flushes (a
+    writer that runs behind)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.flushes = 0
+
+    def write(self, *args: object) -> None:
+        time.sleep(0.001)
+
+    def flush(self) -> None:
+        self.flushes += 1
+
+
+def test_a_writer_that_runs_behind_does_not_flush_after_every_message() -> None:
+    """A backlog older than max_cache_s is written in one chunk per max_cache_s of writing, not one
+    per message (that made a behind recorder fall further behind)."""
+    slow = _SlowWriter()
+    sink = ThreadedBagWriter(slow, max_cache_s=0.2)  # type: ignore[arg-type]
+    sink.add_topic(1, "/status", "std_msgs/msg/String", [RELIABLE])
+    for i in range(500):
+        assert sink.put(1, 100 + i, text(i))
+    time.sleep(0.4)  # every queued message is now older than max_cache_s
+    slow.go.set()
+    stats = sink.close(timeout=10.0)
+    assert stats.written == {"/status": 500}
+    # >= 0.5 s of writing: a flush every 0.2 s of it (the old rule flushed after each message)
+    assert 1 <= stats.flushes <= 5 and slow.flushes == stats.flushes, stats.flushes
+    assert stats.max_flush_lag_s >= 0.4  # the lag is still reported: queue + chunk

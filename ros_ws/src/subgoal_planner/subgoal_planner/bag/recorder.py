@@ -202,20 +202,24 @@ def _executor(kind: str, context: Any) -> Any:
     return SingleThreadedExecutor(context=context)
 
 
-def _drain(executor: Any, rec: Recorder, quiet_s: float, max_s: float) -> None:
+def _drain(executor: Any, rec: Recorder, quiet_s: float, max_s: float) -> tuple[int, float]:
     """Take what DDS has already delivered before the subscriptions go. Under load the executor runs
     behind (in a whole-graph run at 10x real time, up to 16 s of wall time), and the samples still
     waiting would go with the subscriptions: one run lost the executive's last two events that way.
-    Stops after `quiet_s` without a message, or after `max_s` (publishers still running)."""
-    end = time.monotonic() + max_s
-    last, quiet_since = rec.received, time.monotonic()
+    Stops after `quiet_s` without a message, or after `max_s` (publishers still running).
+    Returns how many messages it took and how long it took them (s)."""
+    start = time.monotonic()
+    end = start + max_s
+    first = last = rec.received
+    quiet_since = start
     while time.monotonic() < end:
         executor.spin_once(timeout_sec=0.05)
         now = time.monotonic()
         if rec.received != last:
             last, quiet_since = rec.received, now
         elif now - quiet_since >= quiet_s:
-            return
+            break
+    return last - first, quiet_since - start
 
 
 def record(opts: RecordOptions) -> int:
@@ -249,7 +253,8 @@ def record(opts: RecordOptions) -> int:
                 executor.spin_once(timeout_sec=0.1)
         finally:
             if sink.error is None:
-                _drain(executor, rec, DRAIN_QUIET_S, opts.drain_s)
+                taken, took = _drain(executor, rec, DRAIN_QUIET_S, opts.drain_s)
+                logger.info(f"after the stop signal: took {taken} more messages in {took:.1f} s")
             rec.stop()
             executor.shutdown(timeout_sec=1.0)
             stats = sink.close()

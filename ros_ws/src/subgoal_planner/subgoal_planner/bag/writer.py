@@ -5,8 +5,9 @@ exceeds 1 MiB, and writes the summary, the ``rosbag2`` metadata record and ``met
 on ``close()``. A SIGKILL therefore loses the pending chunk, and leaves an MCAP file without
 footer that rosbags' reader rejects (``File end magic is invalid``); ``reader.py`` recovers such
 files. ``BagWriter.flush()`` closes the pending chunk early and flushes the file, so what a hard
-kill can lose is bounded by the flush interval: ``ThreadedBagWriter`` flushes whenever the oldest
-message not yet in the file is ``max_cache_s`` old.
+kill can lose is bounded by the flush interval: ``ThreadedBagWriter`` flushes the pending chunk
+``max_cache_s`` after it took its first message (plus whatever waits in its queue when the writer
+runs behind).
 """
 from __future__ import annotations
 
@@ -150,7 +151,8 @@ class ThreadedBagWriter:
         self._connections: dict[int, Connection] = {}
         self._topics: dict[int, str] = {}
         self._held: list[tuple[int, bytes, float]] = []
-        self._oldest: float | None = None
+        self._oldest: float | None = None  # receive time of the pending chunk's first message
+        self._opened: float | None = None  # when the writer put the pending chunk's first message
         self.stats = WriterStats()
         self.error: BaseException | None = None
         self._thread = threading.Thread(target=self._run, name="bag-writer", daemon=True)
@@ -208,8 +210,8 @@ class ThreadedBagWriter:
     def _loop(self) -> None:
         while True:
             timeout = None
-            if self._oldest is not None:
-                timeout = max(0.0, self._oldest + self._max_cache_s - time.monotonic())
+            if self._opened is not None:
+                timeout = max(0.0, self._opened + self._max_cache_s - time.monotonic())
             try:
                 item = self._queue.get(timeout=timeout)
             except queue.Empty:
@@ -218,7 +220,10 @@ class ThreadedBagWriter:
                 return
             if item is not None:
                 self._handle(item)
-            if self._oldest is not None and time.monotonic() >= self._oldest + self._max_cache_s:
+            # the chunk's age in the writer, not the messages' age: a writer that runs behind would
+            # otherwise close a chunk after every message and fall further behind (a whole-graph
+            # run flushed 95,746 times for 136,468 messages, 49 s behind at the end)
+            if self._opened is not None and time.monotonic() >= self._opened + self._max_cache_s:
                 self._flush()
 
     def _handle(self, item: tuple[Any, ...]) -> None:
@@ -245,7 +250,7 @@ class ThreadedBagWriter:
             self.stats.written[topic] += 1
         self.stats.bytes_written += len(data)
         if self._oldest is None:
-            self._oldest = received
+            self._oldest, self._opened = received, time.monotonic()
         if not self._writer.has_pending():  # rosbags closed a full chunk by itself
             self._flush()
 
@@ -254,4 +259,4 @@ class ThreadedBagWriter:
         self.stats.flushes += 1
         if self._oldest is not None:
             self.stats.max_flush_lag_s = max(self.stats.max_flush_lag_s, time.monotonic() - self._oldest)
-        self._oldest = None
+        self._oldest = self._opened = None
