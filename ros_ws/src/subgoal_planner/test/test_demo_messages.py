@@ -89,7 +89,7 @@ def test_json_records_and_add_message() -> None:
     assert add_message(rec, "robot", pose_msg(1.0, 0.1, 0.2, 0.0), 1.0)
     assert len(rec.events) == 1 and not rec.executive and len(rec.robot) == 1
     assert {w.field for w in WATCHED} == {"robot", "localized", "sim_objects", "recognized", "events", "executive",
-                                          "exploration", "intermediate", "odometer"}
+                                          "exploration", "exploration_events", "intermediate", "odometer"}
 
 
 def test_the_odometer_gives_the_moving_distance_whatever_poses_were_missed() -> None:
