@@ -277,3 +277,53 @@ def test_a_stale_estimate_over_the_robot_does_not_wall_it_in() -> None:
             break
     assert ex.task is not None and ex.task.cand == Candidate(0.55, 1.80, math.pi / 2)
     assert ex.handled == []  # not skipped
+
+
+def test_a_candidate_without_an_approach_pose_is_tried_again_when_the_way_opens() -> None:
+    """The robot in the start corner, walled in by two recognized objects: A's reflector has no
+    reachable approach pose. It is deferred, not given up: tried again when an object has moved (here
+    a better estimate of Q opens the way) or the robot has; given up after `approach_attempts`."""
+    scen = load_scenario("field3")
+    logs: list[str] = []
+    ex = Explorer(MissionConfig(), log=logs.append)
+    ex.set_map(MapGrid(occupancy_from_scenario(scen), scen.cell))
+    ex.on_pose(0.4, 0.4, 0.0, 0)
+    p = KnownObject("P", (0.25, 0.8, 0.0), (0.5, 0.2))  # above the robot, from the left wall
+    q = KnownObject("Q", (0.8, 0.3, 0.0), (0.2, 0.6))  # right of it, from the bottom wall
+    cand = Candidate(0.55, 1.80, math.pi / 2)
+    ns = 1_000_000_000
+    clock = [1]
+
+    def objects(*objs: KnownObject) -> None:
+        clock[0] += ns
+        ex.on_objects(list(objs), clock[0])
+
+    def ticks() -> None:
+        for _ in range(50):
+            clock[0] += ns // 10
+            ex.tick(clock[0])
+            if ex.task is not None:
+                return
+
+    objects(p, q)
+    ex.on_candidates([cand])
+    ticks()
+    assert ex.task is None and [(d.x, d.y, d.times) for d in ex.deferred] == [(0.55, 1.80, 1)]
+    assert ex.handled == [] and any("tried again" in m for m in logs)
+    ticks()  # nothing moved: not tried again
+    assert ex.task is None and ex.deferred[0].times == 1
+    objects(p, KnownObject("Q", (2.0, 0.3, 0.0), (0.2, 0.6)))  # Q stands elsewhere: the way is open
+    ticks()
+    assert ex.task is not None and ex.task.cand == cand and ex.deferred == []
+
+    # still walled in however the estimates move: given up after approach_attempts (3) tries
+    ex2 = Explorer(MissionConfig(), log=lambda _m: None)
+    ex2.set_map(MapGrid(occupancy_from_scenario(scen), scen.cell))
+    ex2.on_pose(0.4, 0.4, 0.0, 0)
+    ex, logs[:] = ex2, []
+    for k in range(3):
+        objects(KnownObject("P", (0.25, 0.8 + 0.15 * (k % 2), 0.0), (0.5, 0.2)), q)
+        ex.on_candidates([cand])
+        ticks()
+        assert ex.task is None
+    assert ex.deferred == [] and ex.handled == [(0.55, 1.80)]

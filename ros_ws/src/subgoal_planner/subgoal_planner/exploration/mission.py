@@ -111,6 +111,22 @@ class _Goal:
     acked_ns: int | None = None  # first status naming it
 
 
+RETRY_MOVE_M = 0.5  # a candidate without an approach pose is tried again once the robot moved this far
+RETRY_OBJECT_MOVE_M = 0.1  # ... or a recognized object did (or one came or went)
+
+
+@dataclass
+class _Deferred:
+    """A candidate that had no reachable approach pose: where the robot and the recognized objects
+    stood then, how often so far."""
+
+    x: float
+    y: float
+    robot: tuple[float, float]
+    objects: dict[str, tuple[float, float]]
+    times: int = 1
+
+
 @dataclass
 class _Task:
     """Approaching one candidate."""
@@ -151,6 +167,7 @@ class Explorer:
         self.goal: _Goal | None = None
         self.task: _Task | None = None
         self.handled: list[tuple[float, float]] = []  # candidates approached (or given up)
+        self.deferred: list[_Deferred] = []  # candidates without an approach pose so far
         self.approached = 0
         self.mop_ups = 0
         self.return_failures = 0
@@ -382,11 +399,11 @@ class Explorer:
         reach = space.reachable(free, rx, ry)
         poses = approach_poses(cand, space, free, reach, self.cfg.approach_distance)
         resume = Phase.EXPLORING if self.phase is Phase.EXPLORING else Phase.RETURNING
-        self.returned = False
         if not poses:
-            self.handled.append((cand.x, cand.y))
-            self._log(f"candidate ({cand.x:.2f}, {cand.y:.2f}): no collision-free approach pose, skipped")
+            self._defer(cand, (rx, ry))
             return
+        self.returned = False
+        self.deferred = [d for d in self.deferred if not self._same_candidate(d.x, d.y, cand)]
         self.task = _Task(cand, poses, resume=resume)
         self.goal = None
         self.phase = Phase.APPROACHING
@@ -403,11 +420,47 @@ class Explorer:
         r = self.planner.space.robot_radius
         return [o for o in self.objects if not near_known_object(self.robot[0], self.robot[1], [o], r)]
 
+    def _same_candidate(self, x: float, y: float, c: Candidate) -> bool:
+        return math.hypot(c.x - x, c.y - y) <= self.cfg.candidate_merge_dist
+
+    def _defer(self, cand: Candidate, robot: tuple[float, float]) -> None:
+        """No reachable approach pose from here. Try again once the robot has moved `RETRY_MOVE_M` or
+        a recognized object `RETRY_OBJECT_MOVE_M` (what blocked the way, e.g. an object not recognized
+        yet or a stale estimate, may be gone); give it up after `approach_attempts` tries."""
+        entry = next((d for d in self.deferred if self._same_candidate(d.x, d.y, cand)), None)
+        if entry is None:
+            entry = _Deferred(cand.x, cand.y, robot, self._object_positions())
+            self.deferred.append(entry)
+        else:
+            entry.robot, entry.objects, entry.times = robot, self._object_positions(), entry.times + 1
+        if entry.times >= self.cfg.approach_attempts:
+            self.deferred.remove(entry)
+            self.handled.append((cand.x, cand.y))
+            self._log(f"candidate ({cand.x:.2f}, {cand.y:.2f}): no collision-free approach pose "
+                      f"in {entry.times} tries, given up")
+        else:
+            self._log(f"candidate ({cand.x:.2f}, {cand.y:.2f}): no collision-free approach pose from here, "
+                      f"tried again after the robot moved {RETRY_MOVE_M} m or an object {RETRY_OBJECT_MOVE_M} m")
+
     def _is_new(self, c: Candidate) -> bool:
         if near_known_object(c.x, c.y, self.objects, self.cfg.object_margin):
             return False
-        d = self.cfg.candidate_merge_dist
-        return all(math.hypot(c.x - hx, c.y - hy) > d for hx, hy in self.handled)
+        if any(math.hypot(c.x - hx, c.y - hy) <= self.cfg.candidate_merge_dist for hx, hy in self.handled):
+            return False
+        return all(self._due(d) for d in self.deferred if self._same_candidate(d.x, d.y, c))
+
+    def _object_positions(self) -> dict[str, tuple[float, float]]:
+        return {o.object_id: (o.pose[0], o.pose[1]) for o in self.objects}
+
+    def _due(self, d: _Deferred) -> bool:
+        """A deferred candidate is tried again when the robot or the recognized objects moved."""
+        robot = self.robot
+        if robot is not None and math.hypot(robot[0] - d.robot[0], robot[1] - d.robot[1]) >= RETRY_MOVE_M:
+            return True
+        now = self._object_positions()
+        if now.keys() != d.objects.keys():
+            return True
+        return any(math.hypot(now[k][0] - x, now[k][1] - y) >= RETRY_OBJECT_MOVE_M for k, (x, y) in d.objects.items())
 
     def _next_try(self, why: str) -> None:
         """The current approach pose did not do it: the next one at least 0.15 m away, or give up."""
@@ -544,6 +597,7 @@ class Explorer:
             "executive": self.executive,
             "points": {s.value: sum(1 for p in self.points if p.status is s) for s in PointStatus},
             "approached": self.approached,
+            "deferred": len(self.deferred),
             "mop_ups": self.mop_ups,
             "tour_length_m": None if self.plan is None else round(self.plan.length, 3),
             "start": None if self.start is None else [round(v, 3) for v in self.start],

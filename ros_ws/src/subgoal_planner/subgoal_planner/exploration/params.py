@@ -37,7 +37,8 @@ SPECS: dict[str, Spec] = {
                          doc="lattice: r*sqrt(2) square lattice moved to standable cells + greedy rest; greedy"),
     "prune_along_path": Spec(False, doc="also drop points the planned legs of the others sense anyway"),
     "approach_distance": Spec(0.6, 0.25, 1.5, doc="m, preferred distance from a candidate face to the robot centre"),
-    "approach_attempts": Spec(3, 1, 20, doc="approach poses tried per candidate (blocked, or code not read)"),
+    "approach_attempts": Spec(3, 1, 20, doc="approach poses tried per candidate (blocked, or code not read); "
+                                           "also tries of a candidate without a reachable approach pose"),
     "dwell_s": Spec(1.0, 0.0, 60.0, doc="s (ROS time), pause at an approach pose for the camera"),
     "goal_timeout_s": Spec(120.0, 0.0, 3600.0, True, doc="s (ROS time), a goal not reached by then is given up"),
     "status_timeout_s": Spec(5.0, 0.0, 600.0, True, doc="s, a goal with no /driver/status by then is re-sent"),
