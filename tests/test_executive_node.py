@@ -33,7 +33,7 @@ class FakeRobot:
     """Driver + perception stand-in: exact poses, instant motion."""
 
     def __init__(self, probe: Any, scenario: str, known: list[str], lagging: bool = False,
-                 late: bool = False) -> None:
+                 late: bool = False, overshoot: float = 0.0) -> None:
         self.scen = load_scenario(scenario)
         # lagging: like the real perception, which sees a carried object moving and the placed one
         # only when it looks again, /objects gives a carried object a mid-carry estimate, repeated
@@ -44,6 +44,9 @@ class FakeRobot:
         # mid-carry estimate (stamped mid-carry) reaches the executive only after the set-down; until
         # the robot drives off. Objects at their goals are perceived AT_GOAL_ERROR off (never exact)
         self.late = late
+        # overshoot: the first carry ends this far past its goal (along x) and is reported "reached",
+        # like a driver that stalled under load and judged on a stale pose (a CI run of the graph)
+        self.overshoot = overshoot
         self.stamps: dict[str, float] = {}
         self.late_due: tuple[str, float, np.ndarray, float] | None = None  # object, when, estimate, its stamp
         self.late_mid: tuple[np.ndarray, float] = (np.zeros(3), 0.0)  # the last carry's mid-way pose and when
@@ -147,6 +150,9 @@ class FakeRobot:
             drives_off = math.hypot(*(goal[:2] - self.robot[:2])) > 0.01 or abs(
                 math.remainder(float(goal[2] - self.robot[2]), 2 * math.pi)) > 0.01
             self.robot = goal
+            if self.overshoot and self.carrying is not None:
+                self.robot = goal + np.array([self.overshoot, 0.0, 0.0])
+                self.overshoot = 0.0
             refresh = bool(self.stale) and drives_off
             if drives_off:  # perception sees the placed object again; a goal where the robot stands does not
                 for oid in self.stale:
@@ -294,6 +300,23 @@ def test_a_mid_carry_estimate_handled_after_the_set_down_is_not_a_moved_object(l
     the set-down, and an estimate within the at-goal tolerance counts as at the goal."""
     finish_keeping_placements(launch, probe, library, FakeRobot(probe, "field3", ["A", "B", "C"], late=True))
     assert any(e["type"] == "finished" for e in events(probe))
+
+
+def test_a_target_reached_off_by_7_cm_is_driven_to_again_before_lowering(launch: Any, probe: Any,
+                                                                        library: Path) -> None:
+    """The driver says "reached" while the robot stands 7 cm past the target's holding pose (a CI run
+    of the whole graph: the driver stalled and judged on a stale pose; C was set down 7 cm off its
+    goal). A fresh robot pose shows it: the goal is sent again, and the object is lowered once, at its
+    goal."""
+    probe.subscribe("/executive/state", String, LATCHED)
+    fake = FakeRobot(probe, "field3", ["A"], overshoot=0.07)
+    exe = launch("subgoal_planner", "executive", params={"scenario": "field3", "library": str(library)})
+    probe.wait_for(lambda: fake.at_goal("A") and fake.carrying is None
+                   and (state(probe) or {}).get("state") == "idle", 120, "A at its goal")
+    # (the first call is the start-up lower request) lifted once, lowered once: not set down off its goal
+    assert fake.lift_calls == [False, True, False]
+    assert "from it: sending the goal again (1 of 2)" in exe.log()
+    assert exe.alive()
 
 
 def test_objects_perceived_near_their_goals_count_as_there(launch: Any, probe: Any, library: Path) -> None:

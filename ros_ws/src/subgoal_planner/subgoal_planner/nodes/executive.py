@@ -3,7 +3,8 @@
 On every change of the recognized set it reselects: one object -> carry it to its goal; two or
 more -> the nearest reachable intermediate goal of the library's series for that set, followed
 one transfer at a time (`core.rearrange`). Each transfer is driver commands: go to the object's
-holding pose, lift, go to the target configuration, lower. A new object interrupts between
+holding pose, lift, go to the target configuration, lower (only once a robot pose newer than the
+driver's "reached" confirms the robot stands there; else the goal is sent again). A new object interrupts between
 transfers, or while carrying if the object can be set down where it is (free, liftable again).
 So does a reflector candidate of an unrecognized object (the laser sees farther and all round;
 the paper: the laser finds an object, the robot approaches to read its code): before lifting, the
@@ -61,6 +62,9 @@ LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability
 EVENTS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
 WARN_PERIOD_S = 5.0
 MAX_TICK_S = 2.0  # sim seconds between two decision ticks beyond which the gap is a clock jump, not age
+VERIFY_FRESH_S = 0.2  # sim s: a robot pose at least this much newer than "reached" confirms it
+VERIFY_TIMEOUT_S = 3.0  # sim s to wait for such a pose before lowering anyway
+MAX_TARGET_RESENDS = 2
 ACK_WALL_S = 2.0  # wall seconds without a driver status for a goal before it is sent again
 STARTUP_WALL_S = 10.0  # wall seconds to wait for the answer to the start-up lower request
 CHECK_WAIT_S = 1.0  # sim seconds at the holding pose waiting for a fresh estimate of the object
@@ -181,6 +185,7 @@ class Phase(Enum):
     CHECKING = "checking"  # at the holding pose: a close look before lifting
     LIFTING = "lifting"
     GO_TARGET = "go_target"
+    VERIFYING = "verifying"  # the driver said reached: a fresh robot pose must confirm it before lowering
     LOWERING = "lowering"
     LOWER_RETRY = "lower_retry"  # the lower request was refused: asked again at the next tick
     IDENTIFY = "identify"  # going to read the code of a reflector candidate (no object on the lift)
@@ -223,6 +228,8 @@ class Task:
     refinements: int = 0
     arrived_at: float = 0.0
     seen_at_arrival: int = 0
+    reached_at: float | None = None  # sim s the driver reported the target pose reached
+    target_resends: int = 0  # target goals sent again because the robot was not where "reached" said
     failed: bool = False  # the move failed while carrying: the object is carried back or set down where free
     set_down_here: bool = False  # set down where the robot stopped (after a cancel), not at a planned target
 
@@ -257,6 +264,7 @@ class ExecutiveNode(Node):
         self.grid: Any = None
         self.occupied: np.ndarray | None = None
         self.robot: FloatArray | None = None
+        self.robot_stamp = -math.inf  # sim s of the latest /robot_pose
         self.known: dict[str, RecognizedObject] = {}
         self.belief: dict[str, FloatArray] = {}
         self.placed: set[str] = set()  # objects this node has moved (belief = where it put them)
@@ -376,6 +384,7 @@ class ExecutiveNode(Node):
         except ConversionError as exc:
             self.warn("pose", f"robot pose rejected: {exc}")
             return
+        self.robot_stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
         if self.carrying is not None and self.task is not None:
             here = self._carried_pose()
             if here is not None:
@@ -478,7 +487,8 @@ class ExecutiveNode(Node):
                 task.arrived_at = self.now()
                 task.seen_at_arrival = self.object_updates
             elif self.phase is Phase.GO_TARGET:
-                self._lift(False)
+                self.phase = Phase.VERIFYING
+                task.reached_at = self.now()
         elif state in ("blocked", "refused", "aborted") and self.phase in (Phase.GO_HOLD, Phase.GO_TARGET):
             message = str(status.get("message", ""))
             if (self.phase is Phase.GO_HOLD and task.oid in self.placed and state == "refused"
@@ -664,11 +674,41 @@ class ExecutiveNode(Node):
         self.phase = phase
         self.task.goal.send(pose, self.get_clock().now().to_msg(), self.pub_goal.publish)
 
+    def _verify_target(self, task: Task) -> None:
+        """Lower only where the target says: with a robot pose stamped after the driver's "reached",
+        the robot must stand within the at-goal tolerance of the target's holding pose; else the goal
+        is sent again (at most MAX_TARGET_RESENDS times). A driver that stalled under load judged
+        "reached" on a stale pose once, and an object was set down 7 cm off its goal."""
+        assert task.reached_at is not None
+        fresh = self.robot is not None and self.robot_stamp >= task.reached_at + VERIFY_FRESH_S
+        if not fresh and self.now() - task.reached_at < VERIFY_TIMEOUT_S:
+            return
+        goal = self._holding(task.oid, task.move.target)
+        if not fresh or self.robot is None:
+            self.warn("verify", f"no fresh robot pose {VERIFY_TIMEOUT_S:g} s after reaching {task.oid}'s target: "
+                                "lowering")
+            self._lift(False)
+            return
+        off_m = math.hypot(float(self.robot[0] - goal[0]), float(self.robot[1] - goal[1]))
+        off_deg = math.degrees(abs(wrap_angle(float(self.robot[2] - goal[2]))))
+        if (off_m <= self.params.at_goal_tolerance_m and off_deg <= self.params.at_goal_tolerance_deg) \
+                or task.target_resends >= MAX_TARGET_RESENDS:
+            self._lift(False)
+            return
+        task.target_resends += 1
+        self.get_logger().warning(
+            f"the driver reached {task.oid}'s target, but the robot stands {off_m:.3f} m / {off_deg:.1f} deg "
+            f"from it: sending the goal again ({task.target_resends} of {MAX_TARGET_RESENDS})")
+        self._go(goal, Phase.GO_TARGET)
+
     def _watch_task(self) -> None:
         task = self.task
         assert task is not None
         if self.phase is Phase.LOWER_RETRY:
             self._lift(False)
+            return
+        if self.phase is Phase.VERIFYING:
+            self._verify_target(task)
             return
         if (self.params.interrupt_on_candidates and self.pending_identify is None and not self.pending_interrupt
                 and self.phase in (Phase.GO_HOLD, Phase.CHECKING, Phase.GO_TARGET)):
