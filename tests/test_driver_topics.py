@@ -73,6 +73,10 @@ class Rig:
         assert self.alive(), self.sim.log() + self.driver.log()
         probe.wait_for(lambda: "planner ready: 3 objects" in self.driver.log() or not objects, START_TIMEOUT,
                        "the driver's planner")
+        # the probe's own subscription to the ground truth may match later than the driver's (a CI run
+        # read no /sim/robot_pose yet right after start-up)
+        probe.wait_for(lambda: probe.count("/sim/robot_pose") > 0 or not self.alive(), START_TIMEOUT,
+                       "/sim/robot_pose")
         self.stamp = 100
 
     def alive(self) -> bool:
