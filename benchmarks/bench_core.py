@@ -2,6 +2,7 @@
 
     .venv/bin/python benchmarks/bench_core.py experiment   # paper3, 100 trials: wall time, steps/s, queries/s
     .venv/bin/python benchmarks/bench_core.py library      # field3, 2000 x 4 series: build time, size, query latency
+    .venv/bin/python benchmarks/bench_core.py bound        # how far random actions between goals can go at best
     .venv/bin/python benchmarks/bench_core.py all
 
 Run on an otherwise idle machine: wall times depend on both cores being free.
@@ -81,9 +82,68 @@ def bench_library(states: int, seed: int) -> dict[str, object]:
             "query_p99_ms": round(float(np.percentile(lat_ms, 99)), 3), "workers": os.cpu_count()}
 
 
+def bench_bound(name: str, trials: int, seed: int) -> dict[str, object]:
+    """The most a use with random actions between intermediate goals can save, per trial's series.
+
+    An idealised use that selects, between two intermediate goals, only among the objects that
+    differ from the next goal (it never disturbs one that is already right: stronger than any
+    reduction rule) and then, as the paper, one of its two actions at random; the trap escape as
+    in the product. Its distance bounds from below what eq. 7 with random actions can reach,
+    because every object that must move costs on average one temporary transfer per transfer to
+    its goal. Compared with `no_ig` and the product's `ig_reduced` on the same trials."""
+    from subgoal_planner.core.acquire import acquire
+    from subgoal_planner.core.execute import follow_series
+    from subgoal_planner.core.experiment import trial_rngs
+    from subgoal_planner.core.trial import random_search
+    from subgoal_planner.core.world import same_configs
+
+    scen = load_scenario(name)
+    world = World.from_scenario(scen)
+    start, robot0, goal = scen.start_state(), np.array(scen.robot_start), scen.goal_state()
+    dist: dict[str, list[float]] = {"no_ig": [], "ig_reduced": [], "differing_only": []}
+    transfers: dict[str, list[int]] = {k: [] for k in dist}
+    goals = []
+    failed = 0
+    for t in range(trials):
+        rng_t, _, rng_red, _ = trial_rngs(seed, t, 4)
+        base = random_search(world, start, robot0, goal, rng_t, max_steps=20_000, record=True)
+        if not base.reached or base.states is None:
+            failed += 1
+            continue
+        series = acquire(base.states, goal)
+        red = follow_series(world, start, robot0, series, rng_red, reduce=True)
+        rng = np.random.default_rng([seed, t, 99])
+        state, robot, d, n, ok = start, robot0, 0.0, 0, True
+        for m in range(len(series)):
+            differ = np.nonzero(~same_configs(state, series.states[m]))[0]
+            if len(differ) == 0:
+                continue
+            r = random_search(world, state, robot, series.states[m], rng, differ, 20_000, escape=True)
+            state, robot, d, n = r.state, r.robot, d + r.distance, n + r.transfers
+            if not r.reached:
+                ok = False
+                break
+        if not (red.status.value == "reached" and ok):
+            failed += 1
+            continue
+        goals.append(len(series))
+        for k, dd, nn in (("no_ig", base.distance, base.transfers), ("ig_reduced", red.distance, red.transfers),
+                          ("differing_only", d, n)):
+            dist[k].append(dd)
+            transfers[k].append(nn)
+    mean = {k: float(np.mean(v)) for k, v in dist.items()}
+    return {"scenario": name, "trials": trials, "seed": seed, "left_out": failed,
+            "mean_series_length": round(float(np.mean(goals)), 1),
+            "mean_distance_m": {k: round(v, 1) for k, v in mean.items()},
+            "mean_transfers": {k: round(float(np.mean(v)), 1) for k, v in transfers.items()},
+            "no_ig_over_ig_reduced": round(mean["no_ig"] / mean["ig_reduced"], 2),
+            "no_ig_over_differing_only": round(mean["no_ig"] / mean["differing_only"], 2)}
+
+
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("what", choices=["experiment", "library", "all"])
+    p.add_argument("what", choices=["experiment", "library", "bound", "all"])
+    p.add_argument("--scenario", action="append", help="for bound (repeatable; default paper3, field3)")
     p.add_argument("--trials", type=int, default=100)
     p.add_argument("--initial-states", type=int, default=2000)
     p.add_argument("--seed", type=int, default=1)
@@ -95,6 +155,10 @@ def main() -> int:
     if ns.what in ("library", "all"):
         out["library"] = bench_library(ns.initial_states, ns.seed)
         print(json.dumps(out["library"], indent=2), flush=True)
+    if ns.what in ("bound", "all"):
+        for name in ns.scenario or ["paper3", "field3"]:
+            out[f"bound {name}"] = bench_bound(name, ns.trials, ns.seed)
+            print(json.dumps(out[f"bound {name}"], indent=2), flush=True)
     print(f"load average: {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
     return 0
 

@@ -66,7 +66,10 @@ def test_the_whole_graph_rearranges_every_object(tmp_path: Path, name: str) -> N
     expected = {"sim", "driver", "perception", "explorer", "executive"} | ({"recorder"} if record else set())
     assert set(summary["processes"]) == expected
     # every node stopped on SIGINT within the grace period (none needed SIGKILL)
-    assert not any(p["end"].startswith("killed") for p in summary["processes"].values()), summary["processes"]
+    killed = {n: p["end"] for n, p in summary["processes"].items() if p["end"].startswith("killed")}
+    # a straggler dumped its threads' stacks (SIGABRT, faulthandler) before SIGKILL: show where it hung
+    stacks = {n: (tmp_path / "run" / "logs" / f"{n}.log").read_text(errors="replace")[-4000:] for n in killed}
+    assert not killed, f"{killed}\n" + "\n".join(f"--- {n}.log (end) ---\n{t}" for n, t in stacks.items())
 
     ids = [o.id for o in scen.objects]
     for oid in ids:

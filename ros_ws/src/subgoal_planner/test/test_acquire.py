@@ -52,12 +52,12 @@ def test_several_groups_with_overlap() -> None:
     # eq. 7: T_i per group (1-based)
     assert s.groups[0].T.tolist() == [3, 2, 1]  # A, B, C
     assert s.groups[1].T.tolist() == [1, 2, 3]
-    # reduction: aiming at g(j) from g(j-1), tasks with T_i < j - 1 are completed and reduced
-    assert s.allowed_tasks(0).tolist() == [A, B, C]  # group 0, j=1
-    assert s.allowed_tasks(1).tolist() == [A, B, C]  # j=2: T >= 1
-    assert s.allowed_tasks(2).tolist() == [A, B]  # j=3: C (T=1) reduced
-    assert s.allowed_tasks(3).tolist() == [A, B, C]  # group 1, j=2
-    assert s.allowed_tasks(4).tolist() == [B, C]  # j=3: A (T=1) reduced
+    # reduction: aiming at g(j) from g(j-1), the tasks completed at g(j-1) or before (T_i <= j - 1)
+    assert s.allowed_tasks(0).tolist() == [A, B, C]  # group 0, j=1: nothing completed yet
+    assert s.allowed_tasks(1).tolist() == [A, B]  # j=2: C (T=1) reduced
+    assert s.allowed_tasks(2).tolist() == [A]  # j=3: C and B (T=2) reduced: A, the target, alone
+    assert s.allowed_tasks(3).tolist() == [B, C]  # group 1, j=2: A (T=1) reduced
+    assert s.allowed_tasks(4).tolist() == [C]  # j=3: A and B reduced
 
 
 def test_goal_reached_several_times_takes_the_last() -> None:
@@ -93,8 +93,11 @@ def test_excursion_between_snapshots_keeps_task_selectable() -> None:
     # eq. 7 as printed puts T_C = 1 (C is home at snapshots 1..3); C is the target task of g(2)
     assert last.T_snapshot[C] == 1
     assert last.T[C] == 2
-    m = int(np.nonzero(s.times == 5)[0][0])  # aiming at g(3) from g(2)
+    m = int(np.nonzero(s.times == 4)[0][0])  # aiming at g(2) from g(1): C's return is still to come
     assert C in s.allowed_tasks(m).tolist()
+    # from g(2) on, C stays home until the group's end: reduced
+    m = int(np.nonzero(s.times == 5)[0][0])
+    assert s.allowed_tasks(m).tolist() == [B]
 
 
 def test_series_must_end_at_goal() -> None:

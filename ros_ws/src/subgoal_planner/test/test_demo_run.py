@@ -8,6 +8,7 @@ import time
 from pathlib import Path
 
 import pytest
+from subgoal_planner.core.library import LIBRARY_SCHEMA
 from subgoal_planner.core.scenario import load_scenario
 from subgoal_planner.demo import run
 from subgoal_planner.demo.library import default_library_path, needs_library
@@ -55,7 +56,8 @@ def test_param_text() -> None:
 def test_library_path_carries_the_content_hash() -> None:
     scen = load_scenario("field3")
     path = default_library_path(ROOT, scen)
-    assert path == ROOT / "libraries" / f"field3-{scen.content_hash()[:12]}.npz"
+    # and the library schema: a library of an older schema is a cache to rebuild, not an error
+    assert path == ROOT / "libraries" / f"field3-{scen.content_hash()[:12]}-s{LIBRARY_SCHEMA}.npz"
     assert needs_library(scen)
     assert not needs_library(scen.subset(["A"]))
 
@@ -100,7 +102,8 @@ def test_stop_processes_signals_then_kills(tmp_path: Path) -> None:
     # explicit: a process started in the background by a non-interactive shell inherits SIGINT ignored
     polite = "import signal, time; signal.signal(signal.SIGINT, signal.default_int_handler); " \
              "print('READY' + '!', flush=True); time.sleep(60)"
-    procs = [ManagedProcess(name, [sys.executable, "-c", code], os.environ, tmp_path / "logs")
+    env = {**os.environ, "PYTHONFAULTHANDLER": "1"}
+    procs = [ManagedProcess(name, [sys.executable, "-c", code], env, tmp_path / "logs")
              for name, code in (("stubborn", ignore), ("polite", polite))]
     deadline = time.monotonic() + 30
     while time.monotonic() < deadline and not all("READY!" in p.tail() for p in procs):
@@ -108,11 +111,14 @@ def test_stop_processes_signals_then_kills(tmp_path: Path) -> None:
     t0 = time.monotonic()
     ended = stop_processes(procs, timeout_s=5.0, sig=signal.SIGINT)
     assert time.monotonic() - t0 < 15
-    assert {k: v["end"] for k, v in ended.items()} == {"stubborn": "killed (SIGKILL after 5 s)",
-                                                       "polite": f"exit {-signal.SIGINT}"}
+    assert {k: v["end"] for k, v in ended.items()} == {
+        "stubborn": "killed (SIGABRT, then SIGKILL, after 5 s; stacks in its log)",
+        "polite": f"exit {-signal.SIGINT}"}
     assert ended["polite"]["pid"] == procs[1].pid
     assert not any(p.alive() for p in procs)
     assert (tmp_path / "logs" / "polite.log").read_text().startswith("$ ")
+    # where the straggler hung, for the post-mortem
+    assert 'File "<string>", line 1' in (tmp_path / "logs" / "stubborn.log").read_text()
 
 
 @pytest.mark.parametrize(("exploration", "executive", "over"), [

@@ -57,7 +57,7 @@ def test_header_counts_and_round_trip(small: tuple[Library, Path]) -> None:
     lib, path = small
     loaded = load_library(path, load_scenario("field3"))
     h = loaded.header
-    assert h["schema"] == 1 and h["scenario"] == "field3" and h["series"] == 12 and h["failed"] == 0
+    assert h["schema"] == 2 and h["scenario"] == "field3" and h["series"] == 12 and h["failed"] == 0
     assert [s["series"] for s in h["sets"]] == [3, 3, 3, 3]
     for key, gs in lib.sets.items():
         np.testing.assert_allclose(loaded.sets[key].states, gs.states, atol=1e-6)  # stored as float32
@@ -94,8 +94,8 @@ def test_bad_files_are_rejected_with_a_clear_message(small: tuple[Library, Path]
     flipped[mid : mid + 64] = bytes(64)
     (tmp_path / "flip.npz").write_bytes(bytes(flipped))
     cases["flip.npz"] = "corrupt"
-    _rewrite(path, tmp_path / "v2.npz", {"schema": 2})
-    cases["v2.npz"] = "library schema 2"
+    _rewrite(path, tmp_path / "v1.npz", {"schema": 1})
+    cases["v1.npz"] = "library schema 1"
     (tmp_path / "text.npz").write_text("not a library", encoding="utf-8")
     cases["text.npz"] = "corrupt or truncated"
     buf = io.BytesIO()

@@ -60,10 +60,15 @@ class Series:
 
 
 def reduction_mask(T: IntArray, j: int) -> BoolArray:
-    """Eq. 7: aiming at g(j) from g(j-1) within a group, the completed tasks T_i < j - 1 are
-    reduced; tasks that never change on the group's prefix (T_i = 0) are completed for the
-    whole group."""
-    return np.asarray((T > 0) & (j - 1 <= T))
+    """Eq. 7: aiming at g(j) from g(j-1) within a group, the tasks completed at g(j-1) or earlier
+    (T_i <= j - 1) are reduced; tasks that never change on the group's prefix (T_i = 0) are
+    completed for the whole group.
+
+    The inequality as printed (T_i < j at goal j) would leave selectable, for one more goal, the
+    task completed at g(j-1) itself. By eqs. 3-4 its object never moves again within the group
+    (T_i is its last arrival at the group-goal configuration, where it still is at the group's
+    end), so selecting it can only undo work: it is reduced here."""
+    return np.asarray((T > 0) & (j <= T))
 
 
 def completion_index(tasks: IntArray, n_tasks: int) -> IntArray:

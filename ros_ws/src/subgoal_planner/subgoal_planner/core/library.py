@@ -40,7 +40,7 @@ from .scenario import Scenario, scenario_from_mapping
 from .trial import random_search
 from .world import PlannerConfig, TransferStatus, World
 
-LIBRARY_SCHEMA = 1
+LIBRARY_SCHEMA = 2  # 2: the reduction masks reduce the task completed at the goal just reached (eq. 7)
 DEFAULT_RHO = 0.25
 IntArray = NDArray[np.int64]
 

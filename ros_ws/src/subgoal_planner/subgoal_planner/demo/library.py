@@ -1,4 +1,4 @@
-"""The executive's subgoal library on first use: `libraries/<scenario>-<content hash[:12]>.npz`.
+"""The executive's subgoal library on first use: `libraries/<scenario>-<content hash[:12]>-s<library schema>.npz`.
 
 The file name carries the scenario's content hash, so a changed scenario gets a new library.
 A missing library is built (2000 initial states per goal set, seed 1, as
@@ -13,7 +13,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from ..core.library import LibraryError, build_library, goal_sets, load_library
+from ..core.library import LIBRARY_SCHEMA, LibraryError, build_library, goal_sets, load_library
 from ..core.scenario import Scenario
 
 INITIAL_STATES = 2000
@@ -22,7 +22,7 @@ SEED = 1
 
 def default_library_path(root: Path, scen: Scenario) -> Path:
     """Where the demo keeps the library of `scen` in the repository (gitignored)."""
-    return root / "libraries" / f"{scen.name}-{scen.content_hash()[:12]}.npz"
+    return root / "libraries" / f"{scen.name}-{scen.content_hash()[:12]}-s{LIBRARY_SCHEMA}.npz"
 
 
 def needs_library(scen: Scenario) -> bool:

@@ -158,22 +158,30 @@ class ManagedProcess:
         return "\n".join(text.rstrip().splitlines()[-lines:])
 
 
-def stop_processes(procs: Iterable[ManagedProcess], timeout_s: float, sig: int = signal.SIGINT
-                   ) -> dict[str, dict[str, Any]]:
-    """Signal all at once, wait up to `timeout_s` for all, SIGKILL the stragglers.
+def stop_processes(procs: Iterable[ManagedProcess], timeout_s: float, sig: int = signal.SIGINT,
+                   dump_s: float = 2.0) -> dict[str, dict[str, Any]]:
+    """Signal all at once, wait up to `timeout_s` for all, then SIGABRT the stragglers (a Python
+    process started with PYTHONFAULTHANDLER=1 writes every thread's stack to its log: the reason it
+    hung) and SIGKILL what is still alive `dump_s` later.
 
-    Returns name -> {"pid", "end"}: how it ended ("exit 0", "exit 1", "killed (SIGKILL after 10 s)")."""
+    Returns name -> {"pid", "end"}: how it ended ("exit 0", "exit 1", "killed (SIGABRT, then SIGKILL, ...)")."""
     procs = list(procs)
     for p in procs:
         p.signal(sig)
     end = time.monotonic() + timeout_s
     while time.monotonic() < end and any(p.alive() for p in procs):
         time.sleep(0.05)
+    stragglers = [p for p in procs if p.alive()]
+    for p in stragglers:
+        p.signal(signal.SIGABRT)
+    end = time.monotonic() + dump_s
+    while time.monotonic() < end and any(p.alive() for p in stragglers):
+        time.sleep(0.05)
     out: dict[str, dict[str, Any]] = {}
     for p in procs:
-        if p.alive():
+        if p in stragglers:
             p.kill()
-            how = f"killed (SIGKILL after {timeout_s:g} s)"
+            how = f"killed (SIGABRT, then SIGKILL, after {timeout_s:g} s; stacks in its log)"
         else:
             how = "killed" if p.killed else f"exit {p.returncode()}"
         out[p.name] = {"pid": p.pid, "end": how}

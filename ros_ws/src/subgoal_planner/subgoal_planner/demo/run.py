@@ -9,7 +9,8 @@ use, starts the recorder (`subgoal-bag record --all --use-sim-time -o <out>/bag`
 `driver`, `perception`, `explorer` and `executive`, and watches the run from its own node. The
 run ends when the explorer is `done` (field covered, back at the start) and the executive is
 `done` (or idle with every object at its goal), when a node dies, at `--timeout-s` (wall seconds) or
-on Ctrl-C / SIGTERM. Then the nodes get SIGINT (SIGKILL after a grace period): the simulator first
+on Ctrl-C / SIGTERM. Then the nodes get SIGINT (after a grace period SIGABRT, so that a hung node
+writes its threads' stacks to its log, then SIGKILL): the simulator first
 (the clock and the sensor streams stop, so nothing moves), then the recorder, which takes what
 it has fallen behind on while every other publisher is still there, then the rest. `<out>/`
 receives `summary.json`, `trajectory.png`, the bag and `logs/<node>.log`.
@@ -42,7 +43,7 @@ from .summary import executive_finished
 PROG = "subgoal-demo"
 NODE_NAMES = ("sim", "driver", "perception", "explorer", "executive")
 FINISH_HOLD_S = 2.0  # wall s the end condition must hold (the last messages arrive meanwhile)
-STOP_GRACE_S = 15.0  # wall s a node gets after SIGINT before SIGKILL
+STOP_GRACE_S = 15.0  # wall s a node gets after SIGINT before SIGABRT (stack dump) and SIGKILL
 RECORDER_DRAIN_S = 60.0  # wall s the recorder may take to catch up after SIGINT (`subgoal-bag record --drain-s`)
 RECORDER_GRACE_S = 120.0  # the recorder catches up, writes its cache and metadata.yaml
 RECORDER_READY_S = 30.0
@@ -81,7 +82,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scenario", default="field3", help="built-in scenario name or YAML path (default field3)")
     p.add_argument("--out", type=Path, help="output directory (default runs/<UTC timestamp> in the repository)")
     p.add_argument("--library", type=Path,
-                   help="subgoal library file (default libraries/<scenario>-<hash>.npz, built on first use)")
+                   help="subgoal library file (default libraries/<scenario>-<hash>-s<schema>.npz, built on first use)")
     p.add_argument("--timeout-s", type=_positive, default=300.0, help="wall seconds before giving up (default 300)")
     p.add_argument("--real-time-factor", type=_non_negative, default=0.0,
                    help="sim speed / wall speed for the simulator; 0 = as fast as possible (default)")
@@ -252,7 +253,7 @@ def run_demo(opts: RunOptions) -> int:
         raise SetupError(str(exc)) from None
     try:
         env = rd.loopback_env(domain, sourced_env(install))
-        env.update(PYTHONUNBUFFERED="1", RCUTILS_COLORIZED_OUTPUT="0")
+        env.update(PYTHONUNBUFFERED="1", RCUTILS_COLORIZED_OUTPUT="0", PYTHONFAULTHANDLER="1")
         # this process talks DDS too: the same loopback-only settings before rclpy starts
         for key in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "FASTRTPS_DEFAULT_PROFILES_FILE",
                     "FASTDDS_DEFAULT_PROFILES_FILE"):
