@@ -112,3 +112,31 @@ def test_angles_compared_modulo_two_pi() -> None:
     goal[:, 2] = 2 * np.pi  # same orientation as 0
     s = acquire(states, goal)
     assert s.times.tolist() == [1, 2, 3]
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_reduced_objects_stay_put_in_the_source_run(seed: int) -> None:
+    """The reason the task completed at g(j-1) may be reduced: between two goals of a group the run
+    the series came from moved only tasks that are still allowed, so the reduction never forbids
+    the way the run itself went. Checked on real trial-and-error runs of paper3."""
+    from subgoal_planner.core.scenario import load_scenario
+    from subgoal_planner.core.trial import random_search
+    from subgoal_planner.core.world import World, same_configs
+
+    scen = load_scenario("paper3")
+    world = World.from_scenario(scen)
+    goal = scen.goal_state()
+    run = random_search(world, scen.start_state(), np.array(scen.robot_start), goal, np.random.default_rng(seed),
+                        record=True)
+    assert run.reached and run.states is not None
+    s = acquire(run.states, goal)
+    checked = 0
+    for m in range(1, len(s)):
+        if s.group[m] != s.group[m - 1]:
+            continue
+        reduced = np.nonzero(~s.allowed[m] & (s.groups[s.group[m]].T > 0))[0]
+        window = run.states[s.times[m - 1]: s.times[m] + 1]
+        for i in reduced:
+            assert same_configs(window[:, i], window[0, i][None, :]).all(), (m, i)
+            checked += 1
+    assert checked > 0
