@@ -37,10 +37,13 @@ def run_once(scenario: str, seed: int, out: Path, library: str | None, timeout_s
                                                          + proc.stderr.strip()[-300:]}
     s = json.loads(path.read_text())
     kinds = [e["type"] for e in s.get("timeline", [])]
+    # a node that did not stop on SIGINT: its log ends with its threads' stacks (SIGABRT before SIGKILL)
+    killed = {n: (out / "logs" / f"{n}.log").read_text(errors="replace").splitlines()[-40:]
+              for n, p in s.get("processes", {}).items() if str(p.get("end", "")).startswith("killed")}
     return {"seed": seed, "success": bool(s["success"]), "moving_distance_m": s.get("moving_distance_m"),
             "wall_time_s": s.get("wall_time_s"), "sim_time_s": s.get("sim_time_s"),
             "interruptions": kinds.count("interrupted"), "selections": kinds.count("selected"),
-            "reason": s.get("reason", "")}
+            "reason": s.get("reason", ""), "killed": killed}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -67,6 +70,8 @@ def main(argv: list[str] | None = None) -> int:
             print(f"run {k + 1}/{a.runs} seed {seed}: {verdict}, {r.get('moving_distance_m')} m, wall "
                   f"{r.get('wall_time_s')} s, sim {r.get('sim_time_s')} s, {r.get('interruptions')} interruption(s)"
                   + ("" if r["success"] else f": {r['reason'][:200]}"), flush=True)
+            for name, tail in r.get("killed", {}).items():
+                print(f"  {name} did not stop on SIGINT; the end of its log:\n    " + "\n    ".join(tail), flush=True)
     ok = [r for r in results if r["success"]]
     print(f"{a.scenario}: {len(ok)}/{len(results)} succeeded"
           + (f"; mean moving distance {sum(r['moving_distance_m'] for r in ok) / len(ok):.1f} m, mean wall "

@@ -445,7 +445,7 @@ class Explorer:
     def _is_new(self, c: Candidate) -> bool:
         if near_known_object(c.x, c.y, self.objects, self.cfg.object_margin):
             return False
-        if any(math.hypot(c.x - hx, c.y - hy) <= self.cfg.candidate_merge_dist for hx, hy in self.handled):
+        if any(self._same_candidate(hx, hy, c) for hx, hy in self.handled):
             return False
         return all(self._due(d) for d in self.deferred if self._same_candidate(d.x, d.y, c))
 
@@ -470,8 +470,7 @@ class Explorer:
         task.tried.append(task.current.pose[:2])
         rest = [p for p in task.poses[1:]
                 if all(math.hypot(p.pose[0] - x, p.pose[1] - y) >= 0.15 for x, y in task.tried)]
-        still_reported = any(math.hypot(c.x - task.cand.x, c.y - task.cand.y) <= self.cfg.candidate_merge_dist
-                             for c in self.candidates)
+        still_reported = any(self._same_candidate(task.cand.x, task.cand.y, c) for c in self.candidates)
         if task.tries < self.cfg.approach_attempts and rest and still_reported:
             task.poses = rest
             self.phase = Phase.APPROACHING
