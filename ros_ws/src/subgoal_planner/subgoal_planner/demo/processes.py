@@ -11,6 +11,7 @@ from __future__ import annotations
 import contextlib
 import importlib.util
 import os
+import resource
 import signal
 import subprocess
 import time
@@ -173,6 +174,8 @@ def stop_processes(procs: Iterable[ManagedProcess], timeout_s: float, sig: int =
         time.sleep(0.05)
     stragglers = [p for p in procs if p.alive()]
     for p in stragglers:
+        with contextlib.suppress(OSError, AttributeError):
+            resource.prlimit(p.pid, resource.RLIMIT_CORE, (0, 0))  # the stack, not a core file in its cwd
         p.signal(signal.SIGABRT)
     end = time.monotonic() + dump_s
     while time.monotonic() < end and any(p.alive() for p in stragglers):
