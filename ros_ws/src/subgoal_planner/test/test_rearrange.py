@@ -87,3 +87,32 @@ def test_a_banned_move_of_the_only_object_is_stuck_not_a_random_walk(lib: Librar
     assert first.kind is DecisionKind.DIRECT and first.move is not None
     again = r.decide(state, robot, banned={move_key(first.move)})
     assert again.kind is DecisionKind.STUCK and again.move is None
+
+
+def test_a_planned_detour_is_carried_out_not_replanned(lib: Library, monkeypatch: pytest.MonkeyPatch) -> None:
+    """No direct transition reaches the next goal, so a temporary move clears the way: the rest of
+    that plan follows, towards the same goal, with no reselection. (Off the series after the
+    temporary move, a fresh selection could head elsewhere and move the same object again and again.)"""
+    import subgoal_planner.core.rearrange as rearrange
+
+    scen = load_scenario("field3")
+    world = World.from_scenario(scen)
+    state, robot = fresh_initial_states(world, scen, lib, seed=4, count=1)[0]
+    real = rearrange.farthest_transition
+    monkeypatch.setattr(rearrange, "farthest_transition", lambda *args, **kwargs: None)  # the way is blocked
+    r = Rearranger(world, scen.goal_state(), lib, np.random.default_rng(1))
+    first = r.decide(state, robot)
+    monkeypatch.setattr(rearrange, "farthest_transition", real)
+    assert first.kind is DecisionKind.DETOUR and first.move is not None and first.selection is not None
+    assert first.move.purpose is Purpose.TEMPORARY and first.series_index is not None
+    assert first.reason == "a temporary move clears the way"
+    aim = first.selection.series.states[first.series_index]
+    res = world.transfer(state, robot, first.move.obj, first.move.target)
+    assert res.status is TransferStatus.DONE
+    decisions, final = run(r, world, res.state, res.robot)
+    moves = [d for d in decisions if d.move is not None]
+    assert moves[0].kind is DecisionKind.LIBRARY and moves[0].series_index == first.series_index
+    assert moves[0].move is not None and same_configs(moves[0].move.target, aim[moves[0].move.obj])
+    assert not any(d.reselected for d in decisions)
+    assert {d.selection.series_id for d in decisions if d.selection is not None} == {first.selection.series_id}
+    assert decisions[-1].kind is DecisionKind.DONE and same_configs(final, scen.goal_state()).all()

@@ -207,6 +207,13 @@ class Rearranger:
         moves = plan_with_detour(self.world, state, robot, target, self.rng) if avoid is None else None
         if moves is not None:
             i, conf = moves[0]
+            if index is not None and self.selection is not None:
+                # the rest of the detour's plan is what made it feasible: carry it out next. Off the
+                # series after the temporary move, a fresh selection would plan another detour, towards
+                # another goal, and the robot could shuffle one object from one temporary place to the next
+                expected = state.copy()
+                expected[i] = conf
+                self._pending = (index, [k for k, _ in moves[1:]], expected)
             return Decision(DecisionKind.DETOUR, Move(i, conf, Purpose.TEMPORARY), self.selection, reselected, index,
                             reason="a temporary move clears the way")
         # the paper's fallback: a random feasible action of a task that is not at its target
