@@ -1,6 +1,8 @@
 """The executive's decisions (core.rearrange) on field3: one object, the library, reselection."""
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 from subgoal_planner.core.library import Library, build_library, fresh_initial_states
@@ -116,3 +118,38 @@ def test_a_planned_detour_is_carried_out_not_replanned(lib: Library, monkeypatch
     assert not any(d.reselected for d in decisions)
     assert {d.selection.series_id for d in decisions if d.selection is not None} == {first.selection.series_id}
     assert decisions[-1].kind is DecisionKind.DONE and same_configs(final, scen.goal_state()).all()
+
+
+BOXED = """\
+name: boxed
+field: {width: 3.0, height: 2.0}
+cell: 0.05
+robot: {radius: 0.2, start: [0.4, 0.4, 0.0]}
+objects:
+  - {id: A, size: [0.3, 0.3], start: [1.0, 1.6, 0.0], goal: [2.05, 1.0, 0.0], holding: [-0.4, 0.0, 0.0]}
+  - {id: B, size: [0.4, 0.3], start: [2.5, 1.0, 0.0], goal: [1.0, 1.0, 0.0], holding: [-0.45, 0.0, 0.0]}
+"""
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_an_object_at_its_goal_that_blocks_another_goes_aside(tmp_path: Path, seed: int) -> None:
+    """A stands at its goal, on B's holding pose: B cannot be lifted, and only moving A (which is
+    where it should be) frees it. The rearranger moves A aside, B to its goal, A back; it used to
+    consider only objects away from their targets and was STUCK for good."""
+    path = tmp_path / "boxed.yaml"
+    path.write_text(BOXED)
+    scen = load_scenario(str(path))
+    world = World.from_scenario(scen)
+    state = scen.start_state().copy()
+    state[0] = scen.goal_state()[0]
+    robot = np.array(scen.robot_start)
+    assert world.transfer(state, robot, 1, scen.goal_state()[1]).status is not TransferStatus.DONE
+    r = Rearranger(world, scen.goal_state(), None, np.random.default_rng(seed))
+    decisions, final = run(r, world, state, robot)
+    first = decisions[0]
+    assert first.kind is DecisionKind.DETOUR and first.move is not None
+    assert first.move.obj == 0 and first.move.purpose is Purpose.TEMPORARY
+    assert decisions[-1].kind is DecisionKind.DONE and same_configs(final, scen.goal_state()).all()
+    assert all(d.kind is not DecisionKind.STUCK for d in decisions)
+    # A aside (once, or twice when no planned detour came up), B to its goal, A back, done
+    assert len(decisions) <= 5 and [d.move.obj for d in decisions[-3:-1] if d.move is not None] == [1, 0]

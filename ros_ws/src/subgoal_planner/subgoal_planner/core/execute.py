@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .acquire import Series
+from .acquire import IntArray, Series
 from .geometry import FloatArray
 from .trial import SearchStatus, random_search
 from .world import World
@@ -132,14 +132,16 @@ def plan_with_detour(
     target: FloatArray,
     rng: np.random.Generator,
     temporaries: int = 8,
+    movers: IntArray | None = None,
 ) -> list[tuple[int, FloatArray]] | None:
     """Moves [(object, configuration), ...] reaching `target` with one temporary move first: an
-    object that differs goes to one of `temporaries` random free configurations, then the others
-    (and it) go straight to the target (`plan_transition`). None when no such plan is found."""
+    object that differs (or one of `movers`) goes to one of `temporaries` random free
+    configurations, then the others (and it) go straight to the target (`plan_transition`). None
+    when no such plan is found."""
     from .world import TransferStatus, same_configs
 
     every = np.arange(len(state))
-    for j in np.nonzero(~same_configs(state, target))[0]:
+    for j in np.nonzero(~same_configs(state, target))[0] if movers is None else movers:
         for _ in range(temporaries):
             temp = world.random_temporary(int(j), rng)
             res = world.transfer(state, robot, int(j), temp)
