@@ -390,3 +390,29 @@ def test_a_reflector_seen_while_carrying_is_read_after_the_transfer(launch: Any,
     front = [p for p in fake.approaches if math.hypot(p[0] - 1.65, p[1] - 2.3) <= 0.8]
     assert front and abs(math.remainder(float(front[0][2]) - math.pi, 2 * math.pi)) < 0.6
     assert "(1.75, 1.20)" not in exe.log()
+
+
+def test_a_new_object_while_carrying_interrupts_and_reselects(launch: Any, probe: Any, library: Path) -> None:
+    """Issue 6's interruption, at node level where its timing is the test's: B is recognized while A
+    is on the lift. The executive sets A down at the next free place (an 'interrupted' event with
+    where), reselects from the library for {A, B}, and finishes both."""
+    probe.subscribe("/executive/events", String, QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
+    probe.subscribe("/executive/state", String, LATCHED)
+    fake = FakeRobot(probe, "field3", ["A"])
+    exe = launch("subgoal_planner", "executive", params={"scenario": "field3", "library": str(library)})
+    probe.wait_for(lambda: fake.carrying == "A", 120, "A lifted")
+    fake.recognize("B")
+    probe.wait_for(lambda: all(fake.at_goal(o) for o in "AB") and fake.carrying is None
+                   and (state(probe) or {}).get("all_at_goal"), 180, "A and B at their goals")
+    assert exe.alive()
+    ev = events(probe)
+    found = next(e for e in ev if e["type"] == "discovered" and e["id"] == "B")
+    interrupted = [e for e in ev if e["type"] == "interrupted"]
+    assert len(interrupted) == 1, interrupted
+    assert interrupted[0]["id"] == "A" and interrupted[0]["reason"] == "new object while carrying"
+    assert interrupted[0]["dropped_at"] is not None and interrupted[0]["t"] >= found["t"]
+    assert any(e["type"] == "selected" and e["kind"] == "library" and e["goal_set"] == ["A", "B"]
+               and e["t"] >= interrupted[0]["t"] for e in ev), ev
+    done = [e for e in ev if e["type"] == "task_done"]
+    # set down where it was interrupted (the double moves instantly: that is at A's goal already)
+    assert done[0]["id"] == "A" and done[0]["to"] == pytest.approx(interrupted[0]["dropped_at"], abs=1e-3), done
