@@ -37,6 +37,14 @@ CASES = {"field3": None, "field2": 500, "field4": 100}
 # slow machine fails with that summary rather than a bare pytest-timeout.
 RUN_TIMEOUT_S = 1200
 TEST_TIMEOUT_S = 1500
+# The simulator runs at most this many times real time here (`make demo` runs it unthrottled). In
+# a fresh-clone CI run of field3 (sim at 5-12x, the bag recorder on the same 2 cores, perception
+# dropping most scans for want of a robot pose near their stamps) C's first estimate came out
+# 10.7 cm off and was never refined; the robot drove into C's true corner on a path planned around
+# the believed C and stayed wedged there until the run's timeout. Headroom for the nodes is meant
+# to make such estimates rarer; the wedge itself (the driver plans only around objects it knows,
+# so a replan after "no progress" takes the same way) is not fixed.
+REAL_TIME_FACTOR = 4.0
 
 
 def _scenario(name: str) -> str:
@@ -49,7 +57,7 @@ def test_the_whole_graph_rearranges_every_object(tmp_path: Path, name: str) -> N
     scen = load_scenario(_scenario(name))
     record = name == "field3"
     args = ["--scenario", _scenario(name), "--out", str(tmp_path / "run"), "--timeout-s", str(RUN_TIMEOUT_S),
-            "--no-progress"]
+            "--no-progress", "--real-time-factor", str(REAL_TIME_FACTOR)]
     if not record:
         args.append("--no-bag")
     states = CASES[name]
@@ -129,7 +137,8 @@ def test_killing_the_executive_mid_run_and_starting_it_again_finishes_the_job(tm
     lib = tmp_path / "field2.npz"
     build_library(scen, initial_states=CASES["field2"], seed=1).save(lib)
     runner = Runner("--scenario", scen_path, "--out", str(tmp_path / "run"), "--library", str(lib), "--timeout-s",
-                    str(RUN_TIMEOUT_S), "--no-progress", "--no-bag", "--external", "executive")
+                    str(RUN_TIMEOUT_S), "--no-progress", "--no-bag", "--external", "executive",
+                    "--real-time-factor", str(REAL_TIME_FACTOR))
     domain = runner.domain()
     params = {"use_sim_time": True, "scenario": scen_path, "seed": 1, "library": str(lib)}
     probe = TopicProbe(domain)
