@@ -1,9 +1,10 @@
 """Issue 6's integration bar: the whole node graph (sim, driver, perception, explorer, executive,
 each its own process, under `subgoal-demo`) rearranges every object: on field3, on the 2-object
 fixture tests/fixtures/scenarios/field2.yaml and on the 4-object fixture field4.yaml (goals in a
-bay forcing the order A, B, C, D), so nothing is tied to one layout. field4 is the slowest case
-(43-150 s of wall time a run on the development machine, about 1.7 times that on CI;
-`benchmarks/bench_graph.py` measures its rate over several seeds).
+bay forcing the order A, B, C, D), so nothing is tied to one layout. The simulator runs at most
+4x real time here (REAL_TIME_FACTOR below; a field3 run with the bag: 221 s simulated in 67 s of
+wall time on the development machine); `benchmarks/bench_graph.py` measures the success rate over
+several seeds, unthrottled.
 
 Asserted from the run's summary.json (ground truth from /sim/objects and /sim/robot_pose) and the
 executive's events: every object ends within 5 cm and 5 deg of its goal; each was discovered once,
@@ -114,7 +115,8 @@ def test_the_whole_graph_rearranges_every_object(tmp_path: Path, name: str) -> N
 
     if record:
         assert summary["processes"]["recorder"]["end"] == "exit 0"
-        offline = analyse(tmp_path / "run" / "bag", "--at", "300")
+        # a snapshot half-way (a run at the tests' 4x real time takes ~220 s of sim time, unthrottled ~900 s)
+        offline = analyse(tmp_path / "run" / "bag", "--at", f"{summary['sim_time_s'] / 2:.1f}")
         assert offline["moving_distance_m"] == pytest.approx(summary["moving_distance_m"], rel=0.01)
         assert offline["objects"] == summary["objects"]
         assert offline["robot_final"] == pytest.approx(summary["robot_final"], abs=0.01)
