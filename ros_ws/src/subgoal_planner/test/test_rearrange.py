@@ -1,13 +1,11 @@
 """The executive's decisions (core.rearrange) on field3: one object, the library, reselection."""
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 from subgoal_planner.core.library import Library, build_library, fresh_initial_states
 from subgoal_planner.core.rearrange import DecisionKind, Purpose, Rearranger
-from subgoal_planner.core.scenario import load_scenario
+from subgoal_planner.core.scenario import load_scenario, parse_scenario
 from subgoal_planner.core.world import TransferStatus, World, same_configs
 
 
@@ -132,13 +130,11 @@ objects:
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
-def test_an_object_at_its_goal_that_blocks_another_goes_aside(tmp_path: Path, seed: int) -> None:
+def test_an_object_at_its_goal_that_blocks_another_goes_aside(seed: int) -> None:
     """A stands at its goal, on B's holding pose: B cannot be lifted, and only moving A (which is
     where it should be) frees it. The rearranger moves A aside, B to its goal, A back; it used to
     consider only objects away from their targets and was STUCK for good."""
-    path = tmp_path / "boxed.yaml"
-    path.write_text(BOXED)
-    scen = load_scenario(str(path))
+    scen = parse_scenario(BOXED, "boxed.yaml")
     world = World.from_scenario(scen)
     state = scen.start_state().copy()
     state[0] = scen.goal_state()[0]

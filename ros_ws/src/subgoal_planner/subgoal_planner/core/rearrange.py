@@ -205,11 +205,12 @@ class Rearranger:
     def _detour_or_stuck(self, state: FloatArray, robot: FloatArray, target: FloatArray, index: int | None,
                          reselected: bool = False, avoid: int | None = None) -> Decision:
         moves = plan_with_detour(self.world, state, robot, target, self.rng) if avoid is None else None
-        at_target = np.nonzero(same_configs(state, target))[0]
-        if moves is None and avoid is None and 0 < len(at_target) < len(state):
+        if moves is None and avoid is None:
             # an object already where it should be may be what blocks the others (it stands on a
             # holding pose or in the only way): it goes aside and comes back
-            moves = plan_with_detour(self.world, state, robot, target, self.rng, movers=at_target)
+            at_target = np.nonzero(same_configs(state, target))[0]
+            if 0 < len(at_target) < len(state):
+                moves = plan_with_detour(self.world, state, robot, target, self.rng, movers=at_target)
         if moves is not None:
             i, conf = moves[0]
             if index is not None and self.selection is not None:
@@ -229,7 +230,7 @@ class Rearranger:
                 return Decision(DecisionKind.STUCK, None, self.selection, reselected, index,
                                 reason="the only object's move failed (something not recognized may be in the way)")
         # then, as the paper's trial and error does, any task: an object at its target may block the rest
-        others = np.array([i for i in range(len(state)) if i not in set(todo.tolist()) and i != avoid], dtype=np.int64)
+        others = np.setdiff1d(np.arange(len(state)), np.append(todo, [] if avoid is None else [avoid]))
         for tasks in (todo, others):
             for _ in range(64 if len(tasks) else 0):
                 i = int(tasks[self.rng.integers(len(tasks))])
