@@ -108,13 +108,16 @@ def _blocked_bay() -> Scenario:
 def test_an_object_the_driver_does_not_know_blocks_the_goal(loops: list[ClosedLoop]) -> None:
     loop = make(loops, _blocked_bay(), known=("A", "B", "C"), params={"stall_timeout": 3.0})
     st = loop.run_until_final(loop.goal(2.3, 3.175, 0.0), 120.0)
-    assert st.state is GoalState.BLOCKED and "no progress" in st.message
-    assert any("replanned: no progress" in s.message for s in loop.rec.statuses)
-    # told about D, the driver refuses the same goal at once
+    # at the stall the laser shows D, and the replan around it finds the bay closed
+    assert st.state is GoalState.BLOCKED and "replanning after no progress" in st.message, st
+    assert "no collision-free path" in st.message and "laser points of unknown obstacles" in st.message
+    assert len(loop.core.unknown_points(loop.world.time_ns)) > 10
+    # told about D, the driver refuses the same goal at once, and D explains what the laser saw
     loop.set_objects(["A", "B", "C", "D"])
     loop.build_world()
     st = loop.run_until_final(loop.goal(2.3, 3.175, 0.0), 5.0)
     assert st.state is GoalState.REFUSED and "no collision-free path" in st.message
+    assert len(loop.core.unknown_points(loop.world.time_ns)) == 0
 
 
 def test_objects_the_driver_does_not_know_do_not_spoil_localisation(loops: list[ClosedLoop]) -> None:
@@ -193,3 +196,45 @@ def test_a_lift_answered_after_the_driver_gave_up_is_taken_up_when_the_simulator
     st = loop.run_until_final(loop.goal(0.55, 2.15, math.pi / 2), 60.0)
     assert st.state is GoalState.REACHED and "carrying object A" in "".join(
         s.message for s in loop.rec.statuses if s.goal == st.goal)
+
+
+def _two_passages() -> Scenario:
+    """3 m x 2 m, a wall at x 1.4-1.6 from y 0.8 to 1.4: a lower and an upper passage. D (0.2 x 0.4)
+    stands in the lower passage at (1.5, 0.25), leaving 0.35 m above it: too narrow for the robot."""
+    return scenario_from_mapping({
+        "name": "two_passages", "field": {"width": 3.0, "height": 2.0}, "cell": 0.05,
+        "robot": {"radius": 0.2, "start": [0.4, 0.4, 0.0]},
+        "obstacles": [{"x": 1.4, "y": 0.8, "width": 0.2, "height": 0.6}],
+        "objects": [{"id": "D", "size": [0.2, 0.4], "start": [1.5, 0.25, 0.0], "goal": [0.9, 1.6, 0.0],
+                     "holding": [-0.4, 0.0, 0.0]}],
+    }, source="test:two_passages")
+
+
+@pytest.mark.parametrize("layer", ["on", "off"])
+def test_an_object_perceived_in_the_wrong_place_is_driven_around_once_the_laser_shows_it(
+        loops: list[ClosedLoop], layer: str) -> None:
+    """The wedge of a CI run: perception put an object 10 cm off, the path planned around the belief
+    ran into the real one, and the stall's replan took the same way. Here the driver believes D 0.6 m
+    to the right of where it is, so the lower passage looks open. At the stall, the laser's view of
+    D (no map wall, no known object explains it) makes the replan take the upper passage."""
+    params: dict[str, Any] = {"stall_timeout": 3.0}
+    if layer == "off":
+        params["unknown_obstacle_range"] = 0.0
+    loop = make(loops, _two_passages(), params=params)
+    d = loop.core.book.perceived["D"]
+    loop.core.on_objects([d.with_pose(np.array([2.1, 0.25, 0.0]))], loop.world.time_ns)
+    loop.build_world()
+    goal = (2.6, 0.4, 0.0)
+    st = loop.run_until_final(loop.goal(*goal), 120.0)
+    truth = np.array(loop.rec.truth)
+    if layer == "off":  # without the layer: the same way twice, then "blocked"
+        assert st.state is GoalState.BLOCKED and "no progress" in st.message, st
+        assert truth[:, 1].max() < 0.8
+        return
+    assert st.state is GoalState.REACHED, (st, loop.rec.log[-5:])
+    assert any("the laser sees" in s.message and "replanned" in s.message for s in loop.rec.statuses)
+    assert truth[:, 1].max() > 1.4 + 0.2  # it went by the upper passage
+    assert loop.truth_to(goal)[0] < 0.01
+    assert np.allclose(loop.world.object_pose("D"), [1.5, 0.25, 0.0], atol=0.01)  # D was not pushed away
+    # a later goal still plans around what the laser saw (kept for unknown_obstacle_keep)
+    assert len(loop.core.unknown_points(loop.world.time_ns)) > 0

@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 from subgoal_planner.core.scenario import parse_scenario
-from subgoal_planner.core.world import PlanStatus, TransferStatus, World
+from subgoal_planner.core.world import Obstacles, PlanStatus, TransferStatus, World
 
 OPEN = """
 name: open
@@ -92,6 +92,25 @@ def test_objects_block_paths() -> None:
     big = World(w.grid, w.occupied, w.robot_radius, ["W"], np.array([[0.2, 1.0]]), np.array([[-0.25, 0, 0]]))
     assert big.plan_empty(np.array([0.2, 0.5, 0.0]), np.array([1.8, 0.5, 0.0]), np.array([[1.0, 0.5, 0.0]])).status \
         is PlanStatus.NO_PATH
+
+
+def test_extra_obstacles_block_paths_like_objects_and_only_where_they_are() -> None:
+    """The door's gap (x 0.95-1.05, y 0.6-1.0) closed by small squares (what a laser sees): no path,
+    empty or carrying; the same squares elsewhere change nothing."""
+    w = world(WALL_WITH_DOOR)
+    away = np.array([[0.5, 0.7, 0.0]])  # A where it starts, off the way
+    a, b = np.array([0.3, 0.2, 0.0]), np.array([1.7, 0.2, 0.0])
+    ys = np.arange(0.61, 1.0, 0.02)
+    door = Obstacles(np.column_stack([np.full(len(ys), 1.0), ys, np.zeros(len(ys))]), np.full((len(ys), 2), 0.02))
+    aside = Obstacles(door.poses + np.array([0.6, 0.0, 0.0]), door.sizes)  # x = 1.6: out of the way
+    assert w.plan_empty(a, b, away).ok
+    assert w.plan_empty(a, b, away, extra=door).status is PlanStatus.NO_PATH
+    assert w.plan_empty(a, b, away).ok  # nothing cached from the query with extras
+    with_aside = w.plan_empty(a, b, away, extra=aside)
+    assert with_aside.ok and with_aside.length == pytest.approx(w.plan_empty(a, b, away).length, abs=1e-9)
+    hold = np.array([0.25, 0.7, 0.0])
+    assert w.plan_carry(0, hold, np.array([1.35, 0.8, 0.0]), away).ok
+    assert w.plan_carry(0, hold, np.array([1.35, 0.8, 0.0]), away, extra=door).status is PlanStatus.NO_PATH
 
 
 def test_loaded_robot_cannot_turn_in_a_corridor_but_can_in_the_open() -> None:

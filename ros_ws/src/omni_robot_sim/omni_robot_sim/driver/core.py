@@ -8,7 +8,10 @@ the goal life cycle:
 - while active, `tick` (the control timer) follows the path. It replans when the known objects
   change (an object appears or moves more than `object_move_threshold`, at most every
   `replan_interval`) or a new World was built; a failed replan gives "blocked". It watches
-  progress: no progress for `stall_timeout` replans once, then gives "blocked";
+  progress: no progress for `stall_timeout` replans once, then gives "blocked". The stall's replan
+  plans around what the newest scan sees near the robot that neither the map nor a known object
+  explains (the unknown-obstacle layer: an object perception has put in the wrong place, or one it
+  has not reported), and later plans keep those points for `unknown_obstacle_keep`;
 - "reached" when the follower is within tolerance; "aborted" on cancel or a newer goal;
 - lift/lower results switch planning between the empty and the carrying footprint.
 
@@ -25,20 +28,23 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 from numpy.typing import NDArray
-from subgoal_planner.core.geometry import compose, rect_corners
+from subgoal_planner.core.geometry import compose, point_rect_distance, rect_corners
 from subgoal_planner.core.world import World
 
 from .control import Command, ControlSettings, HeadingMode, PathFollower, Phase
 from .goals import Goal, GoalState, ProgressMonitor, Status
-from .localization import Localizer, LocalizerSettings, MatchSettings, ScanMatcher, ScanOutcome, ScanUpdate
+from .localization import Localizer, LocalizerSettings, MatchSettings, ScanMatcher, ScanOutcome, ScanUpdate, transform
 from .localization import SignedDistanceField as Sdf
 from .maps import MapGrid
 from .params import DriverParams
 from .planning import DriverPlan, DriverPlanner, KnownObject, ObjectBook, PlanOutcome, moved_objects, world_key
 
 FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
 STOP_TICKS = 3  # zero commands sent after a goal ends (then silence: the sim's watchdog holds the base)
 MAX_SCAN_WAIT_NS = 500_000_000  # a scan waiting this long for its odometry is dropped
+UNKNOWN_SCAN_AGE_NS = 1_000_000_000  # a stall looks at the newest scan only if it is this recent
+UNKNOWN_LATTICE = 0.01  # m: one unknown-obstacle point is kept per lattice cell of this size
 
 ALREADY_CARRYING = "refused: already carrying object "  # the simulator's refusal of a second lift
 
@@ -57,6 +63,9 @@ class CoreConfig:
     replan_interval_ns: int
     object_move_threshold: float
     rescue_radius: float
+    unknown_range: float
+    unknown_margin: float
+    unknown_keep_ns: int
     pose_timeout_ns: int
     status_period_ns: int
     stall_ticks: int  # control ticks without progress a stall needs besides the time (half the nominal)
@@ -85,6 +94,9 @@ class CoreConfig:
             replan_interval_ns=round(p.replan_interval * 1e9),
             object_move_threshold=p.object_move_threshold,
             rescue_radius=p.rescue_radius,
+            unknown_range=p.unknown_obstacle_range,
+            unknown_margin=p.unknown_obstacle_margin,
+            unknown_keep_ns=round(p.unknown_obstacle_keep * 1e9),
             pose_timeout_ns=round(p.pose_timeout * 1e9),
             status_period_ns=round(1e9 / p.status_rate),
             stall_ticks=max(1, round(0.5 * p.stall_timeout * p.control_rate)),
@@ -125,6 +137,17 @@ def _same_goal(a: Goal, b: Goal) -> bool:
     return a.stamp == b.stamp and bool(np.allclose(a.pose, b.pose, atol=1e-3))
 
 
+def _lattice_firsts(pts: FloatArray) -> NDArray[np.int64]:
+    """Indices of the first point in each UNKNOWN_LATTICE cell."""
+    _, first = np.unique(np.floor(pts / UNKNOWN_LATTICE).astype(np.int64), axis=0, return_index=True)
+    return np.sort(first)
+
+
+def _thinned(pts: FloatArray) -> FloatArray:
+    """One point per UNKNOWN_LATTICE cell (the first), so a surface seen twice is not doubled."""
+    return pts[_lattice_firsts(pts)] if len(pts) else pts
+
+
 @dataclass
 class _Active:
     """The goal being driven to."""
@@ -157,6 +180,9 @@ class DriverCore:
         self._pending_scan: tuple[int, FloatArray] | None = None
         self._early_odom: list[tuple[int, FloatArray]] = []
         self.last_scan: ScanUpdate | None = None
+        self._scan_points: tuple[int, FloatArray, FloatArray] | None = None  # newest scan: stamp, pose, points
+        self._unknown = np.zeros((0, 2))  # the unknown-obstacle layer: points (E, 2) in map ...
+        self._unknown_ns = np.zeros(0, dtype=np.int64)  # ... and when each was seen
         self.now_ns = 0
         self._twist = (0.0, 0.0, 0.0)  # measured body velocity of the newest odometry
 
@@ -226,6 +252,8 @@ class DriverCore:
                 update = ScanUpdate(ScanOutcome.STALE)
         else:
             self.last_scan = update
+            if update.pose is not None:
+                self._scan_points = (stamp_ns, update.pose, np.asarray(points, dtype=np.float64).reshape(-1, 2))
         return update
 
     def _obstacle_corners(self) -> FloatArray | None:
@@ -249,6 +277,46 @@ class DriverCore:
     def on_objects(self, objects: Sequence[KnownObject], now_ns: int) -> None:
         """Perception's full object set (one /objects message)."""
         self.book.set_perceived(objects, now_ns)
+
+    # ------------------------------------------------------------------ unknown obstacles
+    def see_unknown(self, now_ns: int) -> int:
+        """Add the newest scan's returns within `unknown_range` of the robot that no wall or known
+        object explains to the unknown-obstacle layer; how many it saw (one per UNKNOWN_LATTICE cell)."""
+        cfg = self.cfg
+        if cfg.unknown_range <= 0 or self._scan_points is None or self.localizer is None:
+            return 0
+        stamp, pose, points = self._scan_points
+        if now_ns - stamp > UNKNOWN_SCAN_AGE_NS or len(points) == 0:
+            return 0
+        pts = transform(points, pose)
+        pts = pts[np.hypot(pts[:, 0] - pose[0], pts[:, 1] - pose[1]) <= cfg.unknown_range]
+        if len(pts):
+            wall, _grad, valid = self.localizer.matcher.sdf.lookup(pts)
+            pts = pts[valid & (wall > cfg.unknown_margin)]
+        pts = _thinned(pts[~self._explained(pts)])
+        if len(pts):  # the new points first: they win the lattice cells they share with older ones
+            both = np.concatenate([pts, self._unknown])
+            when = np.concatenate([np.full(len(pts), now_ns, dtype=np.int64), self._unknown_ns])
+            first = _lattice_firsts(both)
+            self._unknown, self._unknown_ns = both[first], when[first]
+        return len(pts)
+
+    def unknown_points(self, now_ns: int) -> FloatArray:
+        """The unknown-obstacle layer now: points seen within `unknown_keep` that no known object
+        explains (an object reported since, or its estimate corrected, takes its points away)."""
+        if len(self._unknown):
+            keep = (now_ns - self._unknown_ns <= self.cfg.unknown_keep_ns) & ~self._explained(self._unknown)
+            self._unknown, self._unknown_ns = self._unknown[keep], self._unknown_ns[keep]
+        return self._unknown
+
+    def _explained(self, pts: FloatArray) -> BoolArray:
+        """Which points lie within `unknown_margin` of a known object (the carried one at the lift)."""
+        objs = list(self.book.current(self.pose()).values())
+        if not objs or len(pts) == 0:
+            return np.zeros(len(pts), dtype=bool)
+        corners = rect_corners(np.array([o.pose for o in objs]), np.array([o.size for o in objs]))
+        d = point_rect_distance(pts[:, None, :], corners[None, :, :, :])
+        return np.asarray((d <= self.cfg.unknown_margin).any(axis=1))
 
     # ------------------------------------------------------------------ goals
     def on_goal(self, goal: Goal, now_ns: int) -> Output:
@@ -292,7 +360,7 @@ class DriverCore:
         pose = self.pose()
         assert pose is not None
         objects = self.book.current(pose)
-        plan = self.planner.plan(pose, act.goal.pose, objects, self.book.carried)
+        plan = self.planner.plan(pose, act.goal.pose, objects, self.book.carried, self.unknown_points(self.now_ns))
         self._world_fresh = False
         act.planned_ns = self.now_ns
         act.plan_objects = objects
@@ -414,7 +482,10 @@ class DriverCore:
             idle = stall.idle_s(now_ns)
             if not act.stall_replanned:
                 act.stall_replanned = True
-                out.merge(self._plan_active(initial=False, why=f"no progress for {idle:.1f} s"))
+                seen = self.see_unknown(now_ns)
+                why = f"no progress for {idle:.1f} s" + (f"; the laser sees {seen} points of obstacles no map or "
+                                                         "known object explains" if seen else "")
+                out.merge(self._plan_active(initial=False, why=why))
                 return out if self.active is None else out.merge(Output(cmd=(cmd.vx, cmd.vy, cmd.wz)))
             return out.merge(self._finish(GoalState.BLOCKED, f"no progress for {idle:.1f} s ({cmd.remaining:.2f} m "
                                           "left): something the driver does not know blocks the way"))

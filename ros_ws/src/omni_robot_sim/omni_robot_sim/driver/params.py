@@ -57,6 +57,12 @@ SPECS: Mapping[str, Spec] = MappingProxyType({
     "replan_interval": Spec(0.5, 0.0, 60.0, doc="s (sim), least time between two replans on object updates"),
     "object_move_threshold": Spec(0.02, 0.0, 1.0, doc="m (and 0.05 rad): an object update this large replans"),
     "rescue_radius": Spec(0.06, 0.0, 0.5, doc="m, how far a start/goal may be moved to reach the cell grid"),
+    "unknown_obstacle_range": Spec(1.0, 0.0, 10.0, doc="m; at a stall, laser returns this close to the robot that no "
+                                   "wall or known object explains are obstacles for the replan (0: off)"),
+    "unknown_obstacle_margin": Spec(0.03, 0.005, 0.5, doc="m; a laser return farther than this from every wall "
+                                    "and known object is unexplained"),
+    "unknown_obstacle_keep": Spec(30.0, 0.0, 3600.0, doc="s (sim) the unknown obstacles seen at a stall are planned "
+                                  "around (later goals too), unless a known object comes to explain them"),
     "status_rate": Spec(2.0, 0.1, 100.0, doc="Hz (sim), progress updates of an active goal on /driver/status"),
     "lift_timeout": Spec(5.0, 0.1, 120.0, doc="s (wall), how long /driver/lift waits for the simulator's /lift"),
     # localisation
@@ -100,6 +106,9 @@ class DriverParams:
     replan_interval: float
     object_move_threshold: float
     rescue_radius: float
+    unknown_obstacle_range: float
+    unknown_obstacle_margin: float
+    unknown_obstacle_keep: float
     status_rate: float
     lift_timeout: float
     scan_sigma: float

@@ -9,6 +9,8 @@ on the map from /map plus the objects the driver knows, with checks and clear re
   cell grid cannot connect (the planner needs `clearance` around the robot, ~3.8 cm on a 5 cm
   grid; a holding pose leaves 5 cm) is moved by at most `rescue_radius` to the nearest pose the
   grid connects whose straight hop is collision free, and the hop is added to the path.
+- `plan(..., laser=points)`: laser returns that neither the map nor a known object explains (the
+  driver's unknown-obstacle layer, see core) block paths too, each as a LASER_SQUARE square.
 - `ObjectBook` is what the driver believes about the objects: perception's latest /objects, the
   carried object moving with the robot, and an object just set down at the pose the driver put
   it (until perception reports a fresh estimate of it).
@@ -26,7 +28,7 @@ import numpy as np
 from numpy.typing import NDArray
 from subgoal_planner.core.cspace import GridSpec
 from subgoal_planner.core.geometry import compose, inverse, point_rect_distance, rect_corners, rect_rect_distance
-from subgoal_planner.core.world import PlanStatus, World
+from subgoal_planner.core.world import Obstacles, PlanStatus, World
 
 from .maps import MapGrid
 
@@ -36,6 +38,9 @@ HOP_STEP = 0.01  # m between sampled poses of a straight hop
 MIN_CLEARANCE = 0.002  # m, the least gap to anything a goal or a hop may have
 START_RESCUE_FACTOR = 2.5  # x rescue_radius: how far a start inside a perceived object may look for a way out
 PLACED_GRACE_NS = 1_000_000_000  # perception updates this soon after a lowering may predate it
+LASER_SQUARE = 0.02  # m, side of the square obstacle a laser point of the unknown-obstacle layer stands for
+LASER_NAME = "an obstacle the laser sees (on no map, no known object)"
+NO_POINTS = np.zeros((0, 2))
 
 
 @dataclass(frozen=True, eq=False)
@@ -153,8 +158,9 @@ class DriverPlanner:
 
     # ------------------------------------------------------------------ checks
     def obstacles_near(self, pose: FloatArray, reach: float, objects: Mapping[str, KnownObject],
-                       skip: str | None) -> tuple[FloatArray, list[str]]:
-        """Corners (K, 4, 2) of static cells / outside walls near a pose, then objects; names of each."""
+                       skip: str | None, laser: FloatArray = NO_POINTS) -> tuple[FloatArray, list[str]]:
+        """Corners (K, 4, 2) of static cells / outside walls near a pose, then objects, then laser
+        points (E, 2) within reach; names of each."""
         static = self.grid.occupied_squares_near(float(pose[0]), float(pose[1]), reach)
         names = ["wall or static obstacle"] * len(static)
         objs = [o for o in objects.values() if o.id != skip]
@@ -162,22 +168,29 @@ class DriverPlanner:
             oc = rect_corners(np.array([o.pose for o in objs]), np.array([o.size for o in objs]))
             static = np.concatenate([static, oc]) if len(static) else oc
             names += [f"object {o.id}" for o in objs]
+        if len(laser):
+            near = laser[np.hypot(laser[:, 0] - pose[0], laser[:, 1] - pose[1]) <= reach + LASER_SQUARE]
+            if len(near):
+                lc = rect_corners(np.column_stack([near, np.zeros(len(near))]), np.array([LASER_SQUARE] * 2))
+                static = np.concatenate([static, lc.reshape(-1, 4, 2)]) if len(static) else lc.reshape(-1, 4, 2)
+                names += [LASER_NAME] * len(near)
         return static, names
 
     def pose_clearance(self, fp: Footprint, pose: FloatArray, objects: Mapping[str, KnownObject],
-                       skip: str | None) -> tuple[float, str]:
+                       skip: str | None, laser: FloatArray = NO_POINTS) -> tuple[float, str]:
         """Clearance of the footprint at a pose, and what is closest."""
-        obs, names = self.obstacles_near(pose, fp.reach + 0.2, objects, skip)
+        obs, names = self.obstacles_near(pose, fp.reach + 0.2, objects, skip, laser)
         d, k = fp.clearance(pose, obs)
         return d, (names[k] if k >= 0 else "nothing")
 
     def hop_clearance(self, fp: Footprint, a: FloatArray, b: FloatArray, objects: Mapping[str, KnownObject],
-                      skip: str | None) -> float:
+                      skip: str | None, laser: FloatArray = NO_POINTS) -> float:
         """Least clearance along the straight move a -> b (heading of b kept, sampled every cm)."""
         n = max(1, math.ceil(math.hypot(b[0] - a[0], b[1] - a[1]) / HOP_STEP))
         mid = 0.5 * (np.asarray(a[:2]) + np.asarray(b[:2]))
         obs, _ = self.obstacles_near(np.array([mid[0], mid[1], 0.0]),
-                                     fp.reach + 0.5 * math.hypot(b[0] - a[0], b[1] - a[1]) + 0.2, objects, skip)
+                                     fp.reach + 0.5 * math.hypot(b[0] - a[0], b[1] - a[1]) + 0.2, objects, skip,
+                                     laser)
         least = math.inf
         for k in range(n + 1):
             f = k / n
@@ -187,8 +200,10 @@ class DriverPlanner:
 
     # ------------------------------------------------------------------ planning
     def plan(self, start: FloatArray, goal: FloatArray, objects: Mapping[str, KnownObject],
-             carried: str | None = None) -> DriverPlan:
-        """A collision-free path from start to goal among `objects` (the carried one moves with the robot)."""
+             carried: str | None = None, laser: FloatArray = NO_POINTS) -> DriverPlan:
+        """A collision-free path from start to goal among `objects` (the carried one moves with the
+        robot) and the `laser` points (E, 2)."""
+        laser = np.asarray(laser, dtype=np.float64).reshape(-1, 2)
         start = np.asarray(start, dtype=np.float64)
         goal = np.asarray(goal, dtype=np.float64)
         empty = np.zeros((0, 3))
@@ -202,11 +217,15 @@ class DriverPlanner:
                               f"goal {_fmt(goal)} is outside the map [{m.origin[0]:g}, {m.origin[0] + m.width:g}] x "
                               f"[{m.origin[1]:g}, {m.origin[1] + m.height:g}]")
         fp = Footprint(self.radius, objects[carried] if carried is not None else None)
-        gap, what = self.pose_clearance(fp, goal, objects, carried)
+        gap, what = self.pose_clearance(fp, goal, objects, carried, laser)
         if gap < MIN_CLEARANCE:
             who = "the robot" if carried is None else f"the robot carrying object {carried}"
             if what.startswith("object"):
                 return DriverPlan(PlanOutcome.GOAL_IN_OBJECT, empty, 0.0,
+                                  f"goal {_fmt(goal)}: {who} would " + (f"overlap {what} by {-gap:.3f} m" if gap < 0
+                                                                       else f"be only {gap:.3f} m from {what}"))
+            if what == LASER_NAME:
+                return DriverPlan(PlanOutcome.GOAL_IN_OBSTACLE, empty, 0.0,
                                   f"goal {_fmt(goal)}: {who} would " + (f"overlap {what} by {-gap:.3f} m" if gap < 0
                                                                        else f"be only {gap:.3f} m from {what}"))
             inside = self.grid.cell_of(float(goal[0]), float(goal[1]))
@@ -221,32 +240,38 @@ class DriverPlanner:
                 state[i] = objects[oid].pose
         state = self.grid.to_grid(state)
         which = -1 if carried is None else self.index[carried]
+        extra = None
+        if len(laser):
+            extra = Obstacles(self.grid.to_grid(np.column_stack([laser, np.zeros(len(laser))])),
+                              np.full((len(laser), 2), LASER_SQUARE))
 
         def query(a: FloatArray, b: FloatArray) -> PlanStatus:
-            return self._query(which, a, b, state)[0]
+            return self._query(which, a, b, state, extra)[0]
 
         s, g = start, goal
         head: list[FloatArray] = []
         tail: list[FloatArray] = []
         for _ in range(3):
-            status, poses = self._query(which, s, g, state)
+            status, poses = self._query(which, s, g, state, extra)
             if status is PlanStatus.OK:
                 break
             if status is PlanStatus.START_BLOCKED and not head:
-                moved = self._rescue(fp, s, objects, carried, query)
+                moved = self._rescue(fp, s, objects, carried, query, laser=laser)
                 radius = self.rescue_radius
-                if moved is None and self.pose_clearance(fp, s, objects, carried)[1].startswith("object"):
-                    # the robot stands where perception puts an object: the estimate is off (the robot
-                    # is really here), so look farther for a way out that gets no closer to it
+                nearest = self.pose_clearance(fp, s, objects, carried, laser)[1]
+                if moved is None and (nearest.startswith("object") or len(laser)):
+                    # the robot stands where perception puts an object (the estimate is off: the robot
+                    # is really here), or it stalled against something only the laser sees: look farther
+                    # for a way out that gets no closer to anything
                     radius = START_RESCUE_FACTOR * self.rescue_radius
-                    moved = self._rescue(fp, s, objects, carried, query, radius)
+                    moved = self._rescue(fp, s, objects, carried, query, radius, laser)
                 if moved is None:
                     return DriverPlan(PlanOutcome.START_BLOCKED, empty, 0.0,
                                       f"the robot at {_fmt(start)} is too close to an obstacle for the planner and no "
                                       f"free pose within {radius:g} m is reachable")
                 head, s = [start], moved
             elif status is PlanStatus.GOAL_BLOCKED and not tail:
-                moved = self._rescue(fp, g, objects, carried, query)
+                moved = self._rescue(fp, g, objects, carried, query, laser=laser)
                 if moved is None:
                     return DriverPlan(PlanOutcome.NO_PATH, empty, 0.0,
                                       f"goal {_fmt(goal)} is too tight for the planner's cell grid (it needs "
@@ -255,28 +280,32 @@ class DriverPlanner:
                 tail, g = [goal], moved
             else:
                 return DriverPlan(PlanOutcome.NO_PATH, empty, 0.0, f"no collision-free path to goal {_fmt(goal)}"
-                                  + (f" carrying object {carried}" if carried else ""))
+                                  + (f" carrying object {carried}" if carried else "")
+                                  + (f" (planned around {len(laser)} laser points of unknown obstacles)"
+                                     if len(laser) else ""))
         else:
             return DriverPlan(PlanOutcome.NO_PATH, empty, 0.0, f"no collision-free path to goal {_fmt(goal)}")
         poses = np.vstack([*head, poses, *tail]) if head or tail else poses
-        poses = self._simplify_ends(fp, poses, objects, carried)
+        poses = self._simplify_ends(fp, poses, objects, carried, laser)
         return DriverPlan(PlanOutcome.OK, poses, _length(poses), "ok", carried)
 
-    def _query(self, which: int, a: FloatArray, b: FloatArray, state: FloatArray) -> tuple[PlanStatus, FloatArray]:
+    def _query(self, which: int, a: FloatArray, b: FloatArray, state: FloatArray,
+               extra: Obstacles | None = None) -> tuple[PlanStatus, FloatArray]:
         ga = self.grid.to_grid(a)
         gb = self.grid.to_grid(b)
-        p = self.world.plan_empty(ga, gb, state) if which < 0 else self.world.plan_carry(which, ga, gb, state)
+        p = (self.world.plan_empty(ga, gb, state, extra=extra) if which < 0
+             else self.world.plan_carry(which, ga, gb, state, extra=extra))
         return p.status, (self.grid.from_grid(p.poses) if p.ok else np.zeros((0, 3)))
 
     def _rescue(self, fp: Footprint, pose: FloatArray, objects: Mapping[str, KnownObject], carried: str | None,
                 query: Callable[[FloatArray, FloatArray], PlanStatus],
-                radius: float | None = None) -> FloatArray | None:
+                radius: float | None = None, laser: FloatArray = NO_POINTS) -> FloatArray | None:
         """The nearest pose (same heading, within `radius`, default rescue_radius) that the grid connects,
         reached by a hop that keeps MIN_CLEARANCE (or, from a pose already closer than that, gets no closer)."""
         step = 0.01
         rings = math.floor((self.rescue_radius if radius is None else radius) / step + 1e-9)
         # the hop may start in contact (a robot stopped against something) but must not get closer
-        need = min(MIN_CLEARANCE, self.pose_clearance(fp, pose, objects, carried)[0] - 1e-4)
+        need = min(MIN_CLEARANCE, self.pose_clearance(fp, pose, objects, carried, laser)[0] - 1e-4)
         for k in range(1, rings + 1):
             r = k * step
             n = max(8, math.ceil(2.0 * math.pi * r / 0.006))
@@ -287,12 +316,12 @@ class DriverPlanner:
                     continue
                 if query(cand, cand) is not PlanStatus.OK:
                     continue
-                if self.hop_clearance(fp, pose, cand, objects, carried) >= need:
+                if self.hop_clearance(fp, pose, cand, objects, carried, laser) >= need:
                     return cand
         return None
 
     def _simplify_ends(self, fp: Footprint, poses: FloatArray, objects: Mapping[str, KnownObject],
-                       carried: str | None) -> FloatArray:
+                       carried: str | None, laser: FloatArray = NO_POINTS) -> FloatArray:
         """Drop hops to cell centres next to the start (goal) while going straight is as safe as
         standing at the start (goal) is, up to the planner's clearance."""
         limit = self.world.clearance
@@ -303,9 +332,9 @@ class DriverPlanner:
                 a, mid, b = (poses[0], poses[1], poses[2]) if end == 0 else (poses[-1], poses[-2], poses[-3])
                 if carried is not None and not (abs(a[2] - mid[2]) < 1e-9 and abs(mid[2] - b[2]) < 1e-9):
                     break  # a carried hop that turns: keep the planner's geometry
-                here = self.pose_clearance(fp, a, objects, carried)[0]
+                here = self.pose_clearance(fp, a, objects, carried, laser)[0]
                 need = min(limit, here) - 0.001
-                if self.hop_clearance(fp, a, np.array([b[0], b[1], a[2]]), objects, carried) < need:
+                if self.hop_clearance(fp, a, np.array([b[0], b[1], a[2]]), objects, carried, laser) < need:
                     break
                 poses = np.delete(poses, 1 if end == 0 else len(poses) - 2, axis=0)
         return poses

@@ -38,6 +38,15 @@ def same_configs(a: FloatArray, b: FloatArray, tol: float = POSE_TOL) -> BoolArr
 OFF_GRID = -1.0e4  # where an object that is no obstacle (e.g. on the lift) is put for masks
 
 
+@dataclass(frozen=True, eq=False)
+class Obstacles:
+    """Rectangles that block paths besides the movable objects (e.g. what a laser sees that no map
+    or object explains): poses (E, 3) and sizes (E, 2), in the World's grid frame."""
+
+    poses: FloatArray
+    sizes: FloatArray
+
+
 class PlanStatus(Enum):
     """Outcome of a path query."""
 
@@ -232,34 +241,38 @@ class World:
         return None if best is None else best[1]
 
     # --- masks -----------------------------------------------------------------------------------
-    def _masks(self, which: int, state: FloatArray) -> tuple[BoolArray, BoolArray]:
-        """Masks for the disk (which = -1) or for carrying object `which`, among the other objects."""
-        key = (which, state.tobytes())
+    def _masks(self, which: int, state: FloatArray, extra: Obstacles | None = None) -> tuple[BoolArray, BoolArray]:
+        """Masks for the disk (which = -1) or for carrying object `which`, among the other objects
+        (and the `extra` rectangles)."""
+        key = (which, state.tobytes() + (b"" if extra is None else extra.poses.tobytes() + extra.sizes.tobytes()))
         hit = self._mask_cache.get(key)
         if hit is not None:
             self._mask_cache.move_to_end(key)
             return hit
-        if which < 0:
-            masks = self.disk.masks(state, self.sizes)
-        else:
-            keep = np.arange(len(state)) != which
-            masks = self.carry[which].masks(state[keep], self.sizes[keep])
+        keep = np.arange(len(state)) != which
+        poses, sizes = state[keep], self.sizes[keep]
+        if extra is not None and len(extra.poses):
+            poses = np.concatenate([poses, extra.poses])
+            sizes = np.concatenate([sizes, extra.sizes])
+        masks = self.disk.masks(poses, sizes) if which < 0 else self.carry[which].masks(poses, sizes)
         self._mask_cache[key] = masks
         if len(self._mask_cache) > 16:
             self._mask_cache.popitem(last=False)
         return masks
 
     # --- path queries ------------------------------------------------------------------------------
-    def plan_empty(self, start: FloatArray, goal: FloatArray, state: FloatArray, smooth: bool = True) -> PathPlan:
-        """Shortest path of the empty robot among all objects of `state`."""
-        free, rot = self._masks(-1, state)
-        return self._plan(self.disk, free, rot, start, goal, smooth, lambda: self._corners(state))
+    def plan_empty(self, start: FloatArray, goal: FloatArray, state: FloatArray, smooth: bool = True,
+                   extra: Obstacles | None = None) -> PathPlan:
+        """Shortest path of the empty robot among all objects of `state` (and the `extra` rectangles)."""
+        free, rot = self._masks(-1, state, extra)
+        return self._plan(self.disk, free, rot, start, goal, smooth, lambda: self._corners(state, extra=extra))
 
     def plan_carry(self, i: int, start: FloatArray, goal: FloatArray, state: FloatArray,
-                   smooth: bool = True) -> PathPlan:
-        """Shortest path of the robot carrying object i among the other objects of `state`."""
-        free, rot = self._masks(i, state)
-        return self._plan(self.carry[i], free, rot, start, goal, smooth, lambda: self._corners(state, exclude=i))
+                   smooth: bool = True, extra: Obstacles | None = None) -> PathPlan:
+        """Shortest path of the robot carrying object i among the other objects of `state` (and `extra`)."""
+        free, rot = self._masks(i, state, extra)
+        return self._plan(self.carry[i], free, rot, start, goal, smooth,
+                          lambda: self._corners(state, exclude=i, extra=extra))
 
     def _smoothed(self, which: int, plan: PathPlan, state: FloatArray) -> PathPlan:
         """`plan` shortened by line-of-sight shortcuts (done only for transfers that happen)."""
@@ -382,10 +395,13 @@ class World:
         return not footprint_hits_any(np.asarray(pose[:2], dtype=np.float64), cs.footprint, headings,
                                       self._nearby_rects(cs, pose, obstacles), self.clearance)
 
-    def _corners(self, state: FloatArray, exclude: int = -1) -> FloatArray:
-        """Corners (S, 4, 2) of the objects of `state` that are obstacles (all but `exclude`)."""
+    def _corners(self, state: FloatArray, exclude: int = -1, extra: Obstacles | None = None) -> FloatArray:
+        """Corners (S, 4, 2) of the objects of `state` that are obstacles (all but `exclude`), and of `extra`."""
         keep = np.arange(len(state)) != exclude
-        return rect_corners(state[keep], self.sizes[keep]).reshape(-1, 4, 2)
+        corners = rect_corners(state[keep], self.sizes[keep]).reshape(-1, 4, 2)
+        if extra is not None and len(extra.poses):
+            corners = np.concatenate([corners, rect_corners(extra.poses, extra.sizes).reshape(-1, 4, 2)])
+        return corners
 
     def _plan(self, cs: CSpace, free: BoolArray, rot: BoolArray, start: FloatArray, goal: FloatArray,
               smooth: bool, obstacles: Callable[[], FloatArray] | None = None) -> PathPlan:
