@@ -6,7 +6,7 @@ choices), no bag. Prints one line per run (verdict, moving distance, wall and si
 interruptions, why it failed) and the rate, and writes the runs' summaries as JSON.
 
     .venv/bin/python benchmarks/bench_graph.py --scenario field3 --runs 3 [--library FILE]
-        [--first-seed 1] [--timeout-s 900] [--json out.json]
+        [--first-seed 1] [--timeout-s 900] [--real-time-factor R] [--json out.json]
 
 Every run claims its own ROS_DOMAIN_ID over loopback only (subgoal-demo does that).
 """
@@ -24,10 +24,13 @@ ROOT = Path(__file__).resolve().parents[1]
 DEMO = ROOT / ".venv" / "bin" / "subgoal-demo"
 
 
-def run_once(scenario: str, seed: int, out: Path, library: str | None, timeout_s: float) -> dict[str, Any]:
+def run_once(scenario: str, seed: int, out: Path, library: str | None, timeout_s: float,
+             real_time_factor: float | None = None) -> dict[str, Any]:
     """One `subgoal-demo` run; the fields of its summary.json this benchmark reports."""
     cmd = [str(DEMO), "--scenario", scenario, "--out", str(out), "--seed", str(seed), "--no-bag", "--no-progress",
            "--timeout-s", str(timeout_s)]
+    if real_time_factor is not None:
+        cmd += ["--real-time-factor", str(real_time_factor)]
     if library:
         cmd += ["--library", library]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout_s + 300, check=False)
@@ -43,6 +46,7 @@ def run_once(scenario: str, seed: int, out: Path, library: str | None, timeout_s
     return {"seed": seed, "success": bool(s["success"]), "moving_distance_m": s.get("moving_distance_m"),
             "wall_time_s": s.get("wall_time_s"), "sim_time_s": s.get("sim_time_s"),
             "interruptions": kinds.count("interrupted"), "selections": kinds.count("selected"),
+            "interrupt_reasons": [e.get("reason") for e in s.get("timeline", []) if e["type"] == "interrupted"],
             "reason": s.get("reason", ""), "killed": killed}
 
 
@@ -53,6 +57,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--first-seed", type=int, default=1, help="seed of the first run; then +1 each (default 1)")
     p.add_argument("--library", help="library file (default: subgoal-demo's, built on first use)")
     p.add_argument("--timeout-s", type=float, default=900.0, help="wall seconds per run (default 900)")
+    p.add_argument("--real-time-factor", type=float, default=None,
+                   help="simulator at most R x real time (default: subgoal-demo's default)")
     p.add_argument("--json", type=Path, help="write the runs here")
     a = p.parse_args(argv)
     if a.runs < 1:
@@ -64,11 +70,12 @@ def main(argv: list[str] | None = None) -> int:
     with tempfile.TemporaryDirectory(prefix="bench_graph_") as tmp:
         for k in range(a.runs):
             seed = a.first_seed + k
-            r = run_once(a.scenario, seed, Path(tmp) / f"run{k}", a.library, a.timeout_s)
+            r = run_once(a.scenario, seed, Path(tmp) / f"run{k}", a.library, a.timeout_s, a.real_time_factor)
             results.append(r)
             verdict = "SUCCESS" if r["success"] else "FAILED"
             print(f"run {k + 1}/{a.runs} seed {seed}: {verdict}, {r.get('moving_distance_m')} m, wall "
-                  f"{r.get('wall_time_s')} s, sim {r.get('sim_time_s')} s, {r.get('interruptions')} interruption(s)"
+                  f"{r.get('wall_time_s')} s, sim {r.get('sim_time_s')} s, {r.get('interruptions')} interruption(s) "
+                  f"{r.get('interrupt_reasons', [])}"
                   + ("" if r["success"] else f": {r['reason'][:200]}"), flush=True)
             for name, tail in r.get("killed", {}).items():
                 print(f"  {name} did not stop on SIGINT; the end of its log:\n    " + "\n    ".join(tail), flush=True)

@@ -232,7 +232,7 @@ def test_an_object_perceived_in_the_wrong_place_is_driven_around_once_the_laser_
         assert truth[:, 1].max() < 0.8
         return
     assert st.state is GoalState.REACHED, (st, loop.rec.log[-5:])
-    assert any("the laser sees" in s.message and "replanned" in s.message for s in loop.rec.statuses)
+    assert any("the laser shows" in s.message and "replanned" in s.message for s in loop.rec.statuses)
     assert truth[:, 1].max() > 1.4 + 0.2  # it went by the upper passage
     assert loop.truth_to(goal)[0] < 0.01
     assert np.allclose(loop.world.object_pose("D"), [1.5, 0.25, 0.0], atol=0.01)  # D was not pushed away

@@ -8,7 +8,8 @@ the goal life cycle:
 - while active, `tick` (the control timer) follows the path. It replans when the known objects
   change (an object appears or moves more than `object_move_threshold`, at most every
   `replan_interval`) or a new World was built; a failed replan gives "blocked". It watches
-  progress: no progress for `stall_timeout` replans once, then gives "blocked". The stall's replan
+  progress: no progress for `stall_timeout` replans, then gives "blocked" (up to MAX_STALL_REPLANS
+  replans while each stall's scan shows obstacles the layer did not have). A stall's replan
   plans around what the newest scan sees near the robot that neither the map nor a known object
   explains (the unknown-obstacle layer: an object perception has put in the wrong place, or one it
   has not reported), and later plans keep those points for `unknown_obstacle_keep`;
@@ -45,6 +46,7 @@ STOP_TICKS = 3  # zero commands sent after a goal ends (then silence: the sim's 
 MAX_SCAN_WAIT_NS = 500_000_000  # a scan waiting this long for its odometry is dropped
 UNKNOWN_SCAN_AGE_NS = 1_000_000_000  # a stall looks at the newest scan only if it is this recent
 UNKNOWN_LATTICE = 0.01  # m: one unknown-obstacle point is kept per lattice cell of this size
+MAX_STALL_REPLANS = 3  # replans of one goal after stalls (the first always; later ones when the laser shows more)
 
 ALREADY_CARRYING = "refused: already carrying object "  # the simulator's refusal of a second lift
 
@@ -157,7 +159,7 @@ class _Active:
     follower: PathFollower | None = None
     plan_objects: dict[str, KnownObject] = field(default_factory=dict)
     planned_ns: int = 0
-    stall_replanned: bool = False
+    stall_replans: int = 0
     last_status_ns: int = -(10**18)
     last_cmd: Command | None = None
     stall: ProgressMonitor | None = None
@@ -281,7 +283,8 @@ class DriverCore:
     # ------------------------------------------------------------------ unknown obstacles
     def see_unknown(self, now_ns: int) -> int:
         """Add the newest scan's returns within `unknown_range` of the robot that no wall or known
-        object explains to the unknown-obstacle layer; how many it saw (one per UNKNOWN_LATTICE cell)."""
+        object explains to the unknown-obstacle layer; how many are new (UNKNOWN_LATTICE cells the
+        layer did not have)."""
         cfg = self.cfg
         if cfg.unknown_range <= 0 or self._scan_points is None or self.localizer is None:
             return 0
@@ -294,12 +297,13 @@ class DriverCore:
             wall, _grad, valid = self.localizer.matcher.sdf.lookup(pts)
             pts = pts[valid & (wall > cfg.unknown_margin)]
         pts = _thinned(pts[~self._explained(pts)])
-        if len(pts):  # the new points first: they win the lattice cells they share with older ones
+        before = len(self.unknown_points(now_ns))
+        if len(pts):  # the new points first: they win (and refresh) the lattice cells they share with older ones
             both = np.concatenate([pts, self._unknown])
             when = np.concatenate([np.full(len(pts), now_ns, dtype=np.int64), self._unknown_ns])
             first = _lattice_firsts(both)
             self._unknown, self._unknown_ns = both[first], when[first]
-        return len(pts)
+        return len(self._unknown) - before
 
     def unknown_points(self, now_ns: int) -> FloatArray:
         """The unknown-obstacle layer now: points seen within `unknown_keep` that no known object
@@ -480,11 +484,11 @@ class DriverCore:
         assert stall is not None
         if stall.stalled(now_ns, cmd.progress):
             idle = stall.idle_s(now_ns)
-            if not act.stall_replanned:
-                act.stall_replanned = True
-                seen = self.see_unknown(now_ns)
-                why = f"no progress for {idle:.1f} s" + (f"; the laser sees {seen} points of obstacles no map or "
-                                                         "known object explains" if seen else "")
+            seen = self.see_unknown(now_ns)
+            if act.stall_replans == 0 or (seen and act.stall_replans < MAX_STALL_REPLANS):
+                act.stall_replans += 1
+                why = f"no progress for {idle:.1f} s" + (f"; the laser shows {seen} new points of obstacles no map "
+                                                         "or known object explains" if seen else "")
                 out.merge(self._plan_active(initial=False, why=why))
                 return out if self.active is None else out.merge(Output(cmd=(cmd.vx, cmd.vy, cmd.wz)))
             return out.merge(self._finish(GoalState.BLOCKED, f"no progress for {idle:.1f} s ({cmd.remaining:.2f} m "

@@ -302,6 +302,7 @@ class ExecutiveNode(Node):
         self._trace_last: dict[str, FloatArray] = {}
         self.pending_identify: FloatArray | None = None
         self.identify_now = False  # the pending candidate interrupts the transfer (else: read after it)
+        self._last_done: tuple[str, list[float]] | None = None  # the last transfer that ended: id, where it was put
         self.identify: Identify | None = None
         # ROS
         self.pub_goal = self.create_publisher(PoseStamped, "/goal_pose", 10)
@@ -335,10 +336,13 @@ class ExecutiveNode(Node):
 
     def _publish_state(self) -> None:
         # a candidate to read next is work: no idle tick in which the explorer would take the robot
-        busy = self.phase not in (Phase.IDLE,) or self.task is not None or self.pending_identify is not None
+        all_at_goal = self._all_at_goal()
+        # a decision pending for a new object set is work too: the explorer stops at once when an object
+        # is recognized (the paper: the robot interrupts the exploration to transfer it), not only when
+        # the executive has settled, rebuilt its world and selected
+        busy = (self.phase not in (Phase.IDLE,) or self.task is not None or self.pending_identify is not None
+                or (self.reselect and not all_at_goal))
         sel = self.rearranger.selection if self.rearranger is not None else None
-        all_at_goal = bool(self.known) and all(
-            same_configs(self.belief[i], self.known[i].target) for i in self.known)
         task = None
         if self.task is not None:
             task = {"id": self.task.oid, "to": self.task.move.target, "purpose": self.task.purpose.value,
@@ -356,6 +360,10 @@ class ExecutiveNode(Node):
         if msg.data != self._last_state:  # latched: publish changes only
             self._last_state = msg.data
             self.pub_state.publish(msg)
+
+    def _all_at_goal(self) -> bool:
+        """Every recognized object stands (as believed) at its target."""
+        return bool(self.known) and all(same_configs(self.belief[i], self.known[i].target) for i in self.known)
 
     # --- inputs -----------------------------------------------------------------------------------
     def _on_map(self, msg: OccupancyGrid) -> None:
@@ -449,6 +457,7 @@ class ExecutiveNode(Node):
             self.reselect = True
             self.failures.clear()  # what blocked a move may be what was just recognized: plan again
             self.pending_interrupt = self.task is not None
+            self._publish_state()  # "busy" before the (slow) rebuild: the explorer stops now
             self._rebuild_world()
 
     def _check_target(self, obj: RecognizedObject) -> None:
@@ -840,6 +849,14 @@ class ExecutiveNode(Node):
         cand = self._new_candidate()  # still unrecognized? (the interrupt may have been for a recognition)
         if cand is None or self.world is None or self.robot is None:
             return
+        if not self.identify_now and self._last_done is not None and not self._all_at_goal():
+            # seen while carrying, read now that the load is down (the next safe point): the rest of the
+            # rearrangement waits for the code, and the selection after it is for the grown set
+            oid, where = self._last_done
+            self.event("interrupted", id=oid, reason="unrecognized reflector while carrying: read after the transfer",
+                       dropped_at=where)
+            self.get_logger().info(f"the rearrangement interrupted after {oid}'s transfer: reading the code of the "
+                                   f"reflector at ({cand[0]:.2f}, {cand[1]:.2f})")
         poses = self._approach_poses(cand)
         self.identify = Identify(cand, poses, frozenset(self.known))
         self._identify_next("")
@@ -1004,6 +1021,7 @@ class ExecutiveNode(Node):
             # the way), so its count goes on and the move is banned after two failures
             self.failures.clear()
         self.event("task_done", id=task.oid, to=task.move.target, ok=True, purpose=task.purpose.value, message="")
+        self._last_done = (task.oid, [float(v) for v in task.move.target])
         self.task = None
         self.phase = Phase.IDLE
 
