@@ -392,6 +392,37 @@ def test_a_reflector_seen_while_carrying_is_read_after_the_transfer(launch: Any,
     assert "(1.75, 1.20)" not in exe.log()
 
 
+def test_a_reflector_seen_while_carrying_interrupts_an_unfinished_rearrangement_after_the_transfer(
+        launch: Any, probe: Any, library: Path) -> None:
+    """A and B recognized, a series for {A, B} under way: a reflector on C's face seen during the first
+    transfer is read once that load is down (the next safe point), before the series goes on; that
+    is an interruption ('interrupted', where the load was put), and the reselection is for {A, B, C}."""
+    probe.subscribe("/executive/events", String, QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
+    probe.subscribe("/executive/state", String, LATCHED)
+    fake = FakeRobot(probe, "field3", ["A", "B"])
+    exe = launch("subgoal_planner", "executive", params={"scenario": "field3", "library": str(library)})
+    probe.wait_for(lambda: fake.carrying is not None, 120, "a first object lifted")
+    with fake.lock:
+        fake.candidates = [(1.65, 2.3, 0.0, "C")]  # C's +x face
+    probe.wait_for(lambda: "C" in fake.known, 120, "the executive to go and read C's code")
+    probe.wait_for(lambda: all(fake.at_goal(o) for o in "ABC") and fake.carrying is None
+                   and (state(probe) or {}).get("all_at_goal"), 240, "A, B and C at their goals")
+    assert exe.alive()
+    ev = events(probe)
+    first_done = next(e for e in ev if e["type"] == "task_done")
+    interrupted = [e for e in ev if e["type"] == "interrupted"]
+    assert len(interrupted) == 1, interrupted
+    it = interrupted[0]
+    assert it["reason"] == "unrecognized reflector while carrying: read after the transfer"
+    assert it["id"] == first_done["id"] and it["dropped_at"] == pytest.approx(first_done["to"], abs=1e-6)
+    assert it["t"] >= first_done["t"]
+    disc = next(e for e in ev if e["type"] == "discovered" and e["id"] == "C")
+    assert disc["t"] >= it["t"]
+    # nothing else was started between the transfer and the reading of C
+    assert not [e for e in ev if e["type"] == "task_started" and first_done["t"] < e["t"] < disc["t"]], ev
+    assert any(e["type"] == "selected" and e["t"] >= disc["t"] and e["goal_set"] == ["A", "B", "C"] for e in ev), ev
+
+
 def test_a_new_object_while_carrying_interrupts_and_reselects(launch: Any, probe: Any, library: Path) -> None:
     """Issue 6's interruption, at node level where its timing is the test's: B is recognized while A
     is on the lift. The executive sets A down at the next free place (an 'interrupted' event with
