@@ -108,10 +108,16 @@ def _blocked_bay() -> Scenario:
 def test_an_object_the_driver_does_not_know_blocks_the_goal(loops: list[ClosedLoop]) -> None:
     loop = make(loops, _blocked_bay(), known=("A", "B", "C"), params={"stall_timeout": 3.0})
     st = loop.run_until_final(loop.goal(2.3, 3.175, 0.0), 120.0)
-    # at the stall the laser shows D, and the replan around it finds the bay closed
-    assert st.state is GoalState.BLOCKED and "replanning after no progress" in st.message, st
-    assert "no collision-free path" in st.message and "laser points of unknown obstacles" in st.message
+    # at the stall the laser shows D; the bay is closed around it, so the replan takes the same way
+    # (the layer never closes a way: a robot stalled against the obstacle may start in its margin)
+    assert st.state is GoalState.BLOCKED and "no progress" in st.message, st
+    assert "around the obstacles the laser showed: no collision-free path" in st.message, st
+    assert any("without the laser's unknown obstacles" in s.message for s in loop.rec.statuses)
     assert len(loop.core.unknown_points(loop.world.time_ns)) > 10
+    # the robot stands against D, inside the layer's margin: the way back is still planned and driven
+    back = (0.4, 2.4, -math.pi / 2)
+    st = loop.run_until_final(loop.goal(*back), 90.0)
+    assert st.state is GoalState.REACHED and loop.truth_to(back)[0] < 0.01, st
     # told about D, the driver refuses the same goal at once, and D explains what the laser saw
     loop.set_objects(["A", "B", "C", "D"])
     loop.build_world()
@@ -238,3 +244,39 @@ def test_an_object_perceived_in_the_wrong_place_is_driven_around_once_the_laser_
     assert np.allclose(loop.world.object_pose("D"), [1.5, 0.25, 0.0], atol=0.01)  # D was not pushed away
     # a later goal still plans around what the laser saw (kept for unknown_obstacle_keep)
     assert len(loop.core.unknown_points(loop.world.time_ns)) > 0
+
+
+
+def test_the_unknown_obstacle_layer_never_closes_a_way(loops: list[ClosedLoop]) -> None:
+    """A bench run: a load stalled against an object not recognized yet, the undo goal started inside
+    the layer's margin and was refused ("no free pose within 0.15 m"), so the load was set down where
+    it boxed the others in. Points all round the robot (nothing is there): the goal is still driven,
+    planned without them, and the layer forgets them after unknown_obstacle_keep."""
+    loop = make(loops, params={"unknown_obstacle_keep": 20.0})
+    loop.run_for(0.5)  # odometry and a pose first
+    a = np.linspace(0.0, 2.0 * math.pi, 90, endpoint=False)
+    ring = np.column_stack([0.4 + 0.21 * np.cos(a), 0.4 + 0.21 * np.sin(a)])
+    assert loop.core.add_unknown(ring, loop.world.time_ns) == 90
+    assert loop.core.add_unknown(ring, loop.world.time_ns) == 0  # the same points are not new
+    goal = (2.3, 0.4, 0.0)
+    stamp = loop.goal(*goal)
+    assert loop.run_until_final(stamp, 60.0).state is GoalState.REACHED
+    mine = [s.message for s in loop.rec.statuses if s.goal == stamp]
+    assert "without the laser's unknown obstacles" in mine[0], mine
+    assert loop.truth_to(goal)[0] < 0.01
+    loop.run_for(20.0)
+    assert len(loop.core.unknown_points(loop.world.time_ns)) == 0
+
+def test_a_load_stalled_against_an_unknown_object_is_carried_back_the_way_it_came(loops: list[ClosedLoop]) -> None:
+    """The undo of a carry blocked by an object not recognized yet: A carried towards the bay that D
+    (unknown) closes, blocked with the load against D (which the load hides from the laser); the goal
+    back to where A was lifted is driven."""
+    loop = make(loops, _blocked_bay(), known=("A", "B", "C"), params={"stall_timeout": 3.0})
+    hold = (0.55, 1.15, math.pi / 2)  # A at (0.55, 1.6, pi/2), holding (-0.45, 0, 0)
+    assert loop.run_until_final(loop.goal(*hold), 60.0).state is GoalState.REACHED
+    assert loop.lift(True) == (True, "A")
+    st = loop.run_until_final(loop.goal(2.0, 3.175, 0.0), 180.0)  # A to its goal (2.45, 3.175, 0)
+    assert st.state is GoalState.BLOCKED and "no progress" in st.message, st
+    st = loop.run_until_final(loop.goal(*hold), 120.0)
+    assert st.state is GoalState.REACHED, st
+    assert loop.truth_to(hold)[0] < 0.01

@@ -160,6 +160,7 @@ class _Active:
     plan_objects: dict[str, KnownObject] = field(default_factory=dict)
     planned_ns: int = 0
     stall_replans: int = 0
+    around_unknown: str = ""  # why the plan in use ignores the unknown-obstacle layer (empty: it does not)
     last_status_ns: int = -(10**18)
     last_cmd: Command | None = None
     stall: ProgressMonitor | None = None
@@ -296,7 +297,11 @@ class DriverCore:
         if len(pts):
             wall, _grad, valid = self.localizer.matcher.sdf.lookup(pts)
             pts = pts[valid & (wall > cfg.unknown_margin)]
-        pts = _thinned(pts[~self._explained(pts)])
+        return self.add_unknown(pts[~self._explained(pts)], now_ns)
+
+    def add_unknown(self, points: FloatArray, now_ns: int) -> int:
+        """Put map points (E, 2) into the unknown-obstacle layer, seen at `now_ns`; how many are new."""
+        pts = _thinned(np.asarray(points, dtype=np.float64).reshape(-1, 2))
         before = len(self.unknown_points(now_ns))
         if len(pts):  # the new points first: they win (and refresh) the lattice cells they share with older ones
             both = np.concatenate([pts, self._unknown])
@@ -364,7 +369,16 @@ class DriverCore:
         pose = self.pose()
         assert pose is not None
         objects = self.book.current(pose)
-        plan = self.planner.plan(pose, act.goal.pose, objects, self.book.carried, self.unknown_points(self.now_ns))
+        laser = self.unknown_points(self.now_ns)
+        plan = self.planner.plan(pose, act.goal.pose, objects, self.book.carried, laser)
+        act.around_unknown = ""
+        if not plan.ok and len(laser):
+            # the layer may only open a way, never close one: the robot stalled against the obstacle (its
+            # start may lie in the layer's margin) or the way around is shut; plan as without it
+            plain = self.planner.plan(pose, act.goal.pose, objects, self.book.carried)
+            if plain.ok:
+                act.around_unknown = plan.message
+                plan = plain
         self._world_fresh = False
         act.planned_ns = self.now_ns
         act.plan_objects = objects
@@ -383,6 +397,8 @@ class DriverCore:
         act.stall = ProgressMonitor(self.cfg.stall_timeout_ns, self.cfg.stall_distance, self.cfg.stall_ticks)
         load = f" carrying object {self.book.carried}" if carrying else ""
         text = f"following a {plan.length:.2f} m path{load}" + (f" (replanned: {why})" if why else "")
+        if act.around_unknown:
+            text += " without the laser's unknown obstacles (no way around them)"
         status = Status(act.goal.stamp, GoalState.ACTIVE, plan.length, text)
         act.last_status_ns = self.now_ns
         return Output(statuses=[status], path=plan.poses)
@@ -491,8 +507,9 @@ class DriverCore:
                                                          "or known object explains" if seen else "")
                 out.merge(self._plan_active(initial=False, why=why))
                 return out if self.active is None else out.merge(Output(cmd=(cmd.vx, cmd.vy, cmd.wz)))
+            unknown = (f"; around the obstacles the laser showed: {act.around_unknown}" if act.around_unknown else "")
             return out.merge(self._finish(GoalState.BLOCKED, f"no progress for {idle:.1f} s ({cmd.remaining:.2f} m "
-                                          "left): something the driver does not know blocks the way"))
+                                          f"left): something the driver does not know blocks the way{unknown}"))
         out.cmd = (cmd.vx, cmd.vy, cmd.wz)
         if now_ns - act.last_status_ns >= self.cfg.status_period_ns:
             act.last_status_ns = now_ns
