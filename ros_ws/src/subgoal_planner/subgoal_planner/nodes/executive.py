@@ -337,11 +337,7 @@ class ExecutiveNode(Node):
     def _publish_state(self) -> None:
         # a candidate to read next is work: no idle tick in which the explorer would take the robot
         all_at_goal = self._all_at_goal()
-        # a decision pending for a new object set is work too: the explorer stops at once when an object
-        # is recognized (the paper: the robot interrupts the exploration to transfer it), not only when
-        # the executive has settled, rebuilt its world and selected
-        busy = (self.phase not in (Phase.IDLE,) or self.task is not None or self.pending_identify is not None
-                or (self.reselect and not all_at_goal))
+        busy = self.phase not in (Phase.IDLE,) or self.task is not None or self.pending_identify is not None
         sel = self.rearranger.selection if self.rearranger is not None else None
         task = None
         if self.task is not None:
@@ -457,7 +453,6 @@ class ExecutiveNode(Node):
             self.reselect = True
             self.failures.clear()  # what blocked a move may be what was just recognized: plan again
             self.pending_interrupt = self.task is not None
-            self._publish_state()  # "busy" before the (slow) rebuild: the explorer stops now
             self._rebuild_world()
 
     def _check_target(self, obj: RecognizedObject) -> None:
