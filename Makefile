@@ -6,6 +6,9 @@ VENV := $(ROOT)/.venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.requirements.stamp
 SCENARIO ?= field3
+# the simulator at most RTF x real time (0: as fast as the machine allows). 4 is faster in wall time
+# and shorter in travel on this machine than unthrottled (bench_graph, README "The experiment run")
+RTF ?= 4
 # DDS never leaves loopback: every process started from here inherits this.
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 export PATH := $(VENV)/bin:$(PATH)
@@ -27,7 +30,7 @@ build: $(STAMP)
 
 # the whole node graph on $(SCENARIO); subgoal-demo claims its own ROS domain, output in runs/<UTC timestamp>/
 demo: setup
-	$(VENV)/bin/subgoal-demo --scenario $(SCENARIO)
+	$(VENV)/bin/subgoal-demo --scenario $(SCENARIO) --real-time-factor $(RTF)
 
 # the paper's Table II on paper3 (no ROS): 100 trials with and without intermediate goals
 experiment: setup

@@ -42,9 +42,10 @@ TEST_TIMEOUT_S = 1500
 # a fresh-clone CI run of field3 (sim at 5-12x, the bag recorder on the same 2 cores, perception
 # dropping most scans for want of a robot pose near their stamps) C's first estimate came out
 # 10.7 cm off and was never refined; the robot drove into C's true corner on a path planned around
-# the believed C and stayed wedged there until the run's timeout. Headroom for the nodes is meant
-# to make such estimates rarer; the wedge itself (the driver plans only around objects it knows,
-# so a replan after "no progress" takes the same way) is not fixed.
+# the believed C and stayed wedged there until the run's timeout. Headroom for the nodes makes such
+# estimates rarer; the wedge itself is handled by the driver's unknown-obstacle layer (a stall's
+# replan goes around what the laser sees that no known object explains: closed-loop test
+# `test_an_object_perceived_in_the_wrong_place_is_driven_around_once_the_laser_shows_it`).
 REAL_TIME_FACTOR = 4.0
 
 
@@ -100,10 +101,12 @@ def test_the_whole_graph_rearranges_every_object(tmp_path: Path, name: str) -> N
     assert "finished" in kinds
     assert any(e["type"] == "selected" and e["kind"] == "library" for e in timeline), timeline
     # every change of the recognized set is followed by a selection for a set that contains the new
-    # object. An interruption (by a recognition, or by the reflector of an object not recognized yet
-    # seen before lifting, whose code the robot then goes to read) happens in most runs but depends
-    # on timing: a reflector seen while carrying is read after the transfer, and in some runs the
-    # next object is found only then. Counted and printed, not asserted
+    # object. An interruption (a recognition during a transfer; a reflector of an object not
+    # recognized yet seen before lifting, whose code the robot goes to read at once; or one seen
+    # while carrying, read once the load is down with the rearrangement unfinished) happens in most
+    # runs but depends on timing: when exploration recognizes every object before the first transfer
+    # starts, or each only after the work for the others is done, there is none. Counted and
+    # printed, not asserted (node tests assert each kind, where the test controls the timing)
     for e in discovered:
         assert any(s["type"] == "selected" and s["t"] >= e["t"] and e["id"] in s["goal_set"] for s in timeline), e
     print(f"\n[{name}] {kinds.count('interrupted')} interruption(s), {kinds.count('selected')} selection(s), "
