@@ -40,7 +40,6 @@ START_RESCUE_FACTOR = 2.5  # x rescue_radius: how far a start inside a perceived
 PLACED_GRACE_NS = 1_000_000_000  # perception updates this soon after a lowering may predate it
 LASER_SQUARE = 0.02  # m, side of the square obstacle a laser point of the unknown-obstacle layer stands for
 LASER_NAME = "an obstacle the laser sees (on no map, no known object)"
-NO_POINTS = np.zeros((0, 2))
 
 
 @dataclass(frozen=True, eq=False)
@@ -158,7 +157,7 @@ class DriverPlanner:
 
     # ------------------------------------------------------------------ checks
     def obstacles_near(self, pose: FloatArray, reach: float, objects: Mapping[str, KnownObject],
-                       skip: str | None, laser: FloatArray = NO_POINTS) -> tuple[FloatArray, list[str]]:
+                       skip: str | None, laser: FloatArray | None = None) -> tuple[FloatArray, list[str]]:
         """Corners (K, 4, 2) of static cells / outside walls near a pose, then objects, then laser
         points (E, 2) within reach; names of each."""
         static = self.grid.occupied_squares_near(float(pose[0]), float(pose[1]), reach)
@@ -168,7 +167,7 @@ class DriverPlanner:
             oc = rect_corners(np.array([o.pose for o in objs]), np.array([o.size for o in objs]))
             static = np.concatenate([static, oc]) if len(static) else oc
             names += [f"object {o.id}" for o in objs]
-        if len(laser):
+        if laser is not None and len(laser):
             near = laser[np.hypot(laser[:, 0] - pose[0], laser[:, 1] - pose[1]) <= reach + LASER_SQUARE]
             if len(near):
                 lc = rect_corners(np.column_stack([near, np.zeros(len(near))]), np.array([LASER_SQUARE] * 2))
@@ -177,14 +176,14 @@ class DriverPlanner:
         return static, names
 
     def pose_clearance(self, fp: Footprint, pose: FloatArray, objects: Mapping[str, KnownObject],
-                       skip: str | None, laser: FloatArray = NO_POINTS) -> tuple[float, str]:
+                       skip: str | None, laser: FloatArray | None = None) -> tuple[float, str]:
         """Clearance of the footprint at a pose, and what is closest."""
         obs, names = self.obstacles_near(pose, fp.reach + 0.2, objects, skip, laser)
         d, k = fp.clearance(pose, obs)
         return d, (names[k] if k >= 0 else "nothing")
 
     def hop_clearance(self, fp: Footprint, a: FloatArray, b: FloatArray, objects: Mapping[str, KnownObject],
-                      skip: str | None, laser: FloatArray = NO_POINTS) -> float:
+                      skip: str | None, laser: FloatArray | None = None) -> float:
         """Least clearance along the straight move a -> b (heading of b kept, sampled every cm)."""
         n = max(1, math.ceil(math.hypot(b[0] - a[0], b[1] - a[1]) / HOP_STEP))
         mid = 0.5 * (np.asarray(a[:2]) + np.asarray(b[:2]))
@@ -200,10 +199,10 @@ class DriverPlanner:
 
     # ------------------------------------------------------------------ planning
     def plan(self, start: FloatArray, goal: FloatArray, objects: Mapping[str, KnownObject],
-             carried: str | None = None, laser: FloatArray = NO_POINTS) -> DriverPlan:
+             carried: str | None = None, laser: FloatArray | None = None) -> DriverPlan:
         """A collision-free path from start to goal among `objects` (the carried one moves with the
         robot) and the `laser` points (E, 2)."""
-        laser = np.asarray(laser, dtype=np.float64).reshape(-1, 2)
+        laser = np.zeros((0, 2)) if laser is None else np.asarray(laser, dtype=np.float64).reshape(-1, 2)
         start = np.asarray(start, dtype=np.float64)
         goal = np.asarray(goal, dtype=np.float64)
         empty = np.zeros((0, 3))
@@ -299,7 +298,7 @@ class DriverPlanner:
 
     def _rescue(self, fp: Footprint, pose: FloatArray, objects: Mapping[str, KnownObject], carried: str | None,
                 query: Callable[[FloatArray, FloatArray], PlanStatus],
-                radius: float | None = None, laser: FloatArray = NO_POINTS) -> FloatArray | None:
+                radius: float | None = None, laser: FloatArray | None = None) -> FloatArray | None:
         """The nearest pose (same heading, within `radius`, default rescue_radius) that the grid connects,
         reached by a hop that keeps MIN_CLEARANCE (or, from a pose already closer than that, gets no closer)."""
         step = 0.01
@@ -321,7 +320,7 @@ class DriverPlanner:
         return None
 
     def _simplify_ends(self, fp: Footprint, poses: FloatArray, objects: Mapping[str, KnownObject],
-                       carried: str | None, laser: FloatArray = NO_POINTS) -> FloatArray:
+                       carried: str | None, laser: FloatArray | None = None) -> FloatArray:
         """Drop hops to cell centres next to the start (goal) while going straight is as safe as
         standing at the start (goal) is, up to the planner's clearance."""
         limit = self.world.clearance

@@ -335,8 +335,8 @@ class ExecutiveNode(Node):
         self.pub_events.publish(json_msg({"t": round(self.now(), 3), "type": etype, **data}))
 
     def _publish_state(self) -> None:
-        # a candidate to read next is work: no idle tick in which the explorer would take the robot
         all_at_goal = self._all_at_goal()
+        # a candidate to read next is work: no idle tick in which the explorer would take the robot
         busy = self.phase not in (Phase.IDLE,) or self.task is not None or self.pending_identify is not None
         sel = self.rearranger.selection if self.rearranger is not None else None
         task = None
