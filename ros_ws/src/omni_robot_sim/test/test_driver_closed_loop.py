@@ -106,7 +106,9 @@ def _blocked_bay() -> Scenario:
 
 
 def test_an_object_the_driver_does_not_know_blocks_the_goal(loops: list[ClosedLoop]) -> None:
-    loop = make(loops, _blocked_bay(), known=("A", "B", "C"), params={"stall_timeout": 3.0})
+    # the layer kept all test long: it is emptied below by D's report, not by age
+    loop = make(loops, _blocked_bay(), known=("A", "B", "C"), params={"stall_timeout": 3.0,
+                                                                     "unknown_obstacle_keep": 3600.0})
     st = loop.run_until_final(loop.goal(2.3, 3.175, 0.0), 120.0)
     # at the stall the laser shows D; the bay is closed around it, so the replan takes the same way
     # (the layer never closes a way: a robot stalled against the obstacle may start in its margin)
@@ -118,6 +120,7 @@ def test_an_object_the_driver_does_not_know_blocks_the_goal(loops: list[ClosedLo
     back = (0.4, 2.4, -math.pi / 2)
     st = loop.run_until_final(loop.goal(*back), 90.0)
     assert st.state is GoalState.REACHED and loop.truth_to(back)[0] < 0.01, st
+    assert len(loop.core.unknown_points(loop.world.time_ns)) > 10
     # told about D, the driver refuses the same goal at once, and D explains what the laser saw
     loop.set_objects(["A", "B", "C", "D"])
     loop.build_world()
@@ -258,6 +261,9 @@ def test_the_unknown_obstacle_layer_never_closes_a_way(loops: list[ClosedLoop]) 
     ring = np.column_stack([0.4 + 0.21 * np.cos(a), 0.4 + 0.21 * np.sin(a)])
     assert loop.core.add_unknown(ring, loop.world.time_ns) == 90
     assert loop.core.add_unknown(ring, loop.world.time_ns) == 0  # the same points are not new
+    jitter = np.random.default_rng(1).uniform(-0.01, 0.01, ring.shape)  # the laser's noise: the same surface
+    assert loop.core.add_unknown(ring + jitter, loop.world.time_ns) == 0
+    assert loop.core.add_unknown(ring + np.array([0.05, 0.0]), loop.world.time_ns) > 0  # 5 cm further: new
     goal = (2.3, 0.4, 0.0)
     stamp = loop.goal(*goal)
     assert loop.run_until_final(stamp, 60.0).state is GoalState.REACHED
@@ -280,3 +286,15 @@ def test_a_load_stalled_against_an_unknown_object_is_carried_back_the_way_it_cam
     st = loop.run_until_final(loop.goal(*hold), 120.0)
     assert st.state is GoalState.REACHED, st
     assert loop.truth_to(hold)[0] < 0.01
+
+
+
+def test_a_goal_no_plan_reaches_is_refused_for_its_own_reason_not_the_layers(loops: list[ClosedLoop]) -> None:
+    """Failing with the layer (the start inside it) and without it (the bay closed by D, known): the
+    refusal names the failure without the layer."""
+    loop = make(loops, _blocked_bay())
+    loop.run_for(0.5)
+    a = np.linspace(0.0, 2.0 * math.pi, 90, endpoint=False)
+    loop.core.add_unknown(np.column_stack([0.4 + 0.21 * np.cos(a), 0.4 + 0.21 * np.sin(a)]), loop.world.time_ns)
+    st = loop.run_until_final(loop.goal(2.3, 3.175, 0.0), 5.0)
+    assert st.state is GoalState.REFUSED and st.message.startswith("no collision-free path"), st

@@ -46,6 +46,8 @@ STOP_TICKS = 3  # zero commands sent after a goal ends (then silence: the sim's 
 MAX_SCAN_WAIT_NS = 500_000_000  # a scan waiting this long for its odometry is dropped
 UNKNOWN_SCAN_AGE_NS = 1_000_000_000  # a stall looks at the newest scan only if it is this recent
 UNKNOWN_LATTICE = 0.01  # m: one unknown-obstacle point is kept per lattice cell of this size
+UNKNOWN_NEW = 0.03  # m: a point this far from every point of the layer is new (the laser's noise is ~1 cm)
+UNKNOWN_LIFT_MARGIN = 0.15  # m: layer points this close to an object as believed go with it when it is lifted
 MAX_STALL_REPLANS = 3  # replans of one goal after stalls (the first always; later ones when the laser shows more)
 
 ALREADY_CARRYING = "refused: already carrying object "  # the simulator's refusal of a second lift
@@ -300,15 +302,22 @@ class DriverCore:
         return self.add_unknown(pts[~self._explained(pts)], now_ns)
 
     def add_unknown(self, points: FloatArray, now_ns: int) -> int:
-        """Put map points (E, 2) into the unknown-obstacle layer, seen at `now_ns`; how many are new."""
+        """Put map points (E, 2) into the unknown-obstacle layer, seen at `now_ns`; how many are new
+        (farther than UNKNOWN_NEW from every point it had: the same surface seen again is not new)."""
         pts = _thinned(np.asarray(points, dtype=np.float64).reshape(-1, 2))
-        before = len(self.unknown_points(now_ns))
-        if len(pts):  # the new points first: they win (and refresh) the lattice cells they share with older ones
-            both = np.concatenate([pts, self._unknown])
-            when = np.concatenate([np.full(len(pts), now_ns, dtype=np.int64), self._unknown_ns])
-            first = _lattice_firsts(both)
-            self._unknown, self._unknown_ns = both[first], when[first]
-        return len(self._unknown) - before
+        old = self.unknown_points(now_ns)
+        if len(pts) == 0:
+            return 0
+        new = len(pts)
+        if len(old):
+            d = np.hypot(pts[:, None, 0] - old[None, :, 0], pts[:, None, 1] - old[None, :, 1]).min(axis=1)
+            new = int((d > UNKNOWN_NEW).sum())
+        # the new points first: they win (and refresh) the lattice cells they share with older ones
+        both = np.concatenate([pts, old])
+        when = np.concatenate([np.full(len(pts), now_ns, dtype=np.int64), self._unknown_ns])
+        first = _lattice_firsts(both)
+        self._unknown, self._unknown_ns = both[first], when[first]
+        return new
 
     def unknown_points(self, now_ns: int) -> FloatArray:
         """The unknown-obstacle layer now: points seen within `unknown_keep` that no known object
@@ -317,6 +326,16 @@ class DriverCore:
             keep = (now_ns - self._unknown_ns <= self.cfg.unknown_keep_ns) & ~self._explained(self._unknown)
             self._unknown, self._unknown_ns = self._unknown[keep], self._unknown_ns[keep]
         return self._unknown
+
+    def _forget_unknown_near(self, object_id: str) -> None:
+        """An object lifted: layer points next to where it was believed go (they were likely its true
+        surface, off the estimate; they would stay behind as phantoms)."""
+        obj = self.book.current(self.pose()).get(object_id)
+        if obj is None or len(self._unknown) == 0:
+            return
+        d = point_rect_distance(self._unknown, rect_corners(obj.pose, obj.size)[None])
+        keep = d > UNKNOWN_LIFT_MARGIN
+        self._unknown, self._unknown_ns = self._unknown[keep], self._unknown_ns[keep]
 
     def _explained(self, pts: FloatArray) -> BoolArray:
         """Which points lie within `unknown_margin` of a known object (the carried one at the lift)."""
@@ -378,7 +397,7 @@ class DriverCore:
             plain = self.planner.plan(pose, act.goal.pose, objects, self.book.carried)
             if plain.ok:
                 act.around_unknown = plan.message
-                plan = plain
+            plan = plain  # failing both ways, the failure without the layer is the one to report
         self._world_fresh = False
         act.planned_ns = self.now_ns
         act.plan_objects = objects
@@ -435,6 +454,7 @@ class DriverCore:
         if not success:
             return []
         if lift:
+            self._forget_unknown_near(message)
             self.book.lifted(message)
             if message not in self.book.perceived:
                 return [f"lifted object {message}, which /objects has not reported: goals are refused until it "

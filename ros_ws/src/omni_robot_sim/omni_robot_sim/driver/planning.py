@@ -258,7 +258,10 @@ class DriverPlanner:
                 moved = self._rescue(fp, s, objects, carried, query, laser=laser)
                 radius = self.rescue_radius
                 nearest = self.pose_clearance(fp, s, objects, carried, laser)[1]
-                if moved is None and (nearest.startswith("object") or len(laser)):
+                far = START_RESCUE_FACTOR * self.rescue_radius
+                near_laser = bool(len(laser)) and bool(
+                    (np.hypot(laser[:, 0] - s[0], laser[:, 1] - s[1]) <= fp.reach + far).any())
+                if moved is None and (nearest.startswith("object") or near_laser):
                     # the robot stands where perception puts an object (the estimate is off: the robot
                     # is really here), or it stalled against something only the laser sees: look farther
                     # for a way out that gets no closer to anything

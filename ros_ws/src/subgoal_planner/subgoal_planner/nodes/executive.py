@@ -302,7 +302,8 @@ class ExecutiveNode(Node):
         self._trace_last: dict[str, FloatArray] = {}
         self.pending_identify: FloatArray | None = None
         self.identify_now = False  # the pending candidate interrupts the transfer (else: read after it)
-        self._last_done: tuple[str, list[float]] | None = None  # the last transfer that ended: id, where it was put
+        self._last_done: tuple[str, list[float]] | None = None  # the current task's set-down: id, where
+        self.identify_after_carry = False  # the pending candidate was seen while carrying (read after the transfer)
         self.identify: Identify | None = None
         # ROS
         self.pub_goal = self.create_publisher(PoseStamped, "/goal_pose", 10)
@@ -664,6 +665,7 @@ class ExecutiveNode(Node):
 
     def _start_task(self, move: Move) -> None:
         oid = self.order[move.obj]
+        self._last_done = None
         self.task = Task(move=move, oid=oid, source=self.belief[oid].copy(), purpose=move.purpose)
         self.event("task_started", id=oid, **{"from": self.task.source}, to=move.target, purpose=move.purpose.value)
         self.get_logger().info(f"task: carry {oid} to {np.round(move.target, 3).tolist()} ({move.purpose.value})")
@@ -723,6 +725,7 @@ class ExecutiveNode(Node):
                 # where it would stand, with objects not recognized yet around, is unknown (set down
                 # mid-way, it broke every library series in two demo runs), so it is read after the transfer
                 self.identify_now = self.phase is not Phase.GO_TARGET and bool(self._approach_poses(cand))
+                self.identify_after_carry = self.phase is Phase.GO_TARGET
                 where = f"a reflector of an unrecognized object at ({cand[0]:.2f}, {cand[1]:.2f})"
                 self.get_logger().info(f"{where}: interrupting to read its code" if self.identify_now else
                                        f"{where}: reading its code after this transfer")
@@ -844,7 +847,7 @@ class ExecutiveNode(Node):
         cand = self._new_candidate()  # still unrecognized? (the interrupt may have been for a recognition)
         if cand is None or self.world is None or self.robot is None:
             return
-        if not self.identify_now and self._last_done is not None and not self._all_at_goal():
+        if self.identify_after_carry and self._last_done is not None and not self._all_at_goal():
             # seen while carrying, read now that the load is down (the next safe point): the rest of the
             # rearrangement waits for the code, and the selection after it is for the grown set
             oid, where = self._last_done
