@@ -21,6 +21,7 @@ from typing import Any
 
 import pytest
 from demo_support import Runner, analyse, assert_same_timeline, pids_gone, wait_for
+from subgoal_planner.exploration.protocol import MilestoneTracker
 
 pytestmark = pytest.mark.topic
 
@@ -66,6 +67,13 @@ class FakeMission:
         self.pub_xp = self.node.create_publisher(String, "/exploration/state", latched)
         self.pub_ex = self.node.create_publisher(String, "/executive/state", latched)
         self.pub_ev = self.node.create_publisher(String, "/executive/events", QoSProfile(depth=100))
+        # the explorer's milestones with their own stamps, as the real explorer publishes them: a milestone
+        # taken from the receive time of /exploration/state differs between the runner and the bag when
+        # the state arrives before the runner's first /clock (a CI run: 0.0 live, 2.0 in the bag)
+        self.pub_xe = self.node.create_publisher(
+            String, "/exploration/events",
+            QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        self._milestones = MilestoneTracker()
         self.pose: tuple[float, float, float] | None = None
         self.node.create_subscription(PoseStamped, "/sim/robot_pose", self._on_pose, 10)
         self.events_sent: list[dict[str, Any]] = []
@@ -120,11 +128,14 @@ class FakeMission:
     def exploration(self, state: str, coverage: float) -> None:
         self.state(self.pub_xp, {"state": state, "coverage": coverage, "next": self.leg, "of": len(SQUARE),
                                  "candidate": None})
+        for m in self._milestones.update(state):
+            self.state(self.pub_xe, {"t": round(self.now(), 3), "type": m.value, "coverage": coverage})
 
     def recorded(self) -> bool:
         """The recorder subscribes to our topics and the ground truth (as it does before the real nodes
         move anything: the runner waits for it after starting the sim)."""
-        topics = ("/sim/robot_pose", "/exploration/state", "/executive/state", "/executive/events")
+        topics = ("/sim/robot_pose", "/exploration/state", "/exploration/events", "/executive/state",
+                  "/executive/events")
         return all("subgoal_bag_recorder" in {i.node_name for i in self.node.get_subscriptions_info_by_topic(t)}
                    for t in topics)
 
