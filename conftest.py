@@ -8,8 +8,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent
 sys.path.insert(0, str(ROOT / "tests" / "support"))
 sys.path.insert(0, str(ROOT / "tools"))
-for pkg in ("subgoal_planner", "omni_robot_sim", "qr_perception"):
-    sys.path.insert(0, str(ROOT / "ros_ws" / "src" / pkg))
+for pkg_dir in sorted((ROOT / "ros_ws" / "src").iterdir()):
+    if (pkg_dir / "package.xml").is_file():
+        sys.path.insert(0, str(pkg_dir))
 
 # Nothing a test starts may talk DDS beyond loopback.
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"

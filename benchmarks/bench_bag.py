@@ -129,7 +129,7 @@ def _recorded(bag: Path) -> dict[str, dict[str, Any]]:
 def _recovered(bag: Path) -> dict[str, dict[str, Any]]:
     """Like ``_recorded`` for a killed recording, through subgoal-bag's recovering reader."""
     sys.path.insert(0, str(ROOT / "ros_ws" / "src" / "subgoal_planner"))
-    from subgoal_planner.bag.reader import BagReader
+    from subgoal_bag.reader import BagReader
 
     out: dict[str, dict[str, Any]] = {}
     with BagReader(bag) as reader:

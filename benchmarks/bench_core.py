@@ -22,10 +22,10 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "ros_ws" / "src" / "subgoal_planner"))
 
+from subgoal_common.scenario import load_scenario  # noqa: E402
+from subgoal_common.world import World  # noqa: E402
 from subgoal_planner.core.experiment import ExperimentConfig, run_experiment, run_trial, summary  # noqa: E402
 from subgoal_planner.core.library import build_library, load_library  # noqa: E402
-from subgoal_planner.core.scenario import load_scenario  # noqa: E402
-from subgoal_planner.core.world import World  # noqa: E402
 
 
 def bench_experiment(trials: int, seed: int) -> dict[str, object]:
@@ -91,11 +91,11 @@ def bench_bound(name: str, trials: int, seed: int) -> dict[str, object]:
     in the product. Its distance bounds from below what eq. 7 with random actions can reach,
     because every object that must move costs on average one temporary transfer per transfer to
     its goal. Compared with `no_ig` and the product's `ig_reduced` on the same trials."""
+    from subgoal_common.world import same_configs
     from subgoal_planner.core.acquire import acquire
     from subgoal_planner.core.execute import follow_series
     from subgoal_planner.core.experiment import trial_rngs
     from subgoal_planner.core.trial import random_search
-    from subgoal_planner.core.world import same_configs
 
     scen = load_scenario(name)
     world = World.from_scenario(scen)

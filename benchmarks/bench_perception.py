@@ -41,9 +41,9 @@ def percentiles(ms: list[float]) -> dict[str, float]:
 def render_frames(n: int, seed: int) -> tuple[list[Any], list[Any]]:
     """(with a code, without) lists of (robot pose, image msg, scan msg), stamps 0.1 s apart."""
     from qr_perception.geometry import Pose2D
-    from qr_perception.payload import Payload
     from qr_perception.scenes import Scene, look_at_face
     from qr_perception.synth import SynthObject
+    from subgoal_common.payload import Payload
 
     rng = np.random.default_rng(seed)
     obj = SynthObject(Payload("A", 0, (0.4, 0.3), (2.0, 3.0, 1.0), (-0.45, 0.0, 0.0)), Pose2D(1.3, 1.7, 0.4))

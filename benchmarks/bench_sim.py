@@ -32,7 +32,7 @@ sys.path.insert(0, str(ROOT / "tools"))
 import numpy as np  # noqa: E402
 from omni_robot_sim.config import SimConfig  # noqa: E402
 from omni_robot_sim.world import SimWorld  # noqa: E402
-from subgoal_planner.core.scenario import load_scenario  # noqa: E402
+from subgoal_common.scenario import load_scenario  # noqa: E402
 
 
 def wander(rng: np.random.Generator) -> tuple[float, float, float, float]:

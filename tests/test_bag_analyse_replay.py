@@ -137,8 +137,8 @@ class FakeExplorer:
 def last_objects(bag: Path) -> dict[str, tuple[float, float, float]]:
     """The bag's last /objects (perception's recognized set at the end of the live run)."""
     from rclpy.serialization import deserialize_message
-    from subgoal_planner.bag.reader import BagReader
-    from subgoal_planner.demo.messages import OBJECTS_NS, objects_record
+    from subgoal_bag.reader import BagReader
+    from subgoal_evaluation.messages import OBJECTS_NS, objects_record
 
     msg = None
     with BagReader(bag) as reader:
@@ -172,7 +172,7 @@ def test_replay_into_a_fresh_perception_recognizes_the_same_objects(tmp_path: Pa
                           env=node_env(ros_domain), capture_output=True, text=True, timeout=900, check=False)
     assert play.returncode == 0, play.stderr[-2000:]
     time.sleep(2.0)  # the last frames are processed
-    from subgoal_planner.demo.messages import OBJECTS_NS, objects_record
+    from subgoal_evaluation.messages import OBJECTS_NS, objects_record
 
     replayed = dict(objects_record(probe.latest("/objects"), 0.0, OBJECTS_NS).poses)
     assert perception.alive(), perception.log()[-2000:]

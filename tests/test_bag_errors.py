@@ -9,13 +9,13 @@ import pytest
 from rclpy.serialization import serialize_message
 from rosnodes import executable, node_env
 from std_msgs.msg import String
-from subgoal_planner.bag.writer import BagWriter
+from subgoal_bag.writer import BagWriter
 
 pytestmark = pytest.mark.topic
 
 
 def cli(domain: int, *args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([str(executable("subgoal_planner", "subgoal-bag")), *args], env=node_env(domain),
+    return subprocess.run([str(executable("subgoal_bag", "subgoal-bag")), *args], env=node_env(domain),
                           capture_output=True, text=True, timeout=60, check=False)
 
 

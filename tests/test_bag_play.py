@@ -19,8 +19,8 @@ from rosbags.typesys import Stores, get_typestore
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import LaserScan
 from std_msgs.msg import String
-from subgoal_planner.bag.qos import qos_from_rclpy, qos_to_dicts
-from subgoal_planner.bag.writer import BagWriter
+from subgoal_bag.qos import qos_from_rclpy, qos_to_dicts
+from subgoal_bag.writer import BagWriter
 
 pytestmark = pytest.mark.topic
 
@@ -80,7 +80,7 @@ class Arrivals:
 
 
 def play(launch: Any, *args: str) -> Any:
-    return launch("subgoal_planner", "subgoal-bag", args=["play", *args])
+    return launch("subgoal_bag", "subgoal-bag", args=["play", *args])
 
 
 def finish(proc: Any, timeout: float = 30.0) -> str:
@@ -239,7 +239,7 @@ def test_plays_ros2_sqlite3_bag(launch: Any, probe: Any, tmp_path: Path, target:
 def test_record_then_play_round_trip(launch: Any, probe: Any, tmp_path: Path) -> None:
     """A bag recorded by `subgoal-bag record` plays back the same messages, in order."""
     bag = tmp_path / "rt"
-    rec = launch("subgoal_planner", "subgoal-bag", args=["record", "-o", str(bag), "--topics", "/rt/scan",
+    rec = launch("subgoal_bag", "subgoal-bag", args=["record", "-o", str(bag), "--topics", "/rt/scan",
                                                           "/rt/status"])
     scans = probe.node.create_publisher(LaserScan, "/rt/scan", qos_profile_sensor_data)
     status = probe.node.create_publisher(String, "/rt/status", RELIABLE)

@@ -25,8 +25,8 @@ RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 
 
 def bag_cli(domain: int, *args: str, timeout: float = 60) -> subprocess.CompletedProcess[str]:
-    """Run the installed `subgoal-bag` (what `ros2 run subgoal_planner subgoal-bag` runs)."""
-    return subprocess.run([str(executable("subgoal_planner", "subgoal-bag")), *args], env=node_env(domain),
+    """Run the installed `subgoal-bag` (what `ros2 run subgoal_bag subgoal-bag` runs)."""
+    return subprocess.run([str(executable("subgoal_bag", "subgoal-bag")), *args], env=node_env(domain),
                           capture_output=True, text=True, timeout=timeout, check=False)
 
 
@@ -54,7 +54,7 @@ def test_records_topics_with_their_qos_read_by_independent_readers(launch: Any, 
     latched = node.create_publisher(String, "/latched", LATCHED)
     latched.publish(String(data="map v1"))  # before the recorder exists: must still be recorded
     bag = tmp_path / "bag"
-    rec = launch("subgoal_planner", "subgoal-bag",
+    rec = launch("subgoal_bag", "subgoal-bag",
                  args=["record", "-o", str(bag), "--topics", "/scan", "/status", "/latched"])
     scans = node.create_publisher(LaserScan, "/scan", qos_profile_sensor_data)
     status = node.create_publisher(String, "/status", RELIABLE)
@@ -113,7 +113,7 @@ def test_records_topics_with_their_qos_read_by_independent_readers(launch: Any, 
 
 def test_all_topics_rescan_exclude_and_sigterm(launch: Any, probe: Any, tmp_path: Path) -> None:
     bag = tmp_path / "all"
-    rec = launch("subgoal_planner", "subgoal-bag",
+    rec = launch("subgoal_bag", "subgoal-bag",
                  args=["record", "-o", str(bag), "--all", "--rescan-s", "0.3", "--executor", "single",
                        "--exclude", r"^/(rosout|parameter_events)$|ignored"])
     time.sleep(2.0)  # the recorder is up before these topics exist
@@ -136,7 +136,7 @@ def test_sigkill_keeps_all_but_the_last_max_cache_s(launch: Any, probe: Any, ros
     (+ delivery margin) before the kill is in the file and readable, and they form a prefix."""
     max_cache = 0.5
     bag = tmp_path / "killed"
-    rec = launch("subgoal_planner", "subgoal-bag",
+    rec = launch("subgoal_bag", "subgoal-bag",
                  args=["record", "-o", str(bag), "--topics", "/status", "/scan", "--max-cache-s", str(max_cache)])
     status = probe.node.create_publisher(String, "/status", RELIABLE)
     scans = probe.node.create_publisher(LaserScan, "/scan", qos_profile_sensor_data)
@@ -191,7 +191,7 @@ def test_sim_time_stamps(launch: Any, probe: Any, tmp_path: Path) -> None:
     from rosgraph_msgs.msg import Clock
 
     bag = tmp_path / "sim"
-    rec = launch("subgoal_planner", "subgoal-bag",
+    rec = launch("subgoal_bag", "subgoal-bag",
                  args=["record", "-o", str(bag), "--topics", "/status", "--use-sim-time"])
     status = probe.node.create_publisher(String, "/status", RELIABLE)
     clock = probe.node.create_publisher(Clock, "/clock", RELIABLE)
@@ -234,7 +234,7 @@ def test_resubscribes_when_an_incompatible_publisher_appears(launch: Any, probe:
     latched = node.create_publisher(String, "/mixed", LATCHED)
     latched.publish(String(data="first"))
     bag = tmp_path / "mixed"
-    rec = launch("subgoal_planner", "subgoal-bag",
+    rec = launch("subgoal_bag", "subgoal-bag",
                  args=["record", "-o", str(bag), "--topics", "/mixed", "--rescan-s", "0.3"])
     wait_matched(probe, [latched])
     besteffort = node.create_publisher(String, "/mixed", qos_profile_sensor_data)

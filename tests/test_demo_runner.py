@@ -21,7 +21,7 @@ from typing import Any
 
 import pytest
 from demo_support import Runner, analyse, assert_same_timeline, pids_gone, wait_for
-from subgoal_planner.exploration.protocol import MilestoneTracker
+from subgoal_common.protocol import MilestoneTracker
 
 pytestmark = pytest.mark.topic
 

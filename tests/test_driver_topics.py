@@ -1,4 +1,5 @@
-"""The real `driver` and `sim` processes (what `ros2 run omni_robot_sim driver|sim` start), seen through topics.
+"""The real `driver` and `sim` processes (`ros2 run omni_robot_driver driver`, `ros2 run omni_robot_sim sim`),
+seen through topics.
 
 Each test starts both nodes with the `launch` fixture on a private loopback domain and watches them
 with the `probe` fixture. The driver is told the objects by a synthetic `/objects` MarkerArray
@@ -23,14 +24,14 @@ from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry, Path
 from qr_perception.conversions import objects_to_markers
 from qr_perception.geometry import Pose2D
-from qr_perception.payload import Payload
 from qr_perception.tracker import TrackedObject
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import String
 from std_srvs.srv import SetBool, Trigger
-from subgoal_planner.core.geometry import point_rect_distance, rect_corners
-from subgoal_planner.core.scenario import load_scenario
+from subgoal_common.geometry import point_rect_distance, rect_corners
+from subgoal_common.payload import Payload
+from subgoal_common.scenario import load_scenario
 from visualization_msgs.msg import MarkerArray
 
 pytestmark = pytest.mark.topic
@@ -67,7 +68,7 @@ class Rig:
         if objects:
             self.objects_pub.publish(scenario_objects())
         self.sim = launch("omni_robot_sim", "sim", params={"real_time_factor": RTF})
-        self.driver = launch("omni_robot_sim", "driver", params=driver_params)
+        self.driver = launch("omni_robot_driver", "driver", params=driver_params)
         probe.wait_for(lambda: probe.count("/robot_pose") > 3 or not self.alive(), START_TIMEOUT,
                        "/robot_pose from the driver")
         assert self.alive(), self.sim.log() + self.driver.log()
@@ -276,7 +277,7 @@ def test_a_new_goal_preempts_and_cancel_aborts_and_stops_the_base(launch: Any, p
 )
 def test_a_bad_parameter_exits_with_code_2_and_one_error_line(launch: Any, params: dict[str, Any],
                                                               needle: str) -> None:
-    proc = launch("omni_robot_sim", "driver", params=params)
+    proc = launch("omni_robot_driver", "driver", params=params)
     proc.proc.wait(START_TIMEOUT)
     assert proc.proc.returncode == 2
     log = proc.log()
@@ -297,7 +298,7 @@ def test_clean_shutdown_on_sigint_and_sigterm(launch: Any, probe: Any, sig: int)
 
 
 def test_lift_without_the_simulator_is_refused_by_the_driver(launch: Any, probe: Any) -> None:
-    proc = launch("omni_robot_sim", "driver")
+    proc = launch("omni_robot_driver", "driver")
     reply = probe.call(SetBool, "/driver/lift", SetBool.Request(data=True), timeout=START_TIMEOUT)
     assert not reply.success
     assert reply.message == "refused by the driver: the simulator's /lift service is not available"

@@ -17,10 +17,10 @@ from nav_msgs.msg import OccupancyGrid
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import String
 from std_srvs.srv import SetBool, Trigger
-from subgoal_planner.core.geometry import compose, inverse
+from subgoal_common.geometry import compose, inverse
+from subgoal_common.scenario import load_scenario
+from subgoal_common.world import occupancy_from_scenario
 from subgoal_planner.core.library import build_library
-from subgoal_planner.core.scenario import load_scenario
-from subgoal_planner.core.world import occupancy_from_scenario
 from subgoal_planner.nodes.conversions import pose_msg, pose_stamped, stamp_key
 from visualization_msgs.msg import Marker, MarkerArray
 

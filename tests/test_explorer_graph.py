@@ -18,7 +18,7 @@ import pytest
 from geometry_msgs.msg import PoseArray, PoseStamped
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import String
-from subgoal_planner.core.geometry import point_rect_distance, rect_corners
+from subgoal_common.geometry import point_rect_distance, rect_corners
 from visualization_msgs.msg import MarkerArray
 
 pytestmark = [pytest.mark.topic, pytest.mark.slow]
@@ -47,7 +47,7 @@ def test_field3_explored_every_object_seen_covered_and_back_at_the_start(launch:
         probe.subscribe(topic, kind, qos)
     procs = [
         launch("omni_robot_sim", "sim", params={"scenario": "field3", "real_time_factor": 2.0}),
-        launch("omni_robot_sim", "driver", params={"scenario": "field3"}),
+        launch("omni_robot_driver", "driver", params={"scenario": "field3"}),
         launch("qr_perception", "perception", params={"use_sim_time": True}),
         launch("subgoal_planner", "explorer", params={"use_sim_time": True, "start_pose": list(START)}),
     ]

@@ -20,8 +20,8 @@ from geometry_msgs.msg import Pose, PoseArray, PoseStamped
 from nav_msgs.msg import OccupancyGrid, Path
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import String
-from subgoal_planner.core.scenario import load_scenario
-from subgoal_planner.core.world import World, occupancy_from_scenario
+from subgoal_common.scenario import load_scenario
+from subgoal_common.world import World, occupancy_from_scenario
 from visualization_msgs.msg import Marker, MarkerArray
 
 pytestmark = pytest.mark.topic

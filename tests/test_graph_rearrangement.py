@@ -24,8 +24,8 @@ from pathlib import Path
 import pytest
 from demo_support import Runner, analyse, assert_same_timeline, pids_gone
 from rosnodes import ROOT, NodeProcess, TopicProbe
+from subgoal_common.scenario import load_scenario
 from subgoal_planner.core.library import build_library
-from subgoal_planner.core.scenario import load_scenario
 
 pytestmark = [pytest.mark.topic, pytest.mark.slow]
 

@@ -7,7 +7,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 INSTALL = ROOT / "ros_ws" / "install"
-PACKAGES = ("subgoal_planner", "omni_robot_sim", "qr_perception")
+PACKAGES = tuple(sorted(p.name for p in (ROOT / "ros_ws" / "src").iterdir() if (p / "package.xml").is_file()))
 
 
 def console_scripts(pkg: str) -> list[str]:
@@ -21,9 +21,7 @@ def console_scripts(pkg: str) -> list[str]:
 
 def test_every_executable_is_where_ros2_run_looks_and_in_the_venv() -> None:
     for pkg in PACKAGES:
-        scripts = console_scripts(pkg)
-        assert scripts, pkg
-        for exe in scripts:
+        for exe in console_scripts(pkg):
             path = INSTALL / pkg / "lib" / pkg / exe
             assert path.is_file() and os.access(path, os.X_OK), path
             assert (ROOT / ".venv" / "bin" / exe).is_file(), exe
@@ -32,8 +30,8 @@ def test_every_executable_is_where_ros2_run_looks_and_in_the_venv() -> None:
 
 
 def test_launch_file_starts_installed_executables() -> None:
-    launch = ROOT / "ros_ws" / "src" / "subgoal_planner" / "launch" / "experiment.launch.py"
-    assert (INSTALL / "subgoal_planner" / "share" / "subgoal_planner" / "launch" / launch.name).exists()
+    launch = ROOT / "ros_ws" / "src" / "subgoal_bringup" / "launch" / "experiment.launch.py"
+    assert (INSTALL / "subgoal_bringup" / "share" / "subgoal_bringup" / "launch" / launch.name).exists()
     tree = ast.parse(launch.read_text())
     nodes = []
     for call in ast.walk(tree):

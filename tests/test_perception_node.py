@@ -19,13 +19,13 @@ from geometry_msgs.msg import PoseArray, PoseStamped
 from nav_msgs.msg import OccupancyGrid
 from qr_perception import conversions as conv
 from qr_perception.geometry import Pose2D, angle_diff
-from qr_perception.payload import Payload
 from qr_perception.scenes import Scene, look_at_face
 from qr_perception.synth import SynthObject
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, Image, LaserScan
 from std_msgs.msg import String
+from subgoal_common.payload import Payload
 from visualization_msgs.msg import MarkerArray
 
 pytestmark = pytest.mark.topic

@@ -28,7 +28,7 @@ from nav_msgs.msg import Path as PathMsg
 from qr_perception.geometry import Pose2D, angle_diff, box_distance, face_pose
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import String
-from subgoal_planner.core.scenario import load_scenario
+from subgoal_common.scenario import load_scenario
 from visualization_msgs.msg import MarkerArray
 
 pytestmark = [pytest.mark.topic, pytest.mark.slow]
@@ -92,7 +92,7 @@ class Graph:
         self.goal_pub = probe.node.create_publisher(PoseStamped, "/goal_pose", RELIABLE)
         self.procs = [
             launch("omni_robot_sim", "sim", params={"scenario": str(scenario), "real_time_factor": RTF}),
-            launch("omni_robot_sim", "driver", params={"scenario": str(scenario), "use_sim_time": True}),
+            launch("omni_robot_driver", "driver", params={"scenario": str(scenario), "use_sim_time": True}),
             launch("qr_perception", "perception", params={"use_sim_time": True}),
         ]
         self.sim, self.driver, self.perception = self.procs

@@ -17,12 +17,12 @@ import cv2
 import numpy as np
 import pytest
 from qr_perception.geometry import Pose2D, angle_diff, face_pose, face_width, object_from_face
-from qr_perception.payload import FieldBounds, PayloadError, parse_payload
 from qr_perception.qr import QrReader, code_regions, estimate_face_pose, fuse_with_scan
 from qr_perception.reflectors import ReflectorParams, Scan, find_reflectors, scan_points
+from subgoal_common.payload import FieldBounds, PayloadError, parse_payload
 
 world_mod = pytest.importorskip("omni_robot_sim.world")
-scenario_mod = pytest.importorskip("subgoal_planner.core.scenario")
+scenario_mod = pytest.importorskip("subgoal_common.scenario")
 
 
 @dataclass

@@ -6,7 +6,7 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-PACKAGES = [ROOT / "ros_ws" / "src" / p for p in ("subgoal_planner", "omni_robot_sim", "qr_perception")]
+PACKAGES = sorted(p for p in (ROOT / "ros_ws" / "src").iterdir() if (p / "package.xml").is_file())
 EXTRA = [ROOT / "tests", ROOT / "tools", ROOT / "benchmarks"]
 
 

@@ -1,11 +1,11 @@
-"""ament_python package omni_robot_sim."""
+"""ament_python package omni_robot_sim: pybullet simulator of the lift robot and its field."""
 from setuptools import find_packages, setup
 
 PACKAGE = "omni_robot_sim"
 
 setup(
     name=PACKAGE,
-    version="0.1.0",
+    version="0.2.0",
     packages=find_packages(exclude=["test"]),
     package_data={PACKAGE: ["py.typed"]},
     data_files=[
@@ -16,12 +16,11 @@ setup(
     zip_safe=False,
     maintainer="Subgoal team",
     maintainer_email="dev@example.com",
-    description="omni_robot_sim",
+    description="pybullet simulator of the lift robot and its field",
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
             "sim = omni_robot_sim.sim_node:main",
-            "driver = omni_robot_sim.driver_node:main",
         ],
     },
 )

@@ -1,4 +1,4 @@
-"""ament_python package qr_perception."""
+"""ament_python package qr_perception: reflector and QR code perception."""
 
 from setuptools import find_packages, setup
 
@@ -6,7 +6,7 @@ PACKAGE = "qr_perception"
 
 setup(
     name=PACKAGE,
-    version="0.1.0",
+    version="0.2.0",
     packages=find_packages(exclude=["test"]),
     package_data={PACKAGE: ["py.typed"]},
     data_files=[
@@ -17,7 +17,7 @@ setup(
     zip_safe=False,
     maintainer="Subgoal team",
     maintainer_email="dev@example.com",
-    description="qr_perception",
+    description="reflector and QR code perception",
     license="Apache-2.0",
     entry_points={
         "console_scripts": [

@@ -14,7 +14,7 @@ from dataclasses import dataclass, fields
 from types import MappingProxyType
 from typing import Any
 
-# Face numbering in the object frame (as in qr_perception.payload): 0=+x, 1=+y, 2=-x, 3=-y.
+# Face numbering in the object frame (as in subgoal_common.payload): 0=+x, 1=+y, 2=-x, 3=-y.
 N_FACES = 4
 CAMERA_RENDERERS = ("columns", "tinyrenderer")
 

@@ -40,7 +40,7 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import CameraInfo, Image, LaserScan
 from std_msgs.msg import Float64, String
 from std_srvs.srv import SetBool
-from subgoal_planner.core.scenario import ScenarioError, load_scenario
+from subgoal_common.scenario import ScenarioError, load_scenario
 from visualization_msgs.msg import MarkerArray
 
 from . import conversions as conv

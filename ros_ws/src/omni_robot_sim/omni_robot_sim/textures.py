@@ -11,7 +11,7 @@ zone where they overlap. The laser sees the strip by geometry (see world.py), no
 The texel pitch is an exact fraction of the module size (`TEXELS_PER_MODULE` texels per
 module), so a nearest-neighbour renderer never blends two modules.
 
-A valid face carries `qr_perception.payload.encode_payload` of the object's payload; a
+A valid face carries `subgoal_common.payload.encode_payload` of the object's payload; a
 corrupted face (scenario `corrupt_faces`) carries that text truncated by `CORRUPT_CUT`
 characters: still a readable QR symbol, but not JSON, so `parse_payload` rejects it.
 No pybullet here: pure numpy + segno.
@@ -25,8 +25,8 @@ from dataclasses import dataclass
 import numpy as np
 import segno
 from numpy.typing import NDArray
-from qr_perception.payload import Payload, encode_payload
-from subgoal_planner.core.scenario import ObjectSpec
+from subgoal_common.payload import Payload, encode_payload
+from subgoal_common.scenario import ObjectSpec
 
 from .config import N_FACES, SimConfig
 

@@ -30,8 +30,8 @@ import cv2
 import numpy as np
 import pybullet as pb
 from numpy.typing import NDArray
-from subgoal_planner.core.geometry import compose, inverse
-from subgoal_planner.core.scenario import Scenario
+from subgoal_common.geometry import compose, inverse
+from subgoal_common.scenario import Scenario
 
 from .columns import ColumnRenderer, Lighting, Surface
 from .config import N_FACES, SimConfig

@@ -11,7 +11,7 @@ import pytest
 import zxingcpp
 from omni_robot_sim.config import SimConfig
 from omni_robot_sim.world import SimWorld
-from subgoal_planner.core.scenario import Scenario
+from subgoal_common.scenario import Scenario
 
 MakeWorld = Callable[..., SimWorld]
 MakeScenario = Callable[..., Scenario]

@@ -13,7 +13,7 @@ from geometry_msgs.msg import TwistStamped
 from omni_robot_sim import conversions as conv
 from omni_robot_sim.config import SimConfig, config_defaults
 from omni_robot_sim.world import ScanData, SimWorld
-from subgoal_planner.core.scenario import Scenario
+from subgoal_common.scenario import Scenario
 
 MakeWorld = Callable[..., SimWorld]
 MakeScenario = Callable[..., Scenario]

@@ -16,8 +16,8 @@ from omni_robot_sim.textures import (
     pack_atlas,
     render_object_faces,
 )
-from qr_perception.payload import PayloadError, parse_payload
-from subgoal_planner.core.scenario import load_scenario, scenario_from_mapping
+from subgoal_common.payload import PayloadError, parse_payload
+from subgoal_common.scenario import load_scenario, scenario_from_mapping
 
 
 def decode(image: np.ndarray) -> list[str]:

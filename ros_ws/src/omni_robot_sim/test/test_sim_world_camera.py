@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 import zxingcpp
 from omni_robot_sim.world import SimWorld
-from qr_perception.payload import parse_payload
-from subgoal_planner.core.scenario import Scenario
+from subgoal_common.payload import parse_payload
+from subgoal_common.scenario import Scenario
 
 MakeWorld = Callable[..., SimWorld]
 MakeScenario = Callable[..., Scenario]

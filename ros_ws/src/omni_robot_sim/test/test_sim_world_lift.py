@@ -8,8 +8,8 @@ from collections.abc import Callable
 import numpy as np
 import pytest
 from omni_robot_sim.world import LiftStatus, SimWorld
-from subgoal_planner.core.geometry import compose
-from subgoal_planner.core.scenario import Scenario
+from subgoal_common.geometry import compose
+from subgoal_common.scenario import Scenario
 
 MakeWorld = Callable[..., SimWorld]
 MakeScenario = Callable[..., Scenario]

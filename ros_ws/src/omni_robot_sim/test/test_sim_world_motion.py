@@ -8,7 +8,7 @@ from collections.abc import Callable
 import numpy as np
 import pytest
 from omni_robot_sim.world import SimWorld
-from subgoal_planner.core.scenario import Scenario
+from subgoal_common.scenario import Scenario
 
 MakeWorld = Callable[..., SimWorld]
 MakeScenario = Callable[..., Scenario]

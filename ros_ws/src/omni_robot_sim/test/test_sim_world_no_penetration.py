@@ -11,8 +11,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from omni_robot_sim.config import SimConfig
 from omni_robot_sim.world import SimWorld
-from subgoal_planner.core.geometry import point_rect_distance, rect_corners, rects_overlap
-from subgoal_planner.core.scenario import Scenario, load_scenario
+from subgoal_common.geometry import point_rect_distance, rect_corners, rects_overlap
+from subgoal_common.scenario import Scenario, load_scenario
 
 FIELD3 = load_scenario("field3")
 TOL = 1.5e-4  # m; the simulator allows resting contact and 1e-4 m of numerical penetration

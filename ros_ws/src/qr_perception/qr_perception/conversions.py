@@ -22,12 +22,12 @@ from nav_msgs.msg import OccupancyGrid
 from numpy.typing import NDArray
 from sensor_msgs.msg import CameraInfo, Image, LaserScan
 from std_msgs.msg import String
+from subgoal_common.payload import FieldBounds
 from visualization_msgs.msg import Marker, MarkerArray
 
-from qr_perception.geometry import Pose2D, quaternion_from_yaw, yaw_from_quaternion
-from qr_perception.payload import FieldBounds
-from qr_perception.reflectors import MAX_SCAN_POINTS, Scan
-from qr_perception.tracker import Candidate, TrackedObject
+from .geometry import Pose2D, quaternion_from_yaw, yaw_from_quaternion
+from .reflectors import MAX_SCAN_POINTS, Scan
+from .tracker import Candidate, TrackedObject
 
 FloatArray = NDArray[np.float64]
 UInt8Array = NDArray[np.uint8]

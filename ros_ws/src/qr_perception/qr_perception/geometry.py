@@ -13,8 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-
-from qr_perception.payload import FACE_NORMALS
+from subgoal_common.payload import FACE_NORMALS
 
 FloatArray = NDArray[np.float64]
 

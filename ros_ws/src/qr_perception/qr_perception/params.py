@@ -12,7 +12,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from qr_perception.qr import BACKENDS
+from .qr import BACKENDS
 
 
 class ConfigError(ValueError):

@@ -34,14 +34,14 @@ from rclpy.qos import (
 )
 from sensor_msgs.msg import CameraInfo, Image, LaserScan
 from std_msgs.msg import String
+from subgoal_common.payload import FieldBounds, Payload, PayloadError, parse_payload
 from visualization_msgs.msg import MarkerArray
 
-from qr_perception import conversions as conv
-from qr_perception.geometry import Pose2D, face_width, interpolate_pose, object_from_face
-from qr_perception.params import SPECS, Config, ConfigError, validate
-from qr_perception.payload import FieldBounds, Payload, PayloadError, parse_payload
-from qr_perception.qr import QrReader, code_regions, estimate_face_pose, fuse_with_scan
-from qr_perception.reflectors import (
+from . import conversions as conv
+from .geometry import Pose2D, face_width, interpolate_pose, object_from_face
+from .params import SPECS, Config, ConfigError, validate
+from .qr import QrReader, code_regions, estimate_face_pose, fuse_with_scan
+from .reflectors import (
     Cluster,
     ReflectorParams,
     Scan,
@@ -50,8 +50,8 @@ from qr_perception.reflectors import (
     scan_points,
     validate_scan,
 )
-from qr_perception.stats import Stats
-from qr_perception.tracker import CandidateParams, CandidateTracker, ObjectTracker, TrackerParams
+from .stats import Stats
+from .tracker import CandidateParams, CandidateTracker, ObjectTracker, TrackerParams
 
 LATCHED = QoSProfile(
     depth=1,

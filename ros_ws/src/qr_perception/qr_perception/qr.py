@@ -23,8 +23,8 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from qr_perception.geometry import R_BASE_OPTICAL, Pose2D, face_pose, object_from_face
-from qr_perception.reflectors import fit_face_line
+from .geometry import R_BASE_OPTICAL, Pose2D, face_pose, object_from_face
+from .reflectors import fit_face_line
 
 FloatArray = NDArray[np.float64]
 UInt8Array = NDArray[np.uint8]

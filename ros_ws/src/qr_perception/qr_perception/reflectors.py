@@ -16,7 +16,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 from numpy.typing import NDArray
 
-from qr_perception.geometry import Pose2D, wrap_angle
+from .geometry import Pose2D, wrap_angle
 
 FloatArray = NDArray[np.float64]
 MAX_SCAN_POINTS = 100_000

@@ -16,9 +16,9 @@ from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import OccupancyGrid
 from sensor_msgs.msg import CameraInfo, Image, LaserScan
 
-from qr_perception import conversions as conv
-from qr_perception.geometry import Pose2D, face_pose
-from qr_perception.synth import CameraSpec, LaserSpec, SynthObject, render_scan, render_view
+from . import conversions as conv
+from .geometry import Pose2D, face_pose
+from .synth import CameraSpec, LaserSpec, SynthObject, render_scan, render_view
 
 
 def look_at_face(obj: SynthObject, face: int, distance: float, angle_deg: float = 0.0) -> Pose2D:

@@ -17,9 +17,9 @@ import cv2
 import numpy as np
 import segno
 from numpy.typing import NDArray
+from subgoal_common.payload import Payload, encode_payload
 
-from qr_perception.geometry import R_BASE_OPTICAL, Pose2D, face_pose, face_width
-from qr_perception.payload import Payload, encode_payload
+from .geometry import R_BASE_OPTICAL, Pose2D, face_pose, face_width
 
 UInt8Array = NDArray[np.uint8]
 FloatArray = NDArray[np.float64]

@@ -20,9 +20,10 @@ import math
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 
-from qr_perception.geometry import Pose2D, angle_diff, box_distance, wrap_angle
-from qr_perception.payload import Payload
-from qr_perception.reflectors import Cluster
+from subgoal_common.payload import Payload
+
+from .geometry import Pose2D, angle_diff, box_distance, wrap_angle
+from .reflectors import Cluster
 
 
 @dataclass

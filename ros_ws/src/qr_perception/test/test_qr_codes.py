@@ -18,10 +18,10 @@ import cv2
 import numpy as np
 import pytest
 from qr_perception.geometry import Pose2D, angle_diff, face_pose, face_width, object_from_face
-from qr_perception.payload import FieldBounds, Payload, parse_payload
 from qr_perception.qr import QrReader, code_regions, estimate_face_pose, fuse_with_scan
 from qr_perception.reflectors import ReflectorParams, Scan, find_reflectors, scan_points
 from qr_perception.synth import CameraSpec, SynthObject, render_scan, render_view
+from subgoal_common.payload import FieldBounds, Payload, parse_payload
 
 CAM = CameraSpec()
 K = CAM.k()

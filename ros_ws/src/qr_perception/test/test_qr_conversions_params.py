@@ -12,9 +12,9 @@ from hypothesis import strategies as st
 from qr_perception import conversions as conv
 from qr_perception.geometry import Pose2D, angle_diff
 from qr_perception.params import SPECS, ConfigError, defaults, validate
-from qr_perception.payload import Payload
 from qr_perception.synth import CameraSpec
 from qr_perception.tracker import Candidate, TrackedObject
+from subgoal_common.payload import Payload
 
 STAMP = conv.sec_to_stamp(12.5)
 

@@ -18,11 +18,11 @@ import rclpy
 from qr_perception import conversions as conv
 from qr_perception.geometry import Pose2D, angle_diff
 from qr_perception.params import ConfigError
-from qr_perception.payload import Payload
 from qr_perception.perception_node import PerceptionNode, PoseHistory
 from qr_perception.scenes import Scene, look_at_face
 from qr_perception.synth import SynthObject
 from rclpy.parameter import Parameter
+from subgoal_common.payload import Payload
 
 A = SynthObject(Payload("A", 0, (0.4, 0.3), (2.0, 3.0, 1.0), (-0.45, 0.0, 0.0)), Pose2D(1.0, 1.2, 0.4))
 B = SynthObject(Payload("B", 0, (0.3, 0.3), (0.5, 0.5, 0.0), (0.0, -0.4, 1.57)), Pose2D(2.0, 2.6, -0.3))

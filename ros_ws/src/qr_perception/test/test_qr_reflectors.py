@@ -7,7 +7,6 @@ import math
 import numpy as np
 import pytest
 from qr_perception.geometry import Pose2D, angle_diff, face_pose
-from qr_perception.payload import Payload
 from qr_perception.reflectors import (
     Cluster,
     ReflectorParams,
@@ -18,6 +17,7 @@ from qr_perception.reflectors import (
     validate_scan,
 )
 from qr_perception.synth import SynthObject, render_scan
+from subgoal_common.payload import Payload
 
 STEP = 0.01  # rad
 

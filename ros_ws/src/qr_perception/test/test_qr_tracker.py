@@ -6,9 +6,9 @@ import math
 
 import pytest
 from qr_perception.geometry import Pose2D, angle_diff, face_pose, object_from_face
-from qr_perception.payload import Payload
 from qr_perception.reflectors import Cluster
 from qr_perception.tracker import CandidateParams, CandidateTracker, ObjectTracker
+from subgoal_common.payload import Payload
 
 SIZE = (0.4, 0.3)
 

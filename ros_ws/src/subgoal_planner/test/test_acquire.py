@@ -119,9 +119,9 @@ def test_reduced_objects_stay_put_in_the_source_run(seed: int) -> None:
     """The reason the task completed at g(j-1) may be reduced: between two goals of a group the run
     the series came from moved only tasks that are still allowed, so the reduction never forbids
     the way the run itself went. Checked on real trial-and-error runs of paper3."""
-    from subgoal_planner.core.scenario import load_scenario
+    from subgoal_common.scenario import load_scenario
+    from subgoal_common.world import World, same_configs
     from subgoal_planner.core.trial import random_search
-    from subgoal_planner.core.world import World, same_configs
 
     scen = load_scenario("paper3")
     world = World.from_scenario(scen)

@@ -6,12 +6,12 @@ import subprocess
 from pathlib import Path
 
 import numpy as np
+from subgoal_common.scenario import parse_scenario
+from subgoal_common.world import World, same_configs
 from subgoal_planner.core.acquire import acquire
 from subgoal_planner.core.execute import follow_series, follow_series_planned
 from subgoal_planner.core.experiment import ExperimentConfig, run_experiment, summary
-from subgoal_planner.core.scenario import parse_scenario
 from subgoal_planner.core.trial import SearchStatus, random_search
-from subgoal_planner.core.world import World, same_configs
 
 ROOT = Path(__file__).resolve().parents[4]
 

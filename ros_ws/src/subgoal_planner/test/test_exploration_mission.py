@@ -13,12 +13,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pytest
-from subgoal_planner.core.scenario import load_scenario
-from subgoal_planner.core.world import World, occupancy_from_scenario
+from subgoal_common.protocol import DriverState, DriverStatus
+from subgoal_common.scenario import load_scenario
+from subgoal_common.world import World, occupancy_from_scenario
 from subgoal_planner.exploration.approach import Candidate
 from subgoal_planner.exploration.grid import KnownObject, MapGrid
 from subgoal_planner.exploration.mission import Explorer, GoalCommand, GoalKind, MissionConfig, Phase, PointStatus
-from subgoal_planner.exploration.protocol import DriverState, DriverStatus
 
 DT = 100_000_000  # tick: 0.1 s
 SPEED = 0.5  # m/s

@@ -6,8 +6,8 @@ import time
 
 import numpy as np
 import pytest
-from subgoal_planner.core.scenario import load_scenario
-from subgoal_planner.core.world import occupancy_from_scenario
+from subgoal_common.scenario import load_scenario
+from subgoal_common.world import occupancy_from_scenario
 from subgoal_planner.exploration.approach import Candidate, approach_poses, near_known_object
 from subgoal_planner.exploration.coverage import COVERED, NOT_COVERED, OCCUPIED, CoverageGrid
 from subgoal_planner.exploration.grid import DiskSpace, KnownObject, MapGrid

@@ -9,6 +9,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from subgoal_common.scenario import load_scenario
+from subgoal_common.world import World, same_configs
 from subgoal_planner.core.library import (
     Library,
     LibraryError,
@@ -18,8 +20,6 @@ from subgoal_planner.core.library import (
     load_library,
     run_from_library,
 )
-from subgoal_planner.core.scenario import load_scenario
-from subgoal_planner.core.world import World, same_configs
 
 ROOT = Path(__file__).resolve().parents[4]
 CLI = ROOT / ".venv" / "bin" / "subgoal-library"

@@ -3,10 +3,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from subgoal_common.scenario import load_scenario, parse_scenario
+from subgoal_common.world import TransferStatus, World, same_configs
 from subgoal_planner.core.library import Library, build_library, fresh_initial_states
 from subgoal_planner.core.rearrange import DecisionKind, Purpose, Rearranger
-from subgoal_planner.core.scenario import load_scenario, parse_scenario
-from subgoal_planner.core.world import TransferStatus, World, same_configs
 
 
 @pytest.fixture(scope="module")

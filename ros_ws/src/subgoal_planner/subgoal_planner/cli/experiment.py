@@ -7,6 +7,9 @@ import sys
 import time
 from pathlib import Path
 
+from subgoal_common.scenario import ScenarioError, load_scenario
+from subgoal_common.world import World
+
 from ..core.experiment import (
     CONDITIONS,
     LIBRARY_CONDITIONS,
@@ -18,8 +21,6 @@ from ..core.experiment import (
     summary,
 )
 from ..core.library import LibraryError
-from ..core.scenario import ScenarioError, load_scenario
-from ..core.world import World
 from .common import CliError, positive_int, run_cli
 
 DESCRIPTIONS = {

@@ -8,10 +8,10 @@ import time
 from pathlib import Path
 
 import numpy as np
+from subgoal_common.scenario import ScenarioError, load_scenario
+from subgoal_common.world import World
 
 from ..core.library import LibraryError, build_library, goal_sets, load_library
-from ..core.scenario import ScenarioError, load_scenario
-from ..core.world import World
 from .common import CliError, positive_int, run_cli
 
 

@@ -12,9 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-
-from .geometry import FloatArray
-from .world import same_configs
+from subgoal_common.geometry import FloatArray
+from subgoal_common.world import same_configs
 
 IntArray = NDArray[np.int64]
 BoolArray = NDArray[np.bool_]

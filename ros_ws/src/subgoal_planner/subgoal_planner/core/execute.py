@@ -5,11 +5,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from subgoal_common.geometry import FloatArray
+from subgoal_common.world import World
 
 from .acquire import IntArray, Series
-from .geometry import FloatArray
 from .trial import SearchStatus, random_search
-from .world import World
 
 
 @dataclass(frozen=True)
@@ -72,7 +72,7 @@ def plan_transition(
 
     A depth-first search over orders: orders sharing a prefix share its planning, and a transfer
     that fails cuts every order that starts with it."""
-    from .world import TransferStatus, same_configs
+    from subgoal_common.world import TransferStatus, same_configs
 
     diff = [int(i) for i in np.nonzero(~same_configs(state, target))[0]]
     allowed = set(np.asarray(movable).tolist())
@@ -138,7 +138,7 @@ def plan_with_detour(
     object that differs (or one of `movers`) goes to one of `temporaries` random free
     configurations, then the others (and it) go straight to the target (`plan_transition`). None
     when no such plan is found."""
-    from .world import TransferStatus, same_configs
+    from subgoal_common.world import TransferStatus, same_configs
 
     every = np.arange(len(state))
     for j in np.nonzero(~same_configs(state, target))[0] if movers is None else movers:

@@ -16,13 +16,13 @@ from functools import lru_cache
 from typing import Any
 
 import numpy as np
+from subgoal_common.geometry import FloatArray
+from subgoal_common.scenario import Scenario, scenario_from_mapping
+from subgoal_common.world import PlannerConfig, World
 
 from .acquire import Series, acquire
 from .execute import follow_series, follow_series_planned
-from .geometry import FloatArray
-from .scenario import Scenario, scenario_from_mapping
 from .trial import random_search
-from .world import PlannerConfig, World
 
 CONDITIONS = ("no_ig", "ig", "ig_reduced", "ig_planned")
 

@@ -33,12 +33,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
+from subgoal_common.geometry import FloatArray
+from subgoal_common.scenario import Scenario, scenario_from_mapping
+from subgoal_common.world import PlannerConfig, TransferStatus, World
 
 from .acquire import Series, acquire
-from .geometry import FloatArray
-from .scenario import Scenario, scenario_from_mapping
 from .trial import random_search
-from .world import PlannerConfig, TransferStatus, World
 
 LIBRARY_SCHEMA = 2  # 2: the reduction masks reduce the task completed at the goal just reached (eq. 7)
 DEFAULT_RHO = 0.25

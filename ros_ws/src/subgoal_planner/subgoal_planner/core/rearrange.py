@@ -13,11 +13,11 @@ from dataclasses import dataclass
 from enum import Enum
 
 import numpy as np
+from subgoal_common.geometry import FloatArray
+from subgoal_common.world import TransferStatus, World, same_configs
 
 from .execute import farthest_transition, plan_transition, plan_with_detour
-from .geometry import FloatArray
 from .library import Library, LibraryError, Selection, set_key
-from .world import TransferStatus, World, same_configs
 
 
 def canonical_order(library: Library, ids: tuple[str, ...] | list[str]) -> tuple[str, ...]:

@@ -10,9 +10,8 @@ from dataclasses import dataclass
 from enum import Enum, IntEnum
 
 import numpy as np
-
-from .geometry import FloatArray
-from .world import TransferStatus, World, same_configs
+from subgoal_common.geometry import FloatArray
+from subgoal_common.world import TransferStatus, World, same_configs
 
 
 class Action(IntEnum):

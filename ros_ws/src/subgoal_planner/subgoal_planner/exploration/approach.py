@@ -6,8 +6,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from subgoal_common.geometry import BoolArray, point_rect_distance, rect_corners
 
-from ..core.geometry import BoolArray, point_rect_distance, rect_corners
 from .grid import DiskSpace, KnownObject
 
 DEFAULT_DISTANCES = (0.6, 0.5, 0.7, 0.45, 0.8)

@@ -5,8 +5,8 @@ import math
 
 import numpy as np
 from numpy.typing import NDArray
+from subgoal_common.geometry import BoolArray
 
-from ..core.geometry import BoolArray
 from .grid import MapGrid
 from .visibility import SensorTemplate, build_template, visible_from
 

@@ -8,10 +8,9 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 from scipy import ndimage
-
-from ..core.cspace import GridSpec
-from ..core.geometry import BoolArray, FloatArray
-from ..core.world import World
+from subgoal_common.cspace import GridSpec
+from subgoal_common.geometry import BoolArray, FloatArray
+from subgoal_common.world import World
 
 IntArray = NDArray[np.int64]
 

@@ -22,11 +22,12 @@ from dataclasses import dataclass, field
 from enum import Enum
 from typing import Any
 
+from subgoal_common.protocol import DriverState, DriverStatus, same_stamp
+
 from .approach import ApproachPose, Candidate, approach_poses, near_known_object
 from .coverage import CoverageGrid
 from .grid import KnownObject, MapGrid
 from .planner import CoverMethod, ExplorationPlan, ExplorationPlanner, TourPoint
-from .protocol import DriverState, DriverStatus, same_stamp
 
 NS = 1_000_000_000
 IDLE_STATES = ("idle", "done")  # executive states in which the explorer drives the robot

@@ -24,8 +24,8 @@ from enum import Enum
 import numpy as np
 from numpy.typing import NDArray
 from scipy import sparse
+from subgoal_common.geometry import BoolArray, FloatArray
 
-from ..core.geometry import BoolArray, FloatArray
 from .grid import DiskSpace, KnownObject, MapGrid
 from .tour import distance_matrix, nearest_neighbour, tour_length, two_opt
 from .visibility import SensorTemplate, build_template, visibility

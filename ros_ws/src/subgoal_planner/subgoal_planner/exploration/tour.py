@@ -9,8 +9,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy import sparse
 from scipy.sparse.csgraph import dijkstra
-
-from ..core.geometry import BoolArray, FloatArray
+from subgoal_common.geometry import BoolArray, FloatArray
 
 IntArray = NDArray[np.int64]
 

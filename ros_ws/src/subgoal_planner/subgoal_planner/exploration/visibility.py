@@ -14,8 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 from scipy import sparse
-
-from ..core.geometry import BoolArray
+from subgoal_common.geometry import BoolArray
 
 IntArray = NDArray[np.int64]
 

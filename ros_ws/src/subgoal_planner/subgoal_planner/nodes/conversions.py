@@ -11,10 +11,9 @@ from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Point, Pose, PoseArray, PoseStamped, Quaternion
 from nav_msgs.msg import OccupancyGrid
 from std_msgs.msg import ColorRGBA, String
+from subgoal_common.cspace import GridSpec
+from subgoal_common.geometry import FloatArray, rect_corners
 from visualization_msgs.msg import Marker, MarkerArray
-
-from ..core.cspace import GridSpec
-from ..core.geometry import FloatArray, rect_corners
 
 OBJECTS_NS = "objects"
 OBJECTS_INFO_NS = "objects_info"

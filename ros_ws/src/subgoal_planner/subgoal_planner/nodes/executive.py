@@ -35,13 +35,21 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import ColorRGBA, String
 from std_srvs.srv import SetBool, Trigger
+from subgoal_common.geometry import (
+    FloatArray,
+    compose,
+    inverse,
+    point_rect_distance,
+    rect_corners,
+    rects_overlap,
+    wrap_angle,
+)
+from subgoal_common.scenario import ScenarioError, load_scenario
+from subgoal_common.world import CSpacePool, World, same_configs
 from visualization_msgs.msg import MarkerArray
 
-from ..core.geometry import FloatArray, compose, inverse, point_rect_distance, rect_corners, rects_overlap, wrap_angle
 from ..core.library import Library, LibraryError, load_library
 from ..core.rearrange import Decision, DecisionKind, Move, Purpose, Rearranger, canonical_order
-from ..core.scenario import ScenarioError, load_scenario
-from ..core.world import CSpacePool, World, same_configs
 from .conversions import (
     ConversionError,
     RecognizedObject,

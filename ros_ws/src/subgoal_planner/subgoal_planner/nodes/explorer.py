@@ -37,13 +37,13 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import String
+from subgoal_common.protocol import MilestoneTracker, ProtocolError, parse_driver_status, parse_executive_state
 from visualization_msgs.msg import Marker, MarkerArray
 
 from ..exploration.approach import Candidate
 from ..exploration.grid import KnownObject, MapGrid
 from ..exploration.mission import Explorer, GoalCommand
 from ..exploration.params import SPECS, NodeConfig, ParamError, validate
-from ..exploration.protocol import MilestoneTracker, ProtocolError, parse_driver_status, parse_executive_state
 
 LATCHED = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)

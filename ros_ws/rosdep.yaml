@@ -1,0 +1,10 @@
+# rosdep keys our package.xml files use that rosdistro's rosdep/python.yaml does not have: each installs
+# from PyPI. A source list line makes rosdep read this file (the Dockerfile does this):
+#   echo "yaml file:///ws/rosdep.yaml" > /etc/ros/rosdep/sources.list.d/50-subgoal.list && rosdep update
+python3-mcap-pip:
+  debian:
+    pip:
+      packages: [mcap]
+  ubuntu:
+    pip:
+      packages: [mcap]

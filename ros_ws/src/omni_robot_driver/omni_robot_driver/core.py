@@ -1,0 +1,538 @@
+"""The driver's behaviour without ROS: inputs in, commands and reports out.
+
+`DriverCore` owns the localiser, the known objects, the planner and the path follower, and runs
+the goal life cycle:
+
+- a goal is planned at once (or as soon as the map and the planner's World are ready: state
+  active, "waiting for the map"); a refused plan gives state "refused" with the planner's reason;
+- while active, `tick` (the control timer) follows the path. It replans when the known objects
+  change (an object appears or moves more than `object_move_threshold`, at most every
+  `replan_interval`) or a new World was built; a failed replan gives "blocked". It watches
+  progress: no progress for `stall_timeout` replans, then gives "blocked" (up to MAX_STALL_REPLANS
+  replans while each stall's scan shows obstacles the layer did not have). A stall's replan
+  plans around what the newest scan sees near the robot that neither the map nor a known object
+  explains (the unknown-obstacle layer: an object perception has put in the wrong place, or one it
+  has not reported), and later plans keep those points for `unknown_obstacle_keep`;
+- "reached" when the follower is within tolerance; "aborted" on cancel or a newer goal;
+- lift/lower results switch planning between the empty and the carrying footprint.
+
+The node feeds it messages already converted (`conversions`) and publishes what it returns;
+the closed-loop tests feed it a SimWorld directly, so both run this same code. Times are integer
+nanoseconds of the (sim) clock.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+from numpy.typing import NDArray
+from subgoal_common.geometry import compose, point_rect_distance, rect_corners
+from subgoal_common.world import World
+
+from .control import Command, ControlSettings, HeadingMode, PathFollower, Phase
+from .goals import Goal, GoalState, ProgressMonitor, Status
+from .localization import Localizer, LocalizerSettings, MatchSettings, ScanMatcher, ScanOutcome, ScanUpdate, transform
+from .localization import SignedDistanceField as Sdf
+from .maps import MapGrid
+from .params import DriverParams
+from .planning import DriverPlan, DriverPlanner, KnownObject, ObjectBook, PlanOutcome, moved_objects, world_key
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+STOP_TICKS = 3  # zero commands sent after a goal ends (then silence: the sim's watchdog holds the base)
+MAX_SCAN_WAIT_NS = 500_000_000  # a scan waiting this long for its odometry is dropped
+UNKNOWN_SCAN_AGE_NS = 1_000_000_000  # a stall looks at the newest scan only if it is this recent
+UNKNOWN_LATTICE = 0.01  # m: one unknown-obstacle point is kept per lattice cell of this size
+UNKNOWN_NEW = 0.03  # m: a point this far from every point of the layer is new (the laser's noise is ~1 cm)
+UNKNOWN_LIFT_MARGIN = 0.15  # m: layer points this close to an object as believed go with it when it is lifted
+MAX_STALL_REPLANS = 3  # replans of one goal after stalls (the first always; later ones when the laser shows more)
+
+ALREADY_CARRYING = "refused: already carrying object "  # the simulator's refusal of a second lift
+
+@dataclass(frozen=True)
+class CoreConfig:
+    """Everything DriverCore needs, derived from the parameters and the scenario."""
+
+    robot_radius: float
+    initial_pose: tuple[float, float, float]
+    control: ControlSettings
+    carry_control: ControlSettings
+    match: MatchSettings
+    localizer: LocalizerSettings
+    stall_timeout_ns: int
+    stall_distance: float
+    replan_interval_ns: int
+    object_move_threshold: float
+    rescue_radius: float
+    unknown_range: float
+    unknown_margin: float
+    unknown_keep_ns: int
+    pose_timeout_ns: int
+    status_period_ns: int
+    stall_ticks: int  # control ticks without progress a stall needs besides the time (half the nominal)
+
+    @classmethod
+    def from_params(cls, p: DriverParams, robot_radius: float, initial_pose: Sequence[float]) -> CoreConfig:
+        control = ControlSettings(
+            max_speed=p.max_speed, max_angular_speed=p.max_angular_speed, max_accel=p.max_accel,
+            max_angular_accel=p.max_angular_accel, position_gain=p.position_gain, heading_gain=p.heading_gain,
+            cross_track_gain=p.cross_track_gain, corner_deviation=p.corner_deviation, min_speed=p.min_speed,
+            goal_tolerance_xy=p.goal_tolerance_xy, goal_tolerance_yaw=p.goal_tolerance_yaw,
+            period=1.0 / p.control_rate)
+        return cls(
+            robot_radius=robot_radius,
+            initial_pose=(float(initial_pose[0]), float(initial_pose[1]), float(initial_pose[2])),
+            control=control,
+            carry_control=replace(control, max_speed=p.carry_max_speed,
+                                  corner_deviation=min(p.corner_deviation, 0.01)),
+            match=MatchSettings(sigma=p.scan_sigma, gate=p.scan_gate, min_points=p.scan_min_points,
+                                effective_points=p.scan_effective_points, max_correction=p.scan_max_correction),
+            localizer=LocalizerSettings(odom_noise_per_m=p.odom_noise_per_m, odom_noise_per_rad=p.odom_noise_per_rad,
+                                        object_margin=p.scan_object_margin, init_search_xy=p.init_search_xy,
+                                        init_search_yaw=p.init_search_yaw),
+            stall_timeout_ns=round(p.stall_timeout * 1e9),
+            stall_distance=p.stall_distance,
+            replan_interval_ns=round(p.replan_interval * 1e9),
+            object_move_threshold=p.object_move_threshold,
+            rescue_radius=p.rescue_radius,
+            unknown_range=p.unknown_obstacle_range,
+            unknown_margin=p.unknown_obstacle_margin,
+            unknown_keep_ns=round(p.unknown_obstacle_keep * 1e9),
+            pose_timeout_ns=round(p.pose_timeout * 1e9),
+            status_period_ns=round(1e9 / p.status_rate),
+            stall_ticks=max(1, round(0.5 * p.stall_timeout * p.control_rate)),
+        )
+
+
+@dataclass(frozen=True)
+class WorldRequest:
+    """The World the core wants built: map, robot radius and objects; `key` identifies it."""
+
+    key: tuple[object, ...]
+    grid: MapGrid
+    robot_radius: float
+    objects: tuple[KnownObject, ...]
+
+
+@dataclass
+class Output:
+    """What to publish after an input: a command (None: nothing), reports, a new path."""
+
+    cmd: tuple[float, float, float] | None = None
+    statuses: list[Status] = field(default_factory=list)
+    path: FloatArray | None = None
+    log: list[str] = field(default_factory=list)
+    warnings: list[tuple[str, str]] = field(default_factory=list)  # (kind, text): the node throttles per kind
+
+    def merge(self, other: Output) -> Output:
+        self.cmd = other.cmd if other.cmd is not None else self.cmd
+        self.statuses += other.statuses
+        self.path = other.path if other.path is not None else self.path
+        self.log += other.log
+        self.warnings += other.warnings
+        return self
+
+
+def _same_goal(a: Goal, b: Goal) -> bool:
+    """The same stamp and (to 1 mm / 1 mrad) the same pose: one goal sent twice."""
+    return a.stamp == b.stamp and bool(np.allclose(a.pose, b.pose, atol=1e-3))
+
+
+def _lattice_firsts(pts: FloatArray) -> NDArray[np.int64]:
+    """Indices of the first point in each UNKNOWN_LATTICE cell."""
+    _, first = np.unique(np.floor(pts / UNKNOWN_LATTICE).astype(np.int64), axis=0, return_index=True)
+    return np.sort(first)
+
+
+def _thinned(pts: FloatArray) -> FloatArray:
+    """One point per UNKNOWN_LATTICE cell (the first), so a surface seen twice is not doubled."""
+    return pts[_lattice_firsts(pts)] if len(pts) else pts
+
+
+@dataclass
+class _Active:
+    """The goal being driven to."""
+
+    goal: Goal
+    plan: DriverPlan | None = None
+    follower: PathFollower | None = None
+    plan_objects: dict[str, KnownObject] = field(default_factory=dict)
+    planned_ns: int = 0
+    stall_replans: int = 0
+    around_unknown: str = ""  # why the plan in use ignores the unknown-obstacle layer (empty: it does not)
+    last_status_ns: int = -(10**18)
+    last_cmd: Command | None = None
+    stall: ProgressMonitor | None = None
+
+
+class DriverCore:
+    """The driver's state machine (see the module docstring)."""
+
+    def __init__(self, cfg: CoreConfig) -> None:
+        self.cfg = cfg
+        self.grid: MapGrid | None = None
+        self.localizer: Localizer | None = None
+        self.book = ObjectBook()
+        self.planner: DriverPlanner | None = None
+        self._world_key: tuple[object, ...] | None = None
+        self._world_fresh = False
+        self.active: _Active | None = None
+        self._final: tuple[Goal, Status] | None = None  # the last goal that ended, and how
+        self._stop_ticks = 0
+        self._pending_scan: tuple[int, FloatArray] | None = None
+        self._early_odom: list[tuple[int, FloatArray]] = []
+        self.last_scan: ScanUpdate | None = None
+        self._scan_points: tuple[int, FloatArray, FloatArray] | None = None  # newest scan: stamp, pose, points
+        self._unknown = np.zeros((0, 2))  # the unknown-obstacle layer: points (E, 2) in map ...
+        self._unknown_ns = np.zeros(0, dtype=np.int64)  # ... and when each was seen
+        self.now_ns = 0
+        self._twist = (0.0, 0.0, 0.0)  # measured body velocity of the newest odometry
+
+    # ------------------------------------------------------------------ map and world
+    def set_map(self, grid: MapGrid) -> None:
+        """A (new) static map: localise and plan on it (the map->odom correction is kept)."""
+        first = self.localizer is None
+        matcher = ScanMatcher(Sdf(grid), self.cfg.match)
+        if first:
+            self.localizer = Localizer(matcher, np.array(self.cfg.initial_pose), self.cfg.localizer)
+            for stamp, pose in self._early_odom:
+                self.localizer.add_odometry(stamp, pose)
+            self._early_odom.clear()
+        else:
+            assert self.localizer is not None
+            self.localizer.matcher = matcher
+        self.grid = grid
+        self.planner = None
+        self._world_key = None
+
+    def world_request(self) -> WorldRequest | None:
+        """The World to build for the map and the known object set, if the current one is not it."""
+        if self.grid is None:
+            return None
+        objects = tuple(sorted(self.book.perceived.values(), key=lambda o: o.id))
+        key = (id(self.grid), world_key(objects))
+        if key == self._world_key:
+            return None
+        return WorldRequest(key, self.grid, self.cfg.robot_radius, objects)
+
+    def set_world(self, request: WorldRequest, world: World) -> Output:
+        """Install a World built for `request` (ignored if the map changed since)."""
+        if self.grid is None or request.grid is not self.grid:
+            return Output()
+        self.planner = DriverPlanner(self.grid, self.cfg.robot_radius, world, self.cfg.rescue_radius)
+        self._world_key = request.key
+        self._world_fresh = True
+        return Output(log=[f"planner ready: {len(world.ids)} objects ({', '.join(world.ids) or 'none'})"])
+
+    # ------------------------------------------------------------------ sensors
+    def on_odom(self, stamp_ns: int, odom_pose: FloatArray, twist: Sequence[float] = (0.0, 0.0, 0.0),
+                ) -> tuple[FloatArray | None, ScanUpdate | None]:
+        """An odometry pose and measured body twist: returns the localised pose at its stamp (None
+        before the map) and the result of a waiting scan that could now be matched."""
+        self._twist = (float(twist[0]), float(twist[1]), float(twist[2]))
+        if self.localizer is None:
+            self._early_odom = [*self._early_odom[-199:], (stamp_ns, np.asarray(odom_pose, dtype=np.float64))]
+            return None, None
+        pose = self.localizer.add_odometry(stamp_ns, odom_pose)
+        update = None
+        if self._pending_scan is not None and self._pending_scan[0] <= stamp_ns:
+            t, pts = self._pending_scan
+            self._pending_scan = None
+            update = self.on_scan(t, pts)
+        return pose, update
+
+    def on_scan(self, stamp_ns: int, points: FloatArray) -> ScanUpdate:
+        """A scan (points (N, 2) in base_link): correct the localisation (or wait for its odometry)."""
+        if self.localizer is None:
+            return ScanUpdate(ScanOutcome.STALE)
+        update = self.localizer.add_scan(stamp_ns, points, self._obstacle_corners())
+        if update.outcome is ScanOutcome.WAIT:
+            latest = self.localizer.latest
+            if latest is None or stamp_ns - latest[0] < MAX_SCAN_WAIT_NS:
+                self._pending_scan = (stamp_ns, points)
+            else:
+                update = ScanUpdate(ScanOutcome.STALE)
+        else:
+            self.last_scan = update
+            if update.pose is not None:
+                self._scan_points = (stamp_ns, update.pose, np.asarray(points, dtype=np.float64).reshape(-1, 2))
+        return update
+
+    def _obstacle_corners(self) -> FloatArray | None:
+        objs = list(self.book.current(self.pose()).values())
+        if not objs:
+            return None
+        return rect_corners(np.array([o.pose for o in objs]), np.array([o.size for o in objs]))
+
+    def pose(self) -> FloatArray | None:
+        """The newest localised pose, or None before odometry and map."""
+        if self.localizer is None:
+            return None
+        latest = self.localizer.latest
+        return None if latest is None else latest[1]
+
+    def pose_stamp(self) -> int | None:
+        if self.localizer is None or self.localizer.latest is None:
+            return None
+        return self.localizer.latest[0]
+
+    def on_objects(self, objects: Sequence[KnownObject], now_ns: int) -> None:
+        """Perception's full object set (one /objects message)."""
+        self.book.set_perceived(objects, now_ns)
+
+    # ------------------------------------------------------------------ unknown obstacles
+    def see_unknown(self, now_ns: int) -> int:
+        """Add the newest scan's returns within `unknown_range` of the robot that no wall or known
+        object explains to the unknown-obstacle layer; how many are new (UNKNOWN_LATTICE cells the
+        layer did not have)."""
+        cfg = self.cfg
+        if cfg.unknown_range <= 0 or self._scan_points is None or self.localizer is None:
+            return 0
+        stamp, pose, points = self._scan_points
+        if now_ns - stamp > UNKNOWN_SCAN_AGE_NS or len(points) == 0:
+            return 0
+        pts = transform(points, pose)
+        pts = pts[np.hypot(pts[:, 0] - pose[0], pts[:, 1] - pose[1]) <= cfg.unknown_range]
+        if len(pts):
+            wall, _grad, valid = self.localizer.matcher.sdf.lookup(pts)
+            pts = pts[valid & (wall > cfg.unknown_margin)]
+        return self.add_unknown(pts[~self._explained(pts)], now_ns)
+
+    def add_unknown(self, points: FloatArray, now_ns: int) -> int:
+        """Put map points (E, 2) into the unknown-obstacle layer, seen at `now_ns`; how many are new
+        (farther than UNKNOWN_NEW from every point it had: the same surface seen again is not new)."""
+        pts = _thinned(np.asarray(points, dtype=np.float64).reshape(-1, 2))
+        old = self.unknown_points(now_ns)
+        if len(pts) == 0:
+            return 0
+        new = len(pts)
+        if len(old):
+            d = np.hypot(pts[:, None, 0] - old[None, :, 0], pts[:, None, 1] - old[None, :, 1]).min(axis=1)
+            new = int((d > UNKNOWN_NEW).sum())
+        # the new points first: they win (and refresh) the lattice cells they share with older ones
+        both = np.concatenate([pts, old])
+        when = np.concatenate([np.full(len(pts), now_ns, dtype=np.int64), self._unknown_ns])
+        first = _lattice_firsts(both)
+        self._unknown, self._unknown_ns = both[first], when[first]
+        return new
+
+    def unknown_points(self, now_ns: int) -> FloatArray:
+        """The unknown-obstacle layer now: points seen within `unknown_keep` that no known object
+        explains (an object reported since, or its estimate corrected, takes its points away)."""
+        if len(self._unknown):
+            keep = (now_ns - self._unknown_ns <= self.cfg.unknown_keep_ns) & ~self._explained(self._unknown)
+            self._unknown, self._unknown_ns = self._unknown[keep], self._unknown_ns[keep]
+        return self._unknown
+
+    def _forget_unknown_near(self, object_id: str) -> None:
+        """An object lifted: layer points next to where it was believed go (they were likely its true
+        surface, off the estimate; they would stay behind as phantoms)."""
+        obj = self.book.current(self.pose()).get(object_id)
+        if obj is None or len(self._unknown) == 0:
+            return
+        d = point_rect_distance(self._unknown, rect_corners(obj.pose, obj.size)[None])
+        keep = d > UNKNOWN_LIFT_MARGIN
+        self._unknown, self._unknown_ns = self._unknown[keep], self._unknown_ns[keep]
+
+    def _explained(self, pts: FloatArray) -> BoolArray:
+        """Which points lie within `unknown_margin` of a known object (the carried one at the lift)."""
+        objs = list(self.book.current(self.pose()).values())
+        if not objs or len(pts) == 0:
+            return np.zeros(len(pts), dtype=bool)
+        corners = rect_corners(np.array([o.pose for o in objs]), np.array([o.size for o in objs]))
+        d = point_rect_distance(pts[:, None, :], corners[None, :, :, :])
+        return np.asarray((d <= self.cfg.unknown_margin).any(axis=1))
+
+    # ------------------------------------------------------------------ goals
+    def on_goal(self, goal: Goal, now_ns: int) -> Output:
+        """A new goal: pre-empt the current one, plan (or wait for the planner)."""
+        self.now_ns = now_ns
+        out = Output()
+        # a goal is keyed by its stamp: the same goal sent again (a commander that missed our status)
+        # is not a new goal; it gets the current status and changes nothing
+        if self.active is not None and _same_goal(self.active.goal, goal):
+            act = self.active
+            remaining = act.last_cmd.remaining if act.last_cmd is not None else (
+                act.plan.length if act.plan is not None else math.nan)
+            return Output(statuses=[Status(goal.stamp, GoalState.ACTIVE, remaining, "repeated goal: already active")])
+        if self.active is None and self._final is not None and _same_goal(self._final[0], goal):
+            return Output(statuses=[self._final[1]])
+        if self.active is not None:
+            out.merge(self._finish(GoalState.ABORTED, f"pre-empted by goal {goal.stamp}"))
+        self.active = _Active(goal)
+        if self.planner is None or self.pose() is None:
+            what = "the map" if self.grid is None else ("odometry" if self.pose() is None else "the planner")
+            out.statuses.append(Status(goal.stamp, GoalState.ACTIVE, math.nan, f"waiting for {what}"))
+            return out
+        return out.merge(self._plan_active(initial=True))
+
+    def refuse(self, stamp: str, reason: str) -> Output:
+        """A goal message that could not be read: report it refused (the current goal goes on)."""
+        return Output(statuses=[Status(stamp, GoalState.REFUSED, 0.0, reason)])
+
+    def cancel(self, now_ns: int) -> tuple[bool, str, Output]:
+        """Drop the current goal (aborted) and stop."""
+        self.now_ns = now_ns
+        if self.active is None:
+            return False, "no active goal", Output()
+        stamp = self.active.goal.stamp
+        return True, f"cancelled goal {stamp}", self._finish(GoalState.ABORTED, "cancelled")
+
+    def _plan_active(self, initial: bool, why: str = "") -> Output:
+        """(Re)plan the active goal from the current pose; refuse/block it on failure."""
+        act = self.active
+        assert act is not None and self.planner is not None
+        pose = self.pose()
+        assert pose is not None
+        objects = self.book.current(pose)
+        laser = self.unknown_points(self.now_ns)
+        plan = self.planner.plan(pose, act.goal.pose, objects, self.book.carried, laser)
+        act.around_unknown = ""
+        if not plan.ok and len(laser):
+            # the layer may only open a way, never close one: the robot stalled against the obstacle (its
+            # start may lie in the layer's margin) or the way around is shut; plan as without it
+            plain = self.planner.plan(pose, act.goal.pose, objects, self.book.carried)
+            if plain.ok:
+                act.around_unknown = plan.message
+            plan = plain  # failing both ways, the failure without the layer is the one to report
+        self._world_fresh = False
+        act.planned_ns = self.now_ns
+        act.plan_objects = objects
+        if not plan.ok:
+            if not initial and plan.outcome is PlanOutcome.START_BLOCKED and act.follower is not None:
+                return Output(warnings=[("replan_start", f"replanning ({why}) failed at the start, following the "
+                                         f"old path: {plan.message}")])
+            state = GoalState.REFUSED if initial else GoalState.BLOCKED
+            prefix = "" if initial else f"replanning after {why} failed: "
+            return self._finish(state, prefix + plan.message, remaining=0.0 if initial else None)
+        carrying = self.book.carried is not None
+        velocity = act.follower.velocity if act.follower is not None else (0.0, 0.0, 0.0)
+        act.plan = plan
+        act.follower = PathFollower(plan.poses, HeadingMode.PATH if carrying else HeadingMode.FREE,
+                                    self.cfg.carry_control if carrying else self.cfg.control, velocity)
+        act.stall = ProgressMonitor(self.cfg.stall_timeout_ns, self.cfg.stall_distance, self.cfg.stall_ticks)
+        load = f" carrying object {self.book.carried}" if carrying else ""
+        text = f"following a {plan.length:.2f} m path{load}" + (f" (replanned: {why})" if why else "")
+        if act.around_unknown:
+            text += " without the laser's unknown obstacles (no way around them)"
+        status = Status(act.goal.stamp, GoalState.ACTIVE, plan.length, text)
+        act.last_status_ns = self.now_ns
+        return Output(statuses=[status], path=plan.poses)
+
+    def _finish(self, state: GoalState, message: str, remaining: float | None = None) -> Output:
+        act = self.active
+        assert act is not None
+        if remaining is None:
+            remaining = act.last_cmd.remaining if act.last_cmd is not None else (
+                act.plan.length if act.plan is not None else 0.0)
+        self.active = None
+        self._stop_ticks = STOP_TICKS
+        final = Status(act.goal.stamp, state, remaining, message)
+        self._final = (act.goal, final)
+        return Output(cmd=(0.0, 0.0, 0.0), statuses=[final])
+
+    # ------------------------------------------------------------------ lift
+    def lift_refusal(self, lift: bool) -> str | None:
+        """Why the driver refuses a lift/lower request itself (None: pass it to the simulator)."""
+        if self.active is not None:
+            return (f"refused by the driver: goal {self.active.goal.stamp} is active (wait for it or cancel it "
+                    f"before {'lifting' if lift else 'lowering'})")
+        return None
+
+    def lift_done(self, lift: bool, success: bool, message: str, now_ns: int) -> list[str]:
+        """The simulator answered a lift (message = object id) or lower request."""
+        self.now_ns = now_ns
+        held = message[len(ALREADY_CARRYING):].strip() if message.startswith(ALREADY_CARRYING) else ""
+        if lift and not success and held and self.book.carried != held:
+            # the simulator holds an object this driver does not know it holds (an earlier lift was
+            # answered after the driver had given up waiting): plan with its footprint from now on
+            self.book.lifted(held)
+            return [f"the simulator holds object {held} (an earlier lift answered late): planning with its footprint"]
+        if not success:
+            return []
+        if lift:
+            self._forget_unknown_near(message)
+            self.book.lifted(message)
+            if message not in self.book.perceived:
+                return [f"lifted object {message}, which /objects has not reported: goals are refused until it "
+                        "is lowered or reported (its footprint is unknown)"]
+            return [f"lifted object {message}: planning with its footprint"]
+        pose = self.pose()
+        placed = self.book.lowered(pose if pose is not None else np.array(self.cfg.initial_pose), now_ns)
+        if placed is None:
+            return ["lowered: planning with the empty footprint"]
+        return [f"lowered: planning with the empty footprint, the object set down at "
+                f"({placed[0]:.3f}, {placed[1]:.3f}, {math.degrees(placed[2]):.1f} deg)"]
+
+    # ------------------------------------------------------------------ control
+    def tick(self, now_ns: int) -> Output:
+        """The control timer: follow, replan, watch progress, report."""
+        self.now_ns = now_ns
+        act = self.active
+        if act is None:
+            if self._stop_ticks > 0:
+                self._stop_ticks -= 1
+                return Output(cmd=(0.0, 0.0, 0.0))
+            return Output()
+        pose = self.pose()
+        stamp = self.pose_stamp()
+        if act.follower is None:  # waiting for the map / planner / odometry
+            if self.planner is None or pose is None:
+                return Output()
+            self._world_fresh = False
+            return self._plan_active(initial=True)
+        assert pose is not None and stamp is not None
+        out = Output()
+        why = ""
+        if self._world_fresh:
+            self._world_fresh = False
+            why = "new object set"
+        elif now_ns - act.planned_ns >= self.cfg.replan_interval_ns:
+            changed = moved_objects(act.plan_objects, self.book.current(pose), self.cfg.object_move_threshold,
+                                    skip=self.book.carried)
+            if changed:
+                why = f"object{'s' if len(changed) > 1 else ''} {', '.join(changed)} moved or appeared"
+        if why:
+            out.merge(self._plan_active(initial=False, why=why))
+            if self.active is None:
+                return out
+        assert act.follower is not None
+        if now_ns - stamp > self.cfg.pose_timeout_ns:
+            out.cmd = (0.0, 0.0, 0.0)
+            out.warnings.append(("pose_stale", f"no odometry for {(now_ns - stamp) * 1e-9:.2f} s: holding the base"))
+            return out
+        # the pose is as old as its odometry: predict it to now with the measured velocity
+        lag = min(max(0, now_ns - stamp), self.cfg.pose_timeout_ns) * 1e-9
+        vx, vy, wz = self._twist
+        pose = compose(pose, np.array([vx * lag, vy * lag, wz * lag]))
+        cmd = act.follower.step(pose, now_ns * 1e-9, self._twist)
+        act.last_cmd = cmd
+        if cmd.phase is Phase.REACHED:
+            g = act.goal.pose
+            d = math.hypot(g[0] - pose[0], g[1] - pose[1])
+            yaw = abs(math.remainder(float(g[2] - pose[2]), 2 * math.pi))
+            return out.merge(self._finish(GoalState.REACHED, f"reached within {d:.3f} m and "
+                                          f"{math.degrees(yaw):.2f} deg", remaining=d))
+        stall = act.stall
+        assert stall is not None
+        if stall.stalled(now_ns, cmd.progress):
+            idle = stall.idle_s(now_ns)
+            seen = self.see_unknown(now_ns)
+            if act.stall_replans == 0 or (seen and act.stall_replans < MAX_STALL_REPLANS):
+                act.stall_replans += 1
+                why = f"no progress for {idle:.1f} s" + (f"; the laser shows {seen} new points of obstacles no map "
+                                                         "or known object explains" if seen else "")
+                out.merge(self._plan_active(initial=False, why=why))
+                return out if self.active is None else out.merge(Output(cmd=(cmd.vx, cmd.vy, cmd.wz)))
+            unknown = (f"; around the obstacles the laser showed: {act.around_unknown}" if act.around_unknown else "")
+            return out.merge(self._finish(GoalState.BLOCKED, f"no progress for {idle:.1f} s ({cmd.remaining:.2f} m "
+                                          f"left): something the driver does not know blocks the way{unknown}"))
+        out.cmd = (cmd.vx, cmd.vy, cmd.wz)
+        if now_ns - act.last_status_ns >= self.cfg.status_period_ns:
+            act.last_status_ns = now_ns
+            text = f"{cmd.phase.value}: {cmd.remaining:.2f} m left"
+            out.statuses.append(Status(act.goal.stamp, GoalState.ACTIVE, cmd.remaining, text))
+        return out

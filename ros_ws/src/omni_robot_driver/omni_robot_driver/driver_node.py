@@ -1,0 +1,320 @@
+"""The driver node `driver`: goal poses in, a collision-free path followed on /cmd_vel, lift pass-through,
+and the robot's pose localised against the map.
+
+Topics and services (docs/interfaces.md):
+- in: `/goal_pose` PoseStamped (map, reliable), `/odom` Odometry (sensor), `/scan` LaserScan (sensor),
+  `/map` OccupancyGrid (latched), `/objects` MarkerArray (latched, from perception);
+- out: `/cmd_vel` TwistStamped (base_link, reliable, `control_rate` Hz sim time while a goal is
+  active, then a few zero commands), `/driver/status` String JSON (latched), `/driver/path` Path
+  (latched), `/robot_pose` PoseStamped (map, reliable, one per odometry message, stamped with it);
+- services: `/driver/cancel` Trigger, `/driver/lift` SetBool (passed to the simulator's `/lift`
+  without blocking the executor; the answer is the simulator's).
+
+The behaviour lives in `omni_robot_driver.core.DriverCore` (no ROS); this node converts messages
+(`driver_conversions`) and runs timers: the control tick on the node clock (sim time by default:
+`use_sim_time` defaults to true here), and a steady-clock housekeeping timer that builds the
+planner's World in a worker thread whenever the map or the known object set changes.
+Parameters: `omni_robot_driver.params.SPECS`; a bad value ends the node at start-up with one
+error line and exit code 2.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from concurrent.futures import Future as ThreadFuture
+from concurrent.futures import ThreadPoolExecutor
+from typing import Any
+
+import rclpy
+from geometry_msgs.msg import PoseStamped, TwistStamped
+from nav_msgs.msg import OccupancyGrid, Odometry, Path
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.clock import Clock, ClockType
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rclpy.task import Future
+from sensor_msgs.msg import LaserScan
+from std_msgs.msg import String
+from std_srvs.srv import SetBool, Trigger
+from subgoal_common.scenario import ScenarioError, load_scenario
+from subgoal_common.world import World
+from visualization_msgs.msg import MarkerArray
+
+from . import conversions as conv
+from .core import CoreConfig, DriverCore, Output, WorldRequest
+from .goals import GoalState
+from .localization import ScanOutcome, ScanUpdate
+from .params import DriverParams, ParamError, defaults, parse_params
+from .planning import build_world
+
+LATCHED = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+RELIABLE = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
+HOUSEKEEPING_PERIOD = 0.05  # s wall
+REPORT_PERIOD_WALL = 10.0  # s between localisation summary lines
+
+
+class ConfigError(Exception):
+    """A parameter or the scenario is invalid; str() is the one-line reason."""
+
+
+class DriverNode(Node):
+    """Thin ROS shell around DriverCore (see the module docstring)."""
+
+    def __init__(self) -> None:
+        super().__init__("driver")
+        # use_sim_time defaults to true for this node (the simulator publishes /clock); -p wins
+        if "use_sim_time" not in self._parameter_overrides:
+            self.set_parameters([Parameter("use_sim_time", Parameter.Type.BOOL, True)])
+        self.params = self._read_params()
+        try:
+            scenario = load_scenario(self.params.scenario)
+        except ScenarioError as exc:
+            raise ConfigError(f"parameter scenario: {exc}") from None
+        radius = self.params.robot_radius or scenario.robot_radius
+        start = self.params.initial_pose or scenario.robot_start
+        self.core = DriverCore(CoreConfig.from_params(self.params, radius, start))
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._warned: dict[str, float] = {}
+        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="driver_world")
+        self._build: tuple[WorldRequest, ThreadFuture[World]] | None = None
+        self._failed_key: tuple[object, ...] | None = None
+        self._lift_busy = False
+        self._report_wall = time.monotonic()
+
+        self._pub_cmd = self.create_publisher(TwistStamped, "/cmd_vel", RELIABLE)
+        self._pub_status = self.create_publisher(String, "/driver/status", LATCHED)
+        self._pub_path = self.create_publisher(Path, "/driver/path", LATCHED)
+        self._pub_pose = self.create_publisher(PoseStamped, "/robot_pose", RELIABLE)
+        self.create_subscription(Odometry, "/odom", self._on_odom, qos_profile_sensor_data)
+        self.create_subscription(LaserScan, "/scan", self._on_scan, qos_profile_sensor_data)
+        self.create_subscription(OccupancyGrid, "/map", self._on_map, LATCHED)
+        self.create_subscription(MarkerArray, "/objects", self._on_objects, LATCHED)
+        self.create_subscription(PoseStamped, "/goal_pose", self._on_goal, RELIABLE)
+        self.create_service(Trigger, "/driver/cancel", self._on_cancel)
+        # the lift pass-through awaits the simulator's answer inside its callback: it, its client and
+        # its timeout timer share a reentrant group (in the default mutually exclusive group the
+        # suspended callback would keep the client's response from ever being handled)
+        self._lift_group = ReentrantCallbackGroup()
+        self.create_service(SetBool, "/driver/lift", self._on_lift, callback_group=self._lift_group)
+        self._lift_client = self.create_client(SetBool, "/lift", callback_group=self._lift_group)
+        self.create_timer(1.0 / self.params.control_rate, self._on_tick)
+        self.create_timer(HOUSEKEEPING_PERIOD, self._housekeeping, clock=self._steady)
+        self.get_logger().info(
+            f"robot radius {radius:g} m, initial pose ({start[0]:g}, {start[1]:g}, {start[2]:g}), control "
+            f"{self.params.control_rate:g} Hz, use_sim_time {self.get_parameter('use_sim_time').value}")
+
+    # ------------------------------------------------------------------ set-up
+    def _read_params(self) -> DriverParams:
+        dynamic = ParameterDescriptor(dynamic_typing=True)
+        values = {name: self.declare_parameter(name, default, dynamic).value for name, default in defaults().items()}
+        unknown = sorted(set(self._parameter_overrides) - set(values) - {"use_sim_time"})
+        if unknown:
+            self.get_logger().warning(f"unknown parameters ignored: {', '.join(unknown)}")
+        if not isinstance(self.get_parameter("use_sim_time").value, bool):
+            raise ConfigError("parameter use_sim_time: must be a boolean")
+        try:
+            return parse_params(values)
+        except ParamError as exc:
+            raise ConfigError(str(exc)) from None
+
+    def _now_ns(self) -> int:
+        return int(self.get_clock().now().nanoseconds)
+
+    def _warn(self, kind: str, text: str) -> None:
+        """At most one warning per kind every `warn_throttle` seconds (wall)."""
+        now = time.monotonic()
+        if now - self._warned.get(kind, -1e18) >= self.params.warn_throttle:
+            self._warned[kind] = now
+            self.get_logger().warning(text)
+
+    # ------------------------------------------------------------------ outputs
+    def _emit(self, out: Output) -> None:
+        now = self._now_ns()
+        if out.cmd is not None:
+            self._pub_cmd.publish(conv.twist_msg(out.cmd, now))
+        if out.path is not None:
+            self._pub_path.publish(conv.path_msg(out.path, now))
+        for status in out.statuses:
+            self._pub_status.publish(conv.status_msg(status))
+            text = f"goal {status.goal}: {status.state.value}: {status.message}"
+            if status.state in (GoalState.BLOCKED, GoalState.REFUSED):
+                self.get_logger().warning(text)
+            elif status.state is not GoalState.ACTIVE or status.message.startswith(("following", "waiting")):
+                self.get_logger().info(text)
+        for line in out.log:
+            self.get_logger().info(line)
+        for kind, text in out.warnings:
+            self._warn(kind, text)
+
+    # ------------------------------------------------------------------ inputs
+    def _on_odom(self, msg: Odometry) -> None:
+        parsed = conv.odom_from_msg(msg)
+        if isinstance(parsed, conv.Rejected):
+            self._warn(parsed.kind, parsed.reason)
+            return
+        stamp, odom, twist = parsed
+        pose, update = self.core.on_odom(stamp, odom, twist)
+        if pose is not None:
+            self._pub_pose.publish(conv.pose_msg(pose, stamp))
+        if update is not None:
+            self._check_scan(update)
+
+    def _on_scan(self, msg: LaserScan) -> None:
+        parsed = conv.scan_from_msg(msg)
+        if isinstance(parsed, conv.Rejected):
+            self._warn(parsed.kind, parsed.reason)
+            return
+        self._check_scan(self.core.on_scan(*parsed))
+
+    def _check_scan(self, update: ScanUpdate) -> None:
+        if update.outcome is ScanOutcome.ODOMETRY_ONLY and update.match is not None:
+            m = update.match
+            self._warn("scan_refused", f"scan match refused ({m.status.value}, {m.inliers} inliers): odometry only")
+        elif update.outcome is ScanOutcome.STALE and self.core.last_scan is not None:  # not at start-up
+            self._warn("scan_stale", "scan without odometry at its stamp dropped")
+
+    def _on_map(self, msg: OccupancyGrid) -> None:
+        parsed = conv.map_from_msg(msg)
+        if isinstance(parsed, conv.Rejected):
+            self._warn(parsed.kind, parsed.reason)
+            return
+        self.core.set_map(parsed)
+        self.get_logger().info(f"map {parsed.nx}x{parsed.ny} cells of {parsed.cell:g} m at {parsed.origin}")
+
+    def _on_objects(self, msg: MarkerArray) -> None:
+        objects, problems = conv.objects_from_msg(msg)
+        for text in problems:
+            self._warn("objects", f"/objects: {text}")
+        self.core.on_objects(objects, self._now_ns())
+
+    def _on_goal(self, msg: PoseStamped) -> None:
+        parsed = conv.goal_from_msg(msg)
+        if isinstance(parsed, conv.Rejected):
+            self._warn(parsed.kind, parsed.reason)
+            stamp = conv.stamp_text(msg.header.stamp.sec, msg.header.stamp.nanosec)
+            self._emit(self.core.refuse(stamp, parsed.reason))
+            return
+        self._emit(self.core.on_goal(parsed, self._now_ns()))
+
+    def _on_cancel(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        ok, text, out = self.core.cancel(self._now_ns())
+        self._emit(out)
+        response.success, response.message = ok, text
+        return response
+
+    async def _on_lift(self, request: SetBool.Request, response: SetBool.Response) -> SetBool.Response:
+        """Pass a lift/lower request to the simulator and return its answer (awaited, never blocking)."""
+        refusal = self.core.lift_refusal(bool(request.data))
+        if refusal is None and self._lift_busy:
+            refusal = "refused by the driver: another lift/lower request is in progress"
+        if refusal is None and not self._lift_client.service_is_ready():
+            refusal = "refused by the driver: the simulator's /lift service is not available"
+        if refusal is not None:
+            response.success, response.message = False, refusal
+            return response
+        self._lift_busy = True
+        try:
+            result = await self._call(self._lift_client, SetBool.Request(data=bool(request.data)),
+                                      self.params.lift_timeout)
+        finally:
+            self._lift_busy = False
+        if result is None:
+            response.success = False
+            response.message = f"refused by the driver: no answer from /lift within {self.params.lift_timeout:g} s"
+            return response
+        for line in self.core.lift_done(bool(request.data), bool(result.success), str(result.message),
+                                        self._now_ns()):
+            self.get_logger().info(line)
+        response.success, response.message = bool(result.success), str(result.message)
+        return response
+
+    async def _call(self, client: Any, request: Any, timeout: float) -> Any:
+        """Await a service call for at most `timeout` s wall; None when no answer came."""
+        call = client.call_async(request)
+        done: Future = Future()
+
+        def finish(*_: object) -> None:
+            if not done.done():
+                done.set_result(None)
+
+        call.add_done_callback(finish)
+        timer = self.create_timer(timeout, finish, clock=self._steady, callback_group=self._lift_group)
+        try:
+            await done
+        finally:
+            self.destroy_timer(timer)
+        if call.done():
+            return call.result()
+        client.remove_pending_request(call)
+        return None
+
+    # ------------------------------------------------------------------ timers
+    def _on_tick(self) -> None:
+        self._emit(self.core.tick(self._now_ns()))
+
+    def _housekeeping(self) -> None:
+        """Build the planner's World off the executor thread; install it when done."""
+        if self._build is not None and self._build[1].done():
+            request, future = self._build
+            self._build = None
+            try:
+                world = future.result()
+            except Exception as exc:  # a bad map or object set must not end the node
+                self._failed_key = request.key
+                self.get_logger().error(f"planner World could not be built: {exc}")
+            else:
+                self._emit(self.core.set_world(request, world))
+        if self._build is None:
+            wanted = self.core.world_request()
+            if wanted is not None and wanted.key != self._failed_key:
+                self._build = (wanted, self._pool.submit(build_world, wanted.grid, wanted.robot_radius,
+                                                         wanted.objects))
+        now = time.monotonic()
+        if now - self._report_wall > REPORT_PERIOD_WALL and self.core.localizer is not None:
+            self._report_wall = now
+            loc = self.core.localizer
+            last = self.core.last_scan
+            extra = ""
+            if last is not None and last.match is not None:
+                extra = f", last: {last.match.inliers} inliers, rms {last.match.rms * 1000:.1f} mm"
+            pose = self.core.pose()
+            where = "" if pose is None else f", pose ({pose[0]:.3f}, {pose[1]:.3f}, {pose[2]:.3f})"
+            self.get_logger().info(f"localisation: {loc.scans_used} scans matched, {loc.scans_refused} refused"
+                                   f"{extra}{where}")
+
+    def destroy_node(self) -> None:
+        self._pool.shutdown(wait=False, cancel_futures=True)
+        super().destroy_node()
+
+
+def main(args: list[str] | None = None) -> int:
+    """Start the driver; exit code 2 (one error line) on a bad parameter or scenario."""
+    rclpy.init(args=args)
+    node: DriverNode | None = None
+    try:
+        node = DriverNode()
+        rclpy.spin(node)
+    except ConfigError as exc:
+        print(f"[driver] error: {exc}", file=sys.stderr)
+        return 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except Exception:
+        if rclpy.ok():
+            raise
+        # a signal shut the context down under the executor
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,26 @@
+"""ament_python package subgoal_bag: rosbag2 tools without rosbag2."""
+from setuptools import find_packages, setup
+
+PACKAGE = "subgoal_bag"
+
+setup(
+    name=PACKAGE,
+    version="0.2.0",
+    packages=find_packages(exclude=["test"]),
+    package_data={PACKAGE: ["py.typed"]},
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=False,
+    maintainer="Subgoal team",
+    maintainer_email="dev@example.com",
+    description="rosbag2 tools without rosbag2",
+    license="Apache-2.0",
+    entry_points={
+        "console_scripts": [
+            "subgoal-bag = subgoal_bag.cli:main",
+        ],
+    },
+)

@@ -1,0 +1,71 @@
+"""The executive's subgoal library on first use: `libraries/<scenario>-<content hash[:12]>-s<library schema>.npz`.
+
+The file name carries the scenario's content hash, so a changed scenario gets a new library.
+A missing library is built (2000 initial states per goal set, seed 1, as
+`subgoal-library build`), with a progress bar, under an exclusive lock so two runs never build
+the same file at once; the write is atomic (`Library.save`).
+"""
+from __future__ import annotations
+
+import fcntl
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+from subgoal_common.scenario import Scenario
+from subgoal_planner.core.library import LIBRARY_SCHEMA, LibraryError, build_library, goal_sets, load_library
+
+INITIAL_STATES = 2000
+SEED = 1
+
+
+def default_library_path(root: Path, scen: Scenario) -> Path:
+    """Where the demo keeps the library of `scen` in the repository (gitignored)."""
+    return root / "libraries" / f"{scen.name}-{scen.content_hash()[:12]}-s{LIBRARY_SCHEMA}.npz"
+
+
+def needs_library(scen: Scenario) -> bool:
+    """A library exists only for scenarios with two or more objects (one object goes straight)."""
+    return bool(goal_sets(scen))
+
+
+def ensure_library(path: Path, scen: Scenario, progress: bool = True,
+                   log: Callable[[str], None] | None = None) -> Path:
+    """Build the library at `path` if it is not there; check it was built for `scen`.
+
+    Raises LibraryError (a bad or foreign library file)."""
+    say = log or (lambda text: print(text, file=sys.stderr, flush=True))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    lock_path = path.with_name(path.name + ".lock")
+    with open(lock_path, "a+", encoding="utf-8") as lock:
+        try:
+            fcntl.flock(lock.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            say(f"[subgoal-demo] waiting: another run is building {path.name}")
+            fcntl.flock(lock.fileno(), fcntl.LOCK_EX)
+        if not path.is_file():
+            _build(path, scen, progress, say)
+    load_library(path, scen)
+    return path
+
+
+def _build(path: Path, scen: Scenario, progress: bool, say: Callable[[str], None]) -> None:
+    from tqdm import tqdm
+
+    sets = goal_sets(scen)
+    total = len(sets) * INITIAL_STATES
+    say(f"[subgoal-demo] building the subgoal library for {scen.name} (first use): {len(sets)} goal sets x "
+        f"{INITIAL_STATES} initial states, seed {SEED} -> {path}")
+    t0 = time.monotonic()
+    with tqdm(total=total, desc=f"library {scen.name}", unit="series", disable=not progress, file=sys.stderr,
+              mininterval=1.0) as bar:
+        lib = build_library(scen, INITIAL_STATES, SEED, progress=bar.update)
+    size = lib.save(path)
+    say(f"[subgoal-demo] library written: {lib.header['series']} series in {time.monotonic() - t0:.0f} s, "
+        f"{size / 1e6:.1f} MB")
+    if lib.header.get("failed"):
+        say(f"[subgoal-demo] warning: {lib.header['failed']} trial-and-error runs hit the step cap")
+
+
+__all__ = ["LibraryError", "default_library_path", "ensure_library", "needs_library"]
