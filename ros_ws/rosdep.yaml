@@ -8,3 +8,10 @@ python3-mcap-pip:
   ubuntu:
     pip:
       packages: [mcap]
+python3-dask-distributed-pip:
+  debian:
+    pip:
+      packages: [dask, distributed, bokeh]
+  ubuntu:
+    pip:
+      packages: [dask, distributed, bokeh]

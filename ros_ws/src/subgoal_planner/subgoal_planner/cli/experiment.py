@@ -7,9 +7,10 @@ import sys
 import time
 from pathlib import Path
 
-from subgoal_common.scenario import ScenarioError, load_scenario
+from subgoal_common.scenario import Scenario, ScenarioError, load_scenario
 from subgoal_common.world import World
 
+from ..core.distributed import ClusterConfig, ClusterError, open_cluster
 from ..core.experiment import (
     CONDITIONS,
     LIBRARY_CONDITIONS,
@@ -21,6 +22,7 @@ from ..core.experiment import (
     summary,
 )
 from ..core.library import LibraryError
+from .cluster import add_cluster_args, cluster_from_args
 from .common import CliError, positive_int, run_cli
 
 DESCRIPTIONS = {
@@ -39,7 +41,6 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scenario", required=True, help="built-in scenario name or path to a YAML file")
     p.add_argument("--trials", type=positive_int, default=100)
     p.add_argument("--seed", type=int, default=1)
-    p.add_argument("--workers", type=int, default=0, help="worker processes (default: one per core)")
     p.add_argument("--max-steps", type=positive_int, default=20_000, help="step cap per run")
     p.add_argument("--json", type=Path, help="write the results as JSON here")
     p.add_argument("--plot", type=Path, help="draw the series of trial 0 as a PNG, like Fig. 4")
@@ -47,6 +48,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--library-states", type=positive_int, default=100,
                    help="fresh random initial states for the library conditions")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_cluster_args(p)
     return p
 
 
@@ -73,12 +75,21 @@ def main(args: list[str] | None = None) -> int:
 
 def _main(argv: list[str] | None) -> int:
     ns = build_parser().parse_args(argv)
+    cluster = cluster_from_args(ns)
     try:
         scen = load_scenario(ns.scenario)
         World.from_scenario(scen)  # fails early with a clear line on unusable holding poses
     except ScenarioError as exc:
         raise CliError(str(exc)) from None
-    cfg = ExperimentConfig(trials=ns.trials, seed=ns.seed, max_steps=ns.max_steps, workers=ns.workers)
+    try:
+        with open_cluster(cluster, announce=lambda line: print(line, file=sys.stderr, flush=True)):
+            return _run(ns, scen, cluster)
+    except ClusterError as exc:
+        raise CliError(str(exc)) from None
+
+
+def _run(ns: argparse.Namespace, scen: Scenario, cluster: ClusterConfig) -> int:
+    cfg = ExperimentConfig(trials=ns.trials, seed=ns.seed, max_steps=ns.max_steps, workers=ns.workers, cluster=cluster)
     t0 = time.perf_counter()
     from tqdm import tqdm
 

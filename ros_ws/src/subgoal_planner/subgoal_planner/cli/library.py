@@ -11,7 +11,9 @@ import numpy as np
 from subgoal_common.scenario import ScenarioError, load_scenario
 from subgoal_common.world import World
 
+from ..core.distributed import ClusterError, ShardError, open_cluster
 from ..core.library import LibraryError, build_library, goal_sets, load_library
+from .cluster import add_cluster_args, cluster_from_args
 from .common import CliError, positive_int, run_cli
 
 
@@ -23,9 +25,14 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--initial-states", type=positive_int, default=2000, help="random initial states per goal set")
     b.add_argument("--seed", type=int, default=1)
     b.add_argument("--out", type=Path, required=True, help="library file to write (.npz)")
-    b.add_argument("--workers", type=int, default=0, help="worker processes (default: one per core)")
     b.add_argument("--max-steps", type=positive_int, default=20_000, help="step cap per trial-and-error run")
     b.add_argument("--no-progress", action="store_true")
+    b.add_argument("--chunk", type=positive_int, default=25, help="series per task (and per shard)")
+    b.add_argument("--shards", type=Path, help="where finished chunks are written as they arrive "
+                   "(default: OUT.shards/, deleted once OUT is written)")
+    b.add_argument("--resume", action="store_true", help="continue an interrupted build from its shards")
+    b.add_argument("--keep-shards", action="store_true", help="keep the shards after OUT is written")
+    add_cluster_args(b)
     i = sub.add_parser("info", help="print a library's header and per-goal-set counts")
     i.add_argument("library", type=Path)
     q = sub.add_parser("query", help="select the nearest intermediate goal for recognized objects")
@@ -71,7 +78,7 @@ def _main(argv: list[str] | None) -> int:
         if ns.command == "info":
             return _info(ns)
         return _query(ns)
-    except (ScenarioError, LibraryError) as exc:
+    except (ScenarioError, LibraryError, ShardError, ClusterError) as exc:
         raise CliError(str(exc)) from None
 
 
@@ -84,13 +91,29 @@ def _build(ns: argparse.Namespace) -> int:
     if not sets:
         raise CliError(f"scenario {scen.name} has fewer than two objects: nothing to build")
     total = len(sets) * ns.initial_states
+    cluster = cluster_from_args(ns)
+    shards = ns.shards or ns.out.with_name(ns.out.name + ".shards")
     t0 = time.perf_counter()
-    with tqdm(total=total, desc=f"{scen.name}: {len(sets)} goal sets x {ns.initial_states}", unit="series",
-              disable=ns.no_progress, file=sys.stderr) as bar:
-        lib = build_library(scen, ns.initial_states, ns.seed, workers=ns.workers, max_steps=ns.max_steps,
-                            progress=bar.update)
+    with open_cluster(cluster, announce=lambda line: print(line, file=sys.stderr, flush=True)), \
+            tqdm(total=total, desc=f"{scen.name}: {len(sets)} goal sets x {ns.initial_states}", unit="series",
+                 disable=ns.no_progress, file=sys.stderr) as bar:
+        try:
+            lib = build_library(scen, ns.initial_states, ns.seed, max_steps=ns.max_steps, progress=bar.update,
+                                chunk=ns.chunk, cluster=cluster, shards=shards, resume=ns.resume)
+        except KeyboardInterrupt:
+            bar.close()
+            print(f"interrupted: the finished chunks are in {shards}; continue with the same command and --resume",
+                  file=sys.stderr)
+            raise
     size = lib.save(ns.out)
     elapsed = time.perf_counter() - t0
+    done, resumed = lib.header["chunks"], lib.header["resumed_chunks"]
+    if ns.resume:
+        print(f"resumed {resumed} of {done} chunks from {shards}, computed {done - resumed}")
+    if not ns.keep_shards:
+        from ..core.distributed import ShardStore
+
+        ShardStore(shards, {}).remove()
     print(f"wrote {ns.out}: {lib.header['series']} series ({lib.header['failed']} failed runs) for "
           f"{len(sets)} goal sets in {elapsed:.1f} s, {size / 1e6:.2f} MB")
     for info in lib.header["sets"]:

@@ -8,9 +8,7 @@ from __future__ import annotations
 
 import json
 import math
-import os
 from collections.abc import Callable, Iterator, Sequence
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass, field
 from functools import lru_cache
 from typing import Any
@@ -21,6 +19,7 @@ from subgoal_common.scenario import Scenario, scenario_from_mapping
 from subgoal_common.world import PlannerConfig, World
 
 from .acquire import Series, acquire
+from .distributed import ClusterConfig, run_units
 from .execute import follow_series, follow_series_planned
 from .trial import random_search
 
@@ -69,6 +68,10 @@ class ExperimentConfig:
     max_steps: int = 20_000
     workers: int = 0  # 0: one per core
     planner: PlannerConfig = field(default_factory=PlannerConfig)
+    cluster: ClusterConfig | None = None  # where the trials run (default: a local cluster of `workers`)
+
+    def where(self) -> ClusterConfig:
+        return self.cluster or ClusterConfig(workers=self.workers)
 
 
 @lru_cache(maxsize=4)
@@ -118,22 +121,19 @@ def run_experiment(
 ) -> list[TrialResult]:
     """Run cfg.trials trials, in parallel over worker processes; results ordered by trial."""
     scenario_json = json.dumps(scen.to_dict(), sort_keys=True)
-    workers = cfg.workers or os.cpu_count() or 1
-    workers = max(1, min(workers, cfg.trials))
     tasks = [(scenario_json, cfg.planner, cfg.seed, [t], cfg.max_steps) for t in range(cfg.trials)]
-    results: list[TrialResult] = []
-    if workers == 1:
-        for task in tasks:
-            results.extend(_run_chunk(task))
-            if progress:
-                progress(1)
-    else:
-        with ProcessPoolExecutor(max_workers=workers) as pool:
-            for chunk in pool.map(_run_chunk, tasks):
-                results.extend(chunk)
-                if progress:
-                    progress(len(chunk))
-    return sorted(results, key=lambda r: r.trial)
+    return _run_ordered(_run_chunk, tasks, cfg, progress, "trial")
+
+
+def _run_ordered(fn: Callable[[Any], list[TrialResult]], tasks: Sequence[Any], cfg: ExperimentConfig,
+                 progress: Callable[[int], None] | None, name: str) -> list[TrialResult]:
+    """Every task as a unit (core.distributed), results ordered by trial whatever the finish order."""
+    def done(index: int, chunk: list[TrialResult]) -> None:
+        if progress:
+            progress(len(chunk))
+
+    out = run_units(fn, list(enumerate(tasks)), cfg.where(), done, name=name)
+    return sorted((r for chunk in out.values() for r in chunk), key=lambda r: r.trial)
 
 
 LIBRARY_CONDITIONS = ("library_no_ig", "library_reduced", "library")
@@ -187,20 +187,7 @@ def run_library_experiment(scen: Scenario, library_path: str, cfg: ExperimentCon
     mtime = Path(library_path).stat().st_mtime
     tasks = [(scenario_json, library_path, mtime, cfg.planner, cfg.seed, k, st.tolist(), rb.tolist(), cfg.max_steps)
              for k, (st, rb) in enumerate(fresh)]
-    workers = max(1, min(cfg.workers or os.cpu_count() or 1, states))
-    results: list[TrialResult] = []
-    if workers == 1:
-        for task in tasks:
-            results.extend(_run_library_chunk(task))
-            if progress:
-                progress(1)
-    else:
-        with ProcessPoolExecutor(max_workers=workers) as pool:
-            for chunk in pool.map(_run_library_chunk, tasks):
-                results.extend(chunk)
-                if progress:
-                    progress(len(chunk))
-    return sorted(results, key=lambda r: r.trial)
+    return _run_ordered(_run_library_chunk, tasks, cfg, progress, "library-state")
 
 
 def condition_stats(results: Sequence[TrialResult], name: str) -> ConditionStats:

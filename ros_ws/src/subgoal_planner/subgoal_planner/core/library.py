@@ -20,11 +20,9 @@ import hashlib
 import io
 import itertools
 import json
-import os
 import time
 import zipfile
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
@@ -38,6 +36,7 @@ from subgoal_common.scenario import Scenario, scenario_from_mapping
 from subgoal_common.world import PlannerConfig, TransferStatus, World
 
 from .acquire import Series, acquire
+from .distributed import ClusterConfig, ShardStore, atomic_write, run_units
 from .trial import random_search
 
 LIBRARY_SCHEMA = 2  # 2: the reduction masks reduce the task completed at the goal just reached (eq. 7)
@@ -131,6 +130,28 @@ def _build_chunk(args: tuple[str, PlannerConfig, int, int, tuple[str, ...], Sequ
         rng = np.random.default_rng(np.random.SeedSequence([seed, set_index, k]))
         out.append(build_one(world, scen, goal, rng, max_steps))
     return out
+
+
+def records_to_arrays(recs: Sequence[SeriesRecord]) -> dict[str, np.ndarray]:
+    """A chunk's records as plain arrays (a shard file; no pickles)."""
+    n = recs[0].initial.shape[0]
+    return {"initial": np.stack([r.initial for r in recs]),
+            "lengths": np.array([len(r.states) for r in recs], dtype=np.int64),
+            "states": np.concatenate([r.states for r in recs]).reshape(-1, n, 3),
+            "allowed": np.concatenate([r.allowed for r in recs]).reshape(-1, n),
+            "task": np.concatenate([r.task for r in recs]).astype(np.int64),
+            "steps": np.array([r.steps for r in recs], dtype=np.int64),
+            "ok": np.array([r.ok for r in recs], dtype=bool)}
+
+
+def records_from_arrays(a: dict[str, np.ndarray]) -> list[SeriesRecord]:
+    """The inverse of records_to_arrays (the same dtypes, the same values)."""
+    ends = np.cumsum(a["lengths"])
+    starts = ends - a["lengths"]
+    return [SeriesRecord(a["initial"][s].astype(np.float64), a["states"][b:e].astype(np.float64),
+                         a["allowed"][b:e].astype(bool), a["task"][b:e].astype(np.int64), int(a["steps"][s]),
+                         bool(a["ok"][s]))
+            for s, (b, e) in enumerate(zip(starts, ends, strict=True))]
 
 
 @dataclass
@@ -253,11 +274,7 @@ class Library:
         arrays = self.arrays()
         self.header["data_sha256"] = data_digest(arrays)
         arrays["header"] = np.frombuffer(json.dumps(self.header, sort_keys=True).encode("utf-8"), dtype=np.uint8)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(path.name + ".tmp")
-        with open(tmp, "wb") as fh:
-            np.savez_compressed(fh, **arrays)  # type: ignore[arg-type]
-        os.replace(tmp, path)
+        atomic_write(path, lambda fh: np.savez_compressed(fh, **arrays))  # type: ignore[arg-type]
         return path.stat().st_size
 
 
@@ -322,12 +339,21 @@ def build_library(
     planner: PlannerConfig | None = None,
     progress: Callable[[int], None] | None = None,
     chunk: int = 25,
+    cluster: ClusterConfig | None = None,
+    shards: Path | None = None,
+    resume: bool = False,
 ) -> Library:
-    """Build every goal set's series; the result depends on seed only, not on `workers`.
+    """Build every goal set's series; the result depends on seed only, not on where the chunks run
+    (`cluster`, default a local cluster of `workers` processes: core.distributed), how many workers
+    there are or the order they finish in: series k of goal set s draws from SeedSequence([seed, s, k]).
+
+    With `shards`, each finished chunk is written there at once; with `resume`, the chunks found
+    there (of the same build) are taken instead of computed again.
 
     The series depend only on which transfers are feasible, not on their lengths, so the build
     plans feasibility only (`PlannerConfig(paths=False)`: the exact connectivity floods, no A*)."""
     planner = planner or PlannerConfig(paths=False)
+    cluster = cluster or ClusterConfig(workers=workers)
     t0 = time.time()
     scenario_json = json.dumps(scen.to_dict(), sort_keys=True)
     sets = goal_sets(scen)
@@ -336,20 +362,29 @@ def build_library(
         for a in range(0, initial_states, chunk):
             tasks.append((scenario_json, planner, seed, si, ids, list(range(a, min(initial_states, a + chunk))),
                           max_steps))
-    workers = workers or os.cpu_count() or 1
+    chunks: dict[int, list[SeriesRecord]] = {}
+    store = None
+    if shards is not None:
+        store = ShardStore.open(shards, {
+            "format": "subgoal-library-shards", "schema": LIBRARY_SCHEMA, "scenario": scen.name,
+            "scenario_hash": scen.content_hash(), "seed": seed, "initial_states": initial_states,
+            "max_steps": max_steps, "chunk": chunk, "planner": repr(planner), "units": len(tasks)}, resume)
+        chunks = {i: records_from_arrays(a) for i, a in store.load(range(len(tasks))).items()}
+        if progress:
+            progress(sum(len(c) for c in chunks.values()))
+    resumed = len(chunks)
+
+    def done(index: int, recs: list[SeriesRecord]) -> None:
+        if store is not None:
+            store.write(index, records_to_arrays(recs))
+        chunks[index] = recs
+        if progress:
+            progress(len(recs))
+
+    run_units(_build_chunk, [(i, t) for i, t in enumerate(tasks) if i not in chunks], cluster, done, name="series")
     records: dict[int, list[SeriesRecord]] = {si: [] for si in range(len(sets))}
-    if workers == 1:
-        results = map(_build_chunk, tasks)
-        for task, recs in zip(tasks, results, strict=True):
-            records[task[3]].extend(recs)
-            if progress:
-                progress(len(recs))
-    else:
-        with ProcessPoolExecutor(max_workers=workers) as pool:
-            for task, recs in zip(tasks, pool.map(_build_chunk, tasks), strict=True):
-                records[task[3]].extend(recs)
-                if progress:
-                    progress(len(recs))
+    for i, task in enumerate(tasks):
+        records[task[3]].extend(chunks[i])
     out: dict[str, GoalSetSeries] = {}
     set_info = []
     for si, ids in enumerate(sets):
@@ -383,6 +418,8 @@ def build_library(
         "series": sum(s["series"] for s in set_info),
         "failed": sum(s["failed"] for s in set_info),
         "build_time_s": round(time.time() - t0, 2),
+        "chunks": len(tasks),
+        "resumed_chunks": resumed,
         "built_at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
     }
     lib = Library(header, out)
