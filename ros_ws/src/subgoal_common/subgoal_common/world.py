@@ -155,6 +155,7 @@ class World:
         self._mask_cache: OrderedDict[tuple[int, bytes], tuple[BoolArray, BoolArray]] = OrderedDict()
         self._placeable: dict[tuple[int, int], FloatArray] = {}
         self.queries = 0
+        self.mask_cache_size = 16  # states whose masks are kept (a search over many states may raise it)
 
     @classmethod
     def from_scenario(cls, scen: Scenario, config: PlannerConfig | None = None, check: bool = True) -> World:
@@ -256,7 +257,7 @@ class World:
             sizes = np.concatenate([sizes, extra.sizes])
         masks = self.disk.masks(poses, sizes) if which < 0 else self.carry[which].masks(poses, sizes)
         self._mask_cache[key] = masks
-        if len(self._mask_cache) > 16:
+        if len(self._mask_cache) > self.mask_cache_size:
             self._mask_cache.popitem(last=False)
         return masks
 
