@@ -1,7 +1,8 @@
 """Scenario files (YAML, schema v1): the field, the robot, static obstacles and the objects.
 
 A scenario is validated on load; every problem is reported as one `ScenarioError` line naming
-the file, the field and the value. Built-in scenarios ship in `subgoal_planner/scenarios/`.
+the file, the field and the value. Built-in scenarios ship in `subgoal_common/scenarios/`; each
+says in its optional `description` what it is for (the text is not part of `content_hash`).
 """
 from __future__ import annotations
 
@@ -20,11 +21,12 @@ import yaml
 from .geometry import FloatArray, compose, point_rect_distance, rect_corners, rects_overlap
 
 SCHEMA_VERSION = 1
-_TOP_KEYS = {"name", "field", "cell", "robot", "obstacles", "objects"}
+_TOP_KEYS = {"name", "description", "field", "cell", "robot", "obstacles", "objects"}
 _TOP_REQUIRED = {"name", "field", "cell", "robot", "objects"}
 _OBJECT_KEYS = {"id", "size", "start", "goal", "holding", "corrupt_faces"}
 _OBJECT_REQUIRED = {"id", "size", "start", "goal", "holding"}
 MAX_OBJECTS = 12
+MAX_DESCRIPTION = 2000  # characters
 
 
 class ScenarioError(ValueError):
@@ -86,6 +88,7 @@ class Scenario:
     obstacles: tuple[Box, ...]
     objects: tuple[ObjectSpec, ...]
     source: str = field(default="<memory>", compare=False)
+    description: str = field(default="", compare=False)  # what the scenario is for (not hashed)
 
     @property
     def object_ids(self) -> tuple[str, ...]:
@@ -127,6 +130,7 @@ class Scenario:
         """Plain schema-v1 mapping (round-trips through `parse_scenario`)."""
         out: dict[str, Any] = {
             "name": self.name,
+            **({"description": self.description} if self.description else {}),
             "field": {"width": self.width, "height": self.height},
             "cell": self.cell,
             "robot": {"radius": self.robot_radius, "start": list(self.robot_start)},
@@ -147,8 +151,11 @@ class Scenario:
         return out
 
     def content_hash(self) -> str:
-        """sha256 of the canonical JSON of the scenario content (independent of file formatting)."""
-        canon = json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":"))
+        """sha256 of the canonical JSON of the scenario content (independent of file formatting and
+        of the description: rewording the purpose does not invalidate libraries built for it)."""
+        content = self.to_dict()
+        content.pop("description", None)
+        canon = json.dumps(content, sort_keys=True, separators=(",", ":"))
         return hashlib.sha256(canon.encode("utf-8")).hexdigest()
 
 
@@ -199,6 +206,14 @@ def scenario_from_mapping(data: object, source: str = "<memory>") -> Scenario:
     name = data["name"]
     if not isinstance(name, str) or not name.strip():
         raise ScenarioError(source, "name", name, "must be a non-empty string")
+    description = data.get("description", "")
+    if description is None:
+        description = ""
+    if not isinstance(description, str):
+        raise ScenarioError(source, "description", description, "must be a string (what the scenario is for)")
+    description = " ".join(description.split())
+    if len(description) > MAX_DESCRIPTION:
+        raise ScenarioError(source, "description", description, f"longer than {MAX_DESCRIPTION} characters")
     fld = data["field"]
     v.keys(fld, "field", {"width", "height"}, {"width", "height"})
     width = v.positive(fld["width"], "field.width")
@@ -253,7 +268,8 @@ def scenario_from_mapping(data: object, source: str = "<memory>") -> Scenario:
             corrupt_faces=tuple(sorted(set(corrupt))),
         ))
     scen = Scenario(name=name.strip(), width=width, height=height, cell=cell, robot_radius=radius,
-                    robot_start=(0.0, 0.0, 0.0), obstacles=tuple(obstacles), objects=tuple(objects), source=source)
+                    robot_start=(0.0, 0.0, 0.0), obstacles=tuple(obstacles), objects=tuple(objects), source=source,
+                    description=description)
     _check_geometry(scen, source)
     if "start" in robot:
         start = _pose(v.vector(robot["start"], "robot.start", 3))
@@ -316,9 +332,16 @@ def _static_corners(scen: Scenario) -> FloatArray:
     return rect_corners(np.array([b.pose for b in scen.obstacles]), np.array([b.size for b in scen.obstacles]))
 
 
-def _robot_blocked(scen: Scenario, pose: FloatArray, objects: FloatArray) -> str | None:
-    """Why a robot disk at pose is not free among walls, static obstacles and objects, or None."""
-    r = scen.robot_radius
+def default_clearance(cell: float) -> float:
+    """The path planner's default clearance around the robot disk on a grid of this cell size:
+    cell * (sqrt(2)/2 + 1/20), so that grid moves and shortcuts are exact (`world.PlannerConfig`)."""
+    return cell * (math.sqrt(2.0) / 2.0 + 0.05)
+
+
+def _robot_blocked(scen: Scenario, pose: FloatArray, objects: FloatArray, margin: float = 0.0) -> str | None:
+    """Why a robot disk at pose (grown by `margin`) is not free among walls, static obstacles and
+    objects, or None."""
+    r = scen.robot_radius + margin
     x, y = float(pose[0]), float(pose[1])
     if x - r < -1e-9 or y - r < -1e-9 or x + r > scen.width + 1e-9 or y + r > scen.height + 1e-9:
         return "the robot disk leaves the field"
@@ -370,8 +393,11 @@ def _check_geometry(scen: Scenario, source: str) -> None:
 
 
 def _default_robot_start(scen: Scenario, source: str) -> tuple[float, float, float]:
-    """The free cell centre nearest to the field's lower-left corner."""
+    """The free cell centre nearest to the field's lower-left corner that keeps the path planner's
+    default clearance (times sqrt(2): its C-space test may flag poses up to that far) from walls,
+    obstacles and objects, so that `World.check_scenario` accepts it."""
     c = scen.cell
+    margin = default_clearance(c) * math.sqrt(2.0)
     xs = (np.arange(int(scen.width / c)) + 0.5) * c
     ys = (np.arange(int(scen.height / c)) + 0.5) * c
     gx, gy = np.meshgrid(xs, ys)
@@ -379,6 +405,6 @@ def _default_robot_start(scen: Scenario, source: str) -> tuple[float, float, flo
     starts = scen.start_state()
     for k in order:
         pose = np.array([gx.ravel()[k], gy.ravel()[k], 0.0])
-        if _robot_blocked(scen, pose, starts) is None:
+        if _robot_blocked(scen, pose, starts, margin) is None:
             return (float(pose[0]), float(pose[1]), 0.0)
     raise ScenarioError(source, "robot.start", None, "no free place for the robot in the field")

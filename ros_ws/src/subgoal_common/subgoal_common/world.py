@@ -18,7 +18,7 @@ import numpy as np
 from .cspace import CSpace, Footprint, GridSpec, footprint_hits_any
 from .geometry import BoolArray, FloatArray, compose, inverse, rect_corners, wrap_angle
 from .gridsearch import astar, connected, shortcut
-from .scenario import Scenario, ScenarioError
+from .scenario import Scenario, ScenarioError, default_clearance
 
 POSE_TOL = 1e-6
 
@@ -104,7 +104,7 @@ class PlannerConfig:
     paths: bool = True  # False: feasibility only (exact, by the connectivity floods), no path, length 0
 
     def resolved_clearance(self, cell: float) -> float:
-        return cell * (math.sqrt(2.0) / 2.0 + 0.05) if self.clearance is None else self.clearance
+        return default_clearance(cell) if self.clearance is None else self.clearance
 
 
 def occupancy_from_scenario(scen: Scenario) -> BoolArray:

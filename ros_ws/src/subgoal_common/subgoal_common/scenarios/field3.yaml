@@ -4,6 +4,11 @@
 # in the lower-left corner knowing only the map; the objects are spread over the field
 # so that exploration finds them one at a time.
 name: field3
+description: >-
+  The field of the paper's real experiment (Fig. 7), 2.7 m x 3.5 m: the goals of A, B and C lie one
+  behind the other in a bay along the top wall (A deepest), so the objects must reach their goals in
+  the order A, B, C. The objects are spread over the field so that exploration finds them one at a
+  time: the scenario of `make demo` and the whole node graph.
 field: {width: 2.7, height: 3.5}
 cell: 0.05
 robot: {radius: 0.2, start: [0.4, 0.4, 0.0]}

@@ -4,6 +4,11 @@
 # the holding pose of the next: B must be moved before A can be lifted, and C before B,
 # so temporary moves are needed and the order matters.
 name: paper3
+description: >-
+  Three objects with real order restrictions, in the spirit of the paper's Figs. 1 and 4: the goals
+  lie one behind the other in a dead-end bay (A deepest, then B, then C), and at the start each object
+  stands on the holding pose of the next, so temporary moves are needed and the order matters. The
+  scenario of the paper's Table II experiment (`make experiment`).
 field: {width: 3.0, height: 2.0}
 cell: 0.05
 robot: {radius: 0.2, start: [0.3, 1.5, 0.0]}

@@ -1,0 +1,24 @@
+# Dead-end bay of 2 objects (paper3 scaled up).
+name: bay2
+description: >-
+  Dead-end bay of two: the goals lie one behind the other in a bay along the top wall, open to the
+  left, so the objects must be placed deepest first (A, B, C, ...). At the start they stand in a
+  row, each on the holding pose of the next, so all but A go aside first. paper3 with 2 objects:
+  the scale series of benchmarks/bench_scale.py (N = 2 .. 12); random trial and error needs
+  kilometres from six objects on and fails from ten.
+field: {width: 2.5, height: 2}
+cell: 0.05
+robot: {radius: 0.2, start: [0.3, 0.9, 0]}
+obstacles:
+  - {x: 1.4, y: 1.25, width: 1.1, height: 0.1}   # the bay's lower wall, open to the left
+objects:
+  - id: A
+    size: [0.4, 0.3]
+    start: [1.2, 0.5, 0]
+    goal: [2.25, 1.675, 0]
+    holding: [-0.45, 0, 0]
+  - id: B
+    size: [0.4, 0.3]
+    start: [0.75, 0.5, 0]
+    goal: [1.75, 1.675, 0]
+    holding: [-0.45, 0, 0]
