@@ -22,6 +22,8 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
+from subgoal_common.cliargs import OneLineParser, non_negative_float, positive_float, positive_int
+
 from .errors import BagError
 from .runtime import split_ros_args
 
@@ -36,34 +38,42 @@ class Command:
     run: Callable[[argparse.Namespace, list[str]], int]
 
 
-def _positive(text: str) -> float:
-    value = float(text)
-    if not value > 0:
-        raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
-    return value
+_positive = positive_float  # finite numbers only: an infinite rate or cache would never finish
+_non_negative = non_negative_float
+_NODE_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
+_TOPIC_NAME = re.compile(r"/?[A-Za-z_~][A-Za-z0-9_]*(/[A-Za-z_][A-Za-z0-9_]*)*")
 
 
-def _non_negative(text: str) -> float:
-    value = float(text)
-    if not value >= 0:
-        raise argparse.ArgumentTypeError(f"must be >= 0, got {text}")
-    return value
+def _node_name(text: str) -> str:
+    """A ROS node name (letters, digits, '_', not starting with a digit): rclpy would raise later."""
+    if not _NODE_NAME.fullmatch(text):
+        raise argparse.ArgumentTypeError(f"not a valid ROS node name: {text!r} (letters, digits and '_', "
+                                         "not starting with a digit)")
+    return text
+
+
+def _topic_name(text: str) -> str:
+    """A ROS topic name: '/'-separated tokens of letters, digits and '_' (a token not starting with a digit)."""
+    body = text.strip()
+    if not _TOPIC_NAME.fullmatch(body) or "//" in body:
+        raise argparse.ArgumentTypeError(f"not a valid ROS topic name: {text!r}")
+    return body
 
 
 # -- record ---------------------------------------------------------------------------------------
 
 
 def _record_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("positional_topics", nargs="*", metavar="TOPIC", help="topics to record")
+    p.add_argument("positional_topics", nargs="*", type=_topic_name, metavar="TOPIC", help="topics to record")
     p.add_argument("-o", "--output", type=Path, help="bag directory to create (default rosbag2_<date>)")
-    p.add_argument("--topics", nargs="+", default=[], metavar="T", help="topics to record")
+    p.add_argument("--topics", nargs="+", type=_topic_name, default=[], metavar="T", help="topics to record")
     p.add_argument("-a", "--all", action="store_true", help="record every topic (graph re-scanned)")
     p.add_argument("--exclude", metavar="REGEX", help="do not record topics matching REGEX (re.search)")
     p.add_argument("--include-hidden", action="store_true", help="with --all, also hidden topics (/_x)")
     p.add_argument("--max-cache-s", type=_positive, default=1.0, metavar="S",
                    help="longest a received message stays in memory before it is in the file; "
                         "bounds what a hard kill loses (default 1.0)")
-    p.add_argument("--qos-depth", type=int, default=100, metavar="N",
+    p.add_argument("--qos-depth", type=positive_int, default=100, metavar="N",
                    help="history depth of the recorder's subscriptions (default 100)")
     p.add_argument("--rescan-s", type=_positive, default=1.0, metavar="S",
                    help="graph re-scan period for new topics and publishers (default 1.0)")
@@ -77,7 +87,7 @@ def _record_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--executor", choices=["events", "single"], default="events",
                    help="rclpy executor: events (rclpy.experimental.EventsExecutor, default) or single "
                         "(SingleThreadedExecutor)")
-    p.add_argument("--node-name", default="subgoal_bag_recorder", help="recorder node name")
+    p.add_argument("--node-name", type=_node_name, default="subgoal_bag_recorder", help="recorder node name")
 
 
 def _record_run(ns: argparse.Namespace, ros_args: list[str]) -> int:
@@ -116,7 +126,7 @@ def _record_run(ns: argparse.Namespace, ros_args: list[str]) -> int:
 def _play_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("bag", type=Path, help="bag directory, .mcap or .db3 file")
     p.add_argument("-r", "--rate", type=_positive, default=1.0, help="playback rate (default 1.0)")
-    p.add_argument("--topics", nargs="+", metavar="T", help="play only these topics")
+    p.add_argument("--topics", nargs="+", type=_topic_name, metavar="T", help="play only these topics")
     p.add_argument("--clock", nargs="?", type=_positive, const=40.0, default=None, metavar="HZ",
                    help="publish /clock from the bag time at HZ (default 40)")
     p.add_argument("-l", "--loop", action="store_true", help="play again and again")
@@ -127,7 +137,7 @@ def _play_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--wait-for-subscribers", nargs="?", type=_non_negative, const=30.0, default=None,
                    metavar="S", help="before playing, wait (at most S s, default 30) until every played "
                                      "topic has a subscriber")
-    p.add_argument("--node-name", default="subgoal_bag_player", help="player node name")
+    p.add_argument("--node-name", type=_node_name, default="subgoal_bag_player", help="player node name")
 
 
 def _play_run(ns: argparse.Namespace, ros_args: list[str]) -> int:
@@ -275,7 +285,7 @@ COMMANDS: tuple[Command, ...] = (
 
 def build_parser() -> argparse.ArgumentParser:
     """The ``subgoal-bag`` argument parser."""
-    parser = argparse.ArgumentParser(
+    parser = OneLineParser(
         prog="subgoal-bag", description="Record, play and inspect rosbag2 bags (MCAP, SQLite3).",
         epilog="ROS arguments (remaps, parameters) go after --ros-args.")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")

@@ -35,6 +35,8 @@ from pathlib import Path
 from types import FrameType
 from typing import Any
 
+from subgoal_common.cliargs import OneLineParser
+from subgoal_common.cliargs import seed as seed_arg
 from subgoal_common.scenario import Scenario, ScenarioError, load_scenario
 from subgoal_evaluation.summary import executive_finished
 from subgoal_planner.core.library import LibraryError
@@ -79,7 +81,7 @@ def _non_negative(text: str) -> float:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog=PROG, description="Run the whole node graph on one scenario and evaluate it.")
+    p = OneLineParser(prog=PROG, description="Run the whole node graph on one scenario and evaluate it.")
     p.add_argument("--scenario", default="field3", help="built-in scenario name or YAML path (default field3)")
     p.add_argument("--out", type=Path, help="output directory (default runs/<UTC timestamp> in the repository)")
     p.add_argument("--library", type=Path,
@@ -87,7 +89,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--timeout-s", type=_positive, default=300.0, help="wall seconds before giving up (default 300)")
     p.add_argument("--real-time-factor", type=_non_negative, default=0.0,
                    help="sim speed / wall speed for the simulator; 0 = as fast as possible (default)")
-    p.add_argument("--seed", type=int, default=1,
+    p.add_argument("--seed", type=seed_arg, default=1,
                    help="seed of the simulator (odometry drift, sensor noise) and the executive (random actions "
                         "between intermediate goals), default 1")
     p.add_argument("--no-bag", action="store_true", help="do not record a bag")

@@ -5,7 +5,6 @@ import argparse
 import json
 import sys
 import time
-from pathlib import Path
 
 from subgoal_common.scenario import ScenarioError, load_scenario
 from subgoal_common.world import World
@@ -21,7 +20,7 @@ from ..core.experiment import (
     summary,
 )
 from ..core.library import LibraryError
-from .common import CliError, positive_int, run_cli
+from .common import CliError, OneLineParser, input_file, output_file, positive_int, run_cli, seed, workers
 
 DESCRIPTIONS = {
     "no_ig": "trial and error, no intermediate goals",
@@ -35,15 +34,15 @@ DESCRIPTIONS = {
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="subgoal-experiment", description=__doc__)
+    p = OneLineParser(prog="subgoal-experiment", description=__doc__)
     p.add_argument("--scenario", required=True, help="built-in scenario name or path to a YAML file")
     p.add_argument("--trials", type=positive_int, default=100)
-    p.add_argument("--seed", type=int, default=1)
-    p.add_argument("--workers", type=int, default=0, help="worker processes (default: one per core)")
+    p.add_argument("--seed", type=seed, default=1)
+    p.add_argument("--workers", type=workers, default=0, help="worker processes (default: one per core)")
     p.add_argument("--max-steps", type=positive_int, default=20_000, help="step cap per run")
-    p.add_argument("--json", type=Path, help="write the results as JSON here")
-    p.add_argument("--plot", type=Path, help="draw the series of trial 0 as a PNG, like Fig. 4")
-    p.add_argument("--library", type=Path, help="also run the library conditions with this library file")
+    p.add_argument("--json", type=output_file, help="write the results as JSON here")
+    p.add_argument("--plot", type=output_file, help="draw the series of trial 0 as a PNG, like Fig. 4")
+    p.add_argument("--library", type=input_file, help="also run the library conditions with this library file")
     p.add_argument("--library-states", type=positive_int, default=100,
                    help="fresh random initial states for the library conditions")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -68,7 +67,7 @@ def format_table(doc: dict[str, object], conditions: tuple[str, ...]) -> str:
 
 
 def main(args: list[str] | None = None) -> int:
-    return run_cli(_main, args)
+    return run_cli(_main, args, "subgoal-experiment")
 
 
 def _main(argv: list[str] | None) -> int:
@@ -78,6 +77,13 @@ def _main(argv: list[str] | None) -> int:
         World.from_scenario(scen)  # fails early with a clear line on unusable holding poses
     except ScenarioError as exc:
         raise CliError(str(exc)) from None
+    if ns.library:
+        from ..core.library import load_library
+
+        try:  # before the trials: a library of another scenario must not cost their time first
+            load_library(ns.library, scen)
+        except LibraryError as exc:
+            raise CliError(str(exc)) from None
     cfg = ExperimentConfig(trials=ns.trials, seed=ns.seed, max_steps=ns.max_steps, workers=ns.workers)
     t0 = time.perf_counter()
     from tqdm import tqdm
@@ -111,8 +117,11 @@ def _main(argv: list[str] | None) -> int:
         print(f"library / no_ig on the same fresh states = {lr['library_over_no_ig']:.3f} (bar: <= 0.2); "
               f"library_reduced / no_ig = {lr['library_reduced_over_no_ig']:.3f}")
     if ns.json:
-        ns.json.parent.mkdir(parents=True, exist_ok=True)
-        ns.json.write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
+        try:
+            ns.json.parent.mkdir(parents=True, exist_ok=True)
+            ns.json.write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
+        except OSError as exc:
+            raise CliError(f"--json {ns.json}: cannot write: {exc.strerror or exc}") from None
     if ns.plot:
         from ..core.plotting import plot_series
 

@@ -12,18 +12,18 @@ from subgoal_common.scenario import ScenarioError, load_scenario
 from subgoal_common.world import World
 
 from ..core.library import LibraryError, build_library, goal_sets, load_library
-from .common import CliError, positive_int, run_cli
+from .common import CliError, OneLineParser, output_file, positive_int, run_cli, seed, workers
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="subgoal-library", description=__doc__)
+    p = OneLineParser(prog="subgoal-library", description=__doc__)
     sub = p.add_subparsers(dest="command", required=True)
     b = sub.add_parser("build", help="build a library for a scenario")
     b.add_argument("--scenario", required=True, help="built-in scenario name or YAML path")
     b.add_argument("--initial-states", type=positive_int, default=2000, help="random initial states per goal set")
-    b.add_argument("--seed", type=int, default=1)
-    b.add_argument("--out", type=Path, required=True, help="library file to write (.npz)")
-    b.add_argument("--workers", type=int, default=0, help="worker processes (default: one per core)")
+    b.add_argument("--seed", type=seed, default=1)
+    b.add_argument("--out", type=output_file, required=True, help="library file to write (.npz)")
+    b.add_argument("--workers", type=workers, default=0, help="worker processes (default: one per core)")
     b.add_argument("--max-steps", type=positive_int, default=20_000, help="step cap per trial-and-error run")
     b.add_argument("--no-progress", action="store_true")
     i = sub.add_parser("info", help="print a library's header and per-goal-set counts")
@@ -60,7 +60,7 @@ def parse_objects(text: str) -> tuple[list[str], np.ndarray]:
 
 
 def main(args: list[str] | None = None) -> int:
-    return run_cli(_main, args)
+    return run_cli(_main, args, "subgoal-library")
 
 
 def _main(argv: list[str] | None) -> int:
@@ -89,7 +89,10 @@ def _build(ns: argparse.Namespace) -> int:
               disable=ns.no_progress, file=sys.stderr) as bar:
         lib = build_library(scen, ns.initial_states, ns.seed, workers=ns.workers, max_steps=ns.max_steps,
                             progress=bar.update)
-    size = lib.save(ns.out)
+    try:
+        size = lib.save(ns.out)
+    except OSError as exc:
+        raise CliError(f"--out {ns.out}: cannot write: {exc.strerror or exc}") from None
     elapsed = time.perf_counter() - t0
     print(f"wrote {ns.out}: {lib.header['series']} series ({lib.header['failed']} failed runs) for "
           f"{len(sets)} goal sets in {elapsed:.1f} s, {size / 1e6:.2f} MB")
