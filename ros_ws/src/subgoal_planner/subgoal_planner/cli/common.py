@@ -4,14 +4,14 @@ from __future__ import annotations
 import sys
 from collections.abc import Callable
 
-from subgoal_common.cliargs import OneLineParser, input_file, output_file, positive_int, seed, workers
+from subgoal_common.cliargs import OneLineParser, input_file, non_negative_int, output_file, positive_int, seed, workers
 
 
 class CliError(Exception):
     """Bad input: printed as one line, exit code 2."""
 
 
-__all__ = ["CliError", "OneLineParser", "input_file", "output_file", "positive_int", "run_cli", "seed", "workers"]
+__all__ = ["CliError", "OneLineParser", "input_file", "non_negative_int", "output_file", "positive_int", "run_cli", "seed", "workers"]
 
 
 def run_cli(fn: Callable[[list[str] | None], int], args: list[str] | None, prog: str | None = None) -> int:

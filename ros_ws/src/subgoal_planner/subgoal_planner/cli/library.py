@@ -11,8 +11,9 @@ import numpy as np
 from subgoal_common.scenario import ScenarioError, load_scenario
 from subgoal_common.world import World
 
-from ..core.library import LibraryError, build_library, goal_sets, load_library
-from .common import CliError, OneLineParser, output_file, positive_int, run_cli, seed, workers
+from ..core.graph import GraphError, graphs_from_library, load_graphs, route, save_graphs
+from ..core.library import LibraryError, build_library, goal_sets, load_library, set_key
+from .common import CliError, OneLineParser, non_negative_int, output_file, positive_int, run_cli, seed, workers
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -32,6 +33,21 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--library", type=Path, required=True)
     q.add_argument("--objects", required=True, help="'A=x,y,theta;B=x,y,theta' (metres, radians, map frame)")
     q.add_argument("--scenario", help="check the library against this scenario")
+    g = sub.add_parser("graph", help="merge a library's series into one subgoal graph per goal set")
+    g.add_argument("--library", type=Path, required=True)
+    g.add_argument("--scenario", required=True, help="the library's scenario (built-in name or YAML path)")
+    g.add_argument("--out", type=output_file, required=True, help="graph file to write (.npz)")
+    g.add_argument("--max-series", type=positive_int, default=50,
+                   help="successful series per goal set merged (default 50; each edge is a planned transition)")
+    g.add_argument("--lookahead", type=positive_int, default=2, help="edges skip up to this many goals of a series")
+    g.add_argument("--neighbours", type=non_negative_int, default=2,
+                   help="edges to this many nearest nodes of other series (default 2)")
+    g.add_argument("--no-progress", action="store_true")
+    gq = sub.add_parser("graph-query", help="the graph's cheapest route from recognized objects to their goal")
+    gq.add_argument("--graph", type=Path, required=True)
+    gq.add_argument("--scenario", required=True, help="the graph's scenario (transitions are planned on it)")
+    gq.add_argument("--objects", required=True, help="'A=x,y,theta;B=x,y,theta' (metres, radians, map frame)")
+    gq.add_argument("--robot", help="robot pose 'x,y,theta' (default: the scenario's start)")
     return p
 
 
@@ -70,8 +86,12 @@ def _main(argv: list[str] | None) -> int:
             return _build(ns)
         if ns.command == "info":
             return _info(ns)
+        if ns.command == "graph":
+            return _graph(ns)
+        if ns.command == "graph-query":
+            return _graph_query(ns)
         return _query(ns)
-    except (ScenarioError, LibraryError) as exc:
+    except (ScenarioError, LibraryError, GraphError) as exc:
         raise CliError(str(exc)) from None
 
 
@@ -137,4 +157,71 @@ def _query(ns: argparse.Namespace) -> int:
                                                                                              strict=True))
         tag = "selected" if k == 0 else ("goal" if k == len(sel.remaining) - 1 else "")
         print(f"  [{sel.index + k:>3}] {cells}  {tag}")
+    return 0
+
+
+def _graph(ns: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    scen = load_scenario(ns.scenario)
+    lib = load_library(ns.library, scen)
+    t0 = time.perf_counter()
+    total = sum(min(ns.max_series, int(gs.ok.sum())) for gs in lib.sets.values())
+    with tqdm(total=total, desc=f"{scen.name}: graph of {len(lib.sets)} goal sets", unit="series",
+              disable=ns.no_progress, file=sys.stderr) as bar:
+        graphs = graphs_from_library(lib, scen, ns.max_series, progress=bar.update, lookahead=ns.lookahead,
+                                     neighbours=ns.neighbours)
+    elapsed = time.perf_counter() - t0
+    header = {"scenario": scen.name, "scenario_hash": scen.content_hash(), "library": str(ns.library),
+              "library_sha256": lib.header.get("data_sha256"), "max_series": ns.max_series,
+              "lookahead": ns.lookahead, "neighbours": ns.neighbours, "build_time_s": round(elapsed, 2)}
+    try:
+        size = save_graphs(ns.out, graphs, header)
+    except OSError as exc:
+        raise CliError(f"--out {ns.out}: cannot write: {exc.strerror or exc}") from None
+    print(f"wrote {ns.out}: {len(graphs)} goal sets in {elapsed:.1f} s, {size / 1e6:.2f} MB")
+    for key, g in graphs.items():
+        reach = int(np.isfinite(g.to_goal()[0]).sum())
+        print(f"  {key:<12} nodes {g.n_nodes:>6}  edges {g.n_edges:>7}  reaching the goal {reach:>6}")
+    return 0
+
+
+def _graph_query(ns: argparse.Namespace) -> int:
+    ids, state = parse_objects(ns.objects)
+    robot: np.ndarray | None = None
+    if ns.robot:
+        try:
+            vals = [float(v) for v in ns.robot.split(",")]
+        except ValueError:
+            vals = []
+        if len(vals) != 3 or not all(math.isfinite(v) for v in vals):
+            raise CliError(f"--robot {ns.robot!r}: need three finite numbers x,y,theta")
+        robot = np.array(vals)
+    scen = load_scenario(ns.scenario)
+    robot = np.array(scen.robot_start, dtype=np.float64) if robot is None else robot
+    _, graphs = load_graphs(ns.graph, scen.content_hash())
+    unknown = [i for i in ids if i not in scen.object_ids]
+    if unknown:
+        raise CliError(f"--objects: unknown object ids {unknown} "
+                       f"(scenario {scen.name}: {', '.join(scen.object_ids)})")
+    canon = [i for i in scen.object_ids if i in ids]
+    state = state[[ids.index(i) for i in canon]]
+    key = set_key(canon)
+    if key not in graphs:
+        raise CliError(f"--objects: no goal set {key} in the graph (sets: {', '.join(graphs)})")
+    world = World.from_scenario(scen).subset([scen.index(i) for i in canon])
+    t0 = time.perf_counter()
+    r = route(graphs[key], world, state, robot, rng=np.random.default_rng(0))  # temporary moves: seed 0
+    dt = time.perf_counter() - t0
+    if r is None:
+        print(f"goal set {key}: no graph node is reachable from this state by a planned transition, even after "
+              f"one temporary move ({dt:.2f} s)")
+        return 1
+    entry = f"entry {r.entry.distance:.2f} m ({len(r.entry.order)} transfers)" if r.entry else "already at a node"
+    print(f"goal set {key}: route of {len(r.nodes)} nodes, {entry}, estimated travel {r.cost:.2f} m ({dt:.2f} s)")
+    g = graphs[key]
+    for k, v in enumerate(r.nodes):
+        cells = "  ".join(f"{oid}=({x:.3f}, {y:.3f}, {th:+.3f})" for oid, (x, y, th) in zip(canon, g.nodes[v],
+                                                                                            strict=True))
+        print(f"  [{k:>3}] node {v:>6}  {cells}{'  goal' if v == g.goal else ''}")
     return 0
