@@ -1,4 +1,5 @@
-"""Topic-level tests of the real `executive` process. The test plays driver and perception
+"""Process-level smoke tests of the real `executive` node (its behaviours are unit-tested against
+the core in subgoal_planner/test/test_executive_core.py). The test plays driver and perception
 (a test double in the probe): goals are 'reached' at once, lifting succeeds only at a holding
 pose, and a lowered object is reported where the robot put it."""
 from __future__ import annotations
@@ -239,20 +240,6 @@ def state(probe: Any) -> dict[str, Any] | None:
     return None if msg is None else json.loads(msg.data)
 
 
-def finish_keeping_placements(launch: Any, probe: Any, library: Path, fake: FakeRobot) -> None:
-    """The executive on field3 with this perception double finishes every object, never taking an
-    object it placed for moved, with every task done."""
-    probe.subscribe("/executive/state", String, LATCHED)
-    probe.subscribe("/executive/events", String, QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
-    exe = launch("subgoal_planner", "executive", params={"scenario": "field3", "library": str(library)})
-    probe.wait_for(lambda: all(fake.at_goal(o) for o in "ABC") and fake.carrying is None
-                   and (state(probe) or {}).get("all_at_goal"), 180, "all objects at their goals")
-    assert exe.alive()
-    assert "not where it was put" not in exe.log()
-    done = [e for e in events(probe) if e["type"] == "task_done"]
-    assert len(done) >= 3 and all(e["ok"] for e in done)
-
-
 def test_one_object_then_reselection_for_three(launch: Any, probe: Any, library: Path) -> None:
     probe.subscribe("/executive/events", String, QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
     probe.subscribe("/executive/state", String, LATCHED)
@@ -282,60 +269,6 @@ def test_one_object_then_reselection_for_three(launch: Any, probe: Any, library:
     assert fake.carrying is None
 
 
-def test_a_stale_estimate_of_a_placed_object_does_not_override_where_it_was_put(launch: Any, probe: Any,
-                                                                             library: Path) -> None:
-    """Perception reports a carried object mid-carry and repeats that estimate after it is set down
-    (until the robot drives off): the executive keeps the pose it put the object at and finishes. The
-    run carries one object twice in a row, so the close look before the second lift sees only that
-    stale estimate (it once sent the robot to the old place, where the lift was refused)."""
-    finish_keeping_placements(launch, probe, library, FakeRobot(probe, "field3", ["A", "B", "C"], lagging=True))
-
-
-def test_a_mid_carry_estimate_handled_after_the_set_down_is_not_a_moved_object(launch: Any, probe: Any,
-                                                                               library: Path) -> None:
-    """A CI run of the whole graph: an /objects message with a mid-carry estimate of C, published
-    before C was set down, was handled after it; the executive took C for moved by someone, then
-    took perception's next estimate (0.8 cm / 1.8 deg off C's goal) for 'not at the goal' and looped
-    on an infeasible move once D stood on C's holding pose. The estimate's stamp now says it predates
-    the set-down, and an estimate within the at-goal tolerance counts as at the goal."""
-    finish_keeping_placements(launch, probe, library, FakeRobot(probe, "field3", ["A", "B", "C"], late=True))
-    assert any(e["type"] == "finished" for e in events(probe))
-
-
-def test_a_target_reached_off_by_7_cm_is_driven_to_again_before_lowering(launch: Any, probe: Any,
-                                                                        library: Path) -> None:
-    """The driver says "reached" while the robot stands 7 cm past the target's holding pose (a CI run
-    of the whole graph: the driver stalled and judged on a stale pose; C was set down 7 cm off its
-    goal). A fresh robot pose shows it: the goal is sent again, and the object is lowered once, at its
-    goal."""
-    probe.subscribe("/executive/state", String, LATCHED)
-    fake = FakeRobot(probe, "field3", ["A"], overshoot=0.07)
-    exe = launch("subgoal_planner", "executive", params={"scenario": "field3", "library": str(library)})
-    probe.wait_for(lambda: fake.at_goal("A") and fake.carrying is None
-                   and (state(probe) or {}).get("state") == "idle", 120, "A at its goal")
-    # (the first call is the start-up lower request) lifted once, lowered once: not set down off its goal
-    assert fake.lift_calls == [False, True, False]
-    assert "from it: sending the goal again (1 of 2)" in exe.log()
-    assert exe.alive()
-
-
-def test_objects_perceived_near_their_goals_count_as_there(launch: Any, probe: Any, library: Path) -> None:
-    """A new executive (e.g. restarted after the job was done) sees every object 1 cm / 1.2 deg off its
-    goal, as perception never gives a placed object exactly: nothing is to be done, nothing lifted."""
-    probe.subscribe("/executive/state", String, LATCHED)
-    probe.subscribe("/executive/events", String, QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
-    fake = FakeRobot(probe, "field3", ["A", "B", "C"], late=True)
-    with fake.lock:
-        for o in fake.scen.objects:
-            fake.poses[o.id] = np.array(o.goal)
-    fake.publish_objects()
-    exe = launch("subgoal_planner", "executive", params={"scenario": "field3", "library": str(library)})
-    probe.wait_for(lambda: any(e["type"] == "finished" for e in events(probe)), 60, "the executive to finish")
-    time.sleep(2.0)  # a decision that would re-place an object comes within a few ticks
-    assert exe.alive() and (state(probe) or {}).get("all_at_goal")
-    assert True not in fake.lift_calls and not [e for e in events(probe) if e["type"] == "task_started"]
-
-
 def test_restart_resumes_from_transient_local_topics(launch: Any, probe: Any, library: Path) -> None:
     probe.subscribe("/executive/events", String, QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
     probe.subscribe("/executive/state", String, LATCHED)
@@ -361,89 +294,16 @@ def test_bad_parameter_exits_2_with_one_line(launch: Any, tmp_path: Path) -> Non
     assert lines[-1].startswith("executive: error: parameter library") and "Traceback" not in proc.log()
 
 
-def test_a_reflector_seen_while_carrying_is_read_after_the_transfer(launch: Any, probe: Any,
-                                                                     library: Path) -> None:
-    """While B is carried to its goal, perception reports a reflector candidate on C's face (C not
-    recognized) and a stale one where B stood before it was lifted. The load is not set down for it:
-    B is placed, then the robot goes in front of C's face, and once C is read the executive reselects
-    for {B, C} and finishes; the stale strip on B's trace sends the robot nowhere."""
-    probe.subscribe("/executive/events", String, QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
-    probe.subscribe("/executive/state", String, LATCHED)
-    fake = FakeRobot(probe, "field3", ["B"])
-    exe = launch("subgoal_planner", "executive", params={"scenario": "field3", "library": str(library)})
-    probe.wait_for(lambda: fake.carrying == "B", 120, "B lifted")
-    with fake.lock:
-        fake.candidates = [(1.75, 1.2, math.pi, None),  # B's near face where it stood: on its trace
-                           (1.65, 2.3, 0.0, "C")]  # C's +x face
-    probe.wait_for(lambda: "C" in fake.known, 120, "the executive to go and read C's code")
-    probe.wait_for(lambda: all(fake.at_goal(o) for o in "BC") and fake.carrying is None
-                   and (state(probe) or {}).get("all_at_goal"), 180, "B and C at their goals")
-    assert exe.alive()
-    ev = events(probe)
-    assert not [e for e in ev if e["type"] == "interrupted"], ev  # B was not set down on the way
-    first_done = next(e for e in ev if e["type"] == "task_done" and e["id"] == "B")
-    assert first_done["ok"] and first_done["purpose"] == "goal"
-    disc = next(e for e in ev if e["type"] == "discovered" and e["id"] == "C")
-    assert disc["t"] >= first_done["t"]
-    assert any(e["type"] == "selected" and e["t"] >= disc["t"] and "C" in e["goal_set"] for e in ev)
-    # the robot stood in front of C's face, facing it, when the code was read
-    front = [p for p in fake.approaches if math.hypot(p[0] - 1.65, p[1] - 2.3) <= 0.8]
-    assert front and abs(math.remainder(float(front[0][2]) - math.pi, 2 * math.pi)) < 0.6
-    assert "(1.75, 1.20)" not in exe.log()
+def test_an_integer_for_a_float_parameter_is_taken_and_a_negative_one_refused(launch: Any) -> None:
+    """`goal_timeout_s:=60` is an integer on the command line: taken as 60.0 (rclpy alone refuses it);
+    a value below the parameter's range exits 2 with one line naming it."""
+    ok = launch("subgoal_planner", "executive", params={"goal_timeout_s": 60})
+    time.sleep(3.0)
+    assert ok.alive() and "Traceback" not in ok.log()
+    ok.kill()
+    bad = launch("subgoal_planner", "executive", params={"goal_timeout_s": -5.0})
+    assert bad.proc.wait(60) == 2
+    lines = [x for x in bad.log().splitlines() if x.strip()]
+    assert lines[-1].startswith("executive: error:") and "goal_timeout_s" in lines[-1]
+    assert "Traceback" not in bad.log()
 
-
-def test_a_reflector_seen_while_carrying_interrupts_an_unfinished_rearrangement_after_the_transfer(
-        launch: Any, probe: Any, library: Path) -> None:
-    """A and B recognized, a series for {A, B} under way: a reflector on C's face seen during the first
-    transfer is read once that load is down (the next safe point), before the series goes on; that
-    is an interruption ('interrupted', where the load was put), and the reselection is for {A, B, C}."""
-    probe.subscribe("/executive/events", String, QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
-    probe.subscribe("/executive/state", String, LATCHED)
-    fake = FakeRobot(probe, "field3", ["A", "B"])
-    exe = launch("subgoal_planner", "executive", params={"scenario": "field3", "library": str(library)})
-    probe.wait_for(lambda: fake.carrying is not None, 120, "a first object lifted")
-    with fake.lock:
-        fake.candidates = [(1.65, 2.3, 0.0, "C")]  # C's +x face
-    probe.wait_for(lambda: "C" in fake.known, 120, "the executive to go and read C's code")
-    probe.wait_for(lambda: all(fake.at_goal(o) for o in "ABC") and fake.carrying is None
-                   and (state(probe) or {}).get("all_at_goal"), 240, "A, B and C at their goals")
-    assert exe.alive()
-    ev = events(probe)
-    first_done = next(e for e in ev if e["type"] == "task_done")
-    interrupted = [e for e in ev if e["type"] == "interrupted"]
-    assert len(interrupted) == 1, interrupted
-    it = interrupted[0]
-    assert it["reason"] == "unrecognized reflector while carrying: read after the transfer"
-    assert it["id"] == first_done["id"] and it["dropped_at"] == pytest.approx(first_done["to"], abs=1e-6)
-    assert it["t"] >= first_done["t"]
-    disc = next(e for e in ev if e["type"] == "discovered" and e["id"] == "C")
-    assert disc["t"] >= it["t"]
-    # nothing else was started between the transfer and the reading of C
-    assert not [e for e in ev if e["type"] == "task_started" and first_done["t"] < e["t"] < disc["t"]], ev
-    assert any(e["type"] == "selected" and e["t"] >= disc["t"] and e["goal_set"] == ["A", "B", "C"] for e in ev), ev
-
-
-def test_a_new_object_while_carrying_interrupts_and_reselects(launch: Any, probe: Any, library: Path) -> None:
-    """Issue 6's interruption, at node level where its timing is the test's: B is recognized while A
-    is on the lift. The executive sets A down at the next free place (an 'interrupted' event with
-    where), reselects from the library for {A, B}, and finishes both."""
-    probe.subscribe("/executive/events", String, QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
-    probe.subscribe("/executive/state", String, LATCHED)
-    fake = FakeRobot(probe, "field3", ["A"])
-    exe = launch("subgoal_planner", "executive", params={"scenario": "field3", "library": str(library)})
-    probe.wait_for(lambda: fake.carrying == "A", 120, "A lifted")
-    fake.recognize("B")
-    probe.wait_for(lambda: all(fake.at_goal(o) for o in "AB") and fake.carrying is None
-                   and (state(probe) or {}).get("all_at_goal"), 180, "A and B at their goals")
-    assert exe.alive()
-    ev = events(probe)
-    found = next(e for e in ev if e["type"] == "discovered" and e["id"] == "B")
-    interrupted = [e for e in ev if e["type"] == "interrupted"]
-    assert len(interrupted) == 1, interrupted
-    assert interrupted[0]["id"] == "A" and interrupted[0]["reason"] == "new object while carrying"
-    assert interrupted[0]["dropped_at"] is not None and interrupted[0]["t"] >= found["t"]
-    assert any(e["type"] == "selected" and e["kind"] == "library" and e["goal_set"] == ["A", "B"]
-               and e["t"] >= interrupted[0]["t"] for e in ev), ev
-    done = [e for e in ev if e["type"] == "task_done"]
-    # set down where it was interrupted (the double moves instantly: that is at A's goal already)
-    assert done[0]["id"] == "A" and done[0]["to"] == pytest.approx(interrupted[0]["dropped_at"], abs=1e-3), done

@@ -64,9 +64,9 @@ def generate() -> str:
     from omni_robot_sim.config import PARAM_DOCS as SIM_DOCS
     from omni_robot_sim.config import config_defaults
     from qr_perception.params import SPECS as PERCEPTION_SPECS
+    from subgoal_planner.executive.params import DEFAULTS as EXECUTIVE_DEFAULTS
+    from subgoal_planner.executive.params import PARAM_DOCS as EXECUTIVE_DOCS
     from subgoal_planner.exploration.params import SPECS as EXPLORER_SPECS
-    from subgoal_planner.nodes.executive import DEFAULTS as EXECUTIVE_DEFAULTS
-    from subgoal_planner.nodes.executive import PARAM_DOCS as EXECUTIVE_DOCS
 
     sim_defaults = config_defaults()
     missing = sorted(set(sim_defaults) ^ set(SIM_DOCS)) + sorted(set(EXECUTIVE_DEFAULTS) ^ set(EXECUTIVE_DOCS))

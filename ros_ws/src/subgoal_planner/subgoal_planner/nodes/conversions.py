@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -13,22 +12,11 @@ from nav_msgs.msg import OccupancyGrid
 from std_msgs.msg import ColorRGBA, String
 from subgoal_common.cspace import GridSpec
 from subgoal_common.geometry import FloatArray, rect_corners
+from subgoal_common.objects import RecognizedObject
 from visualization_msgs.msg import Marker, MarkerArray
 
 OBJECTS_NS = "objects"
 OBJECTS_INFO_NS = "objects_info"
-
-
-@dataclass(frozen=True)
-class RecognizedObject:
-    """One object of perception's `/objects`: estimated pose and what its QR code said."""
-
-    id: str
-    pose: FloatArray  # (3,) map frame
-    size: tuple[float, float]
-    target: FloatArray  # (3,) its goal configuration
-    holding: FloatArray  # (3,) robot pose in the object frame when lifting
-    stamp: float | None = None  # s (ROS time) of the latest sighting in the pose; None: not given
 
 
 class ConversionError(ValueError):

@@ -1,0 +1,97 @@
+"""The executive's parameters: one specification (default, meaning, allowed range) and its validation.
+
+ROS-free: the node declares these with its ROS adapter, the unit tests build them directly."""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import Any
+
+
+class ExecutiveError(ValueError):
+    """A parameter or input the executive cannot use: one line saying which and why."""
+
+
+@dataclass(frozen=True)
+class ExecutiveParams:
+    """Validated parameters (see PARAM_DOCS for what each means)."""
+
+    scenario: str = "field3"
+    library: str = ""
+    robot_radius: float = 0.0
+    seed: int = 1
+    interrupt_while_carrying: bool = True
+    decision_period_s: float = 0.25
+    goal_timeout_s: float = 120.0
+    lift_retries: int = 2
+    moved_tolerance_m: float = 0.10
+    object_settle_s: float = 2.0
+    interrupt_on_candidates: bool = True
+    candidate_margin_m: float = 0.3
+    identify_timeout_s: float = 60.0
+    at_goal_tolerance_m: float = 0.03
+    at_goal_tolerance_deg: float = 4.0
+
+
+DEFAULTS: dict[str, Any] = {f.name: f.default for f in fields(ExecutiveParams)}
+# What each parameter means (docs/parameters.md is generated from this and DEFAULTS).
+PARAM_DOCS: dict[str, str] = {
+    "scenario": "scenario name or YAML path: the robot radius; the library must have been built for it (checked)",
+    "library": "subgoal library file (.npz); empty: every object straight to its goal, no intermediate goals",
+    "robot_radius": "m; 0: the scenario's",
+    "seed": "seed of the executive's random choices (numpy Generator)",
+    "interrupt_while_carrying": "a new object interrupts a transfer: the load is set down at the next free place",
+    "decision_period_s": "s (ROS time: sim time under use_sim_time), period of the decision loop",
+    "goal_timeout_s": "s (ROS time) the driver has a goal (after its first status) before it is given up",
+    "lift_retries": "re-approaches after a refused lift before that move is given up (and banned)",
+    "moved_tolerance_m": "m, perceived displacement of an object we placed that counts as moved by someone else",
+    "object_settle_s": "s (ROS time) a newly recognized object's estimate settles before it is used",
+    "interrupt_on_candidates": "a reflector candidate of an unrecognized object seen during a transfer: the robot "
+                               "goes to read its code (before lifting: at once; while carrying: after the transfer)",
+    "candidate_margin_m": "m, a candidate this close to a recognized (or the carried) object belongs to it",
+    "identify_timeout_s": "s (ROS time) to read a candidate's code before it is given up",
+    "at_goal_tolerance_m": "m, an object perceived this close to its goal (and within at_goal_tolerance_deg) counts as "
+                           "there: a perceived pose is never exact, and re-placing it would cost travel, or be "
+                           "impossible once the next object stands on its holding pose (default: above perception's "
+                           "p95 error, below the task's 5 cm / 5 deg)",
+    "at_goal_tolerance_deg": "deg, the angle part of at_goal_tolerance_m",
+}
+# Allowed ranges (inclusive lower, upper; None: unbounded) of the numeric parameters; the positive
+# ones exclude 0 (POSITIVE), the rest include their lower bound.
+POSITIVE = ("decision_period_s", "goal_timeout_s", "moved_tolerance_m", "object_settle_s", "candidate_margin_m",
+            "identify_timeout_s", "at_goal_tolerance_m", "at_goal_tolerance_deg")
+RANGES: dict[str, tuple[float, float | None]] = {
+    **{name: (0.0, None) for name in POSITIVE},
+    "robot_radius": (0.0, None),
+    "lift_retries": (0, None),
+}
+
+
+def params_from(values: dict[str, Any]) -> ExecutiveParams:
+    """Validated parameters from raw values (missing ones take their default); ExecutiveError names
+    the first bad one. An integer is accepted for a float."""
+    v = {**DEFAULTS, **values}
+    unknown = sorted(set(v) - set(DEFAULTS))
+    if unknown:
+        raise ExecutiveError(f"unknown parameter {unknown[0]!r}")
+    for name in POSITIVE:
+        x = v[name]
+        if isinstance(x, bool) or not isinstance(x, int | float) or not math.isfinite(x) or x <= 0:
+            raise ExecutiveError(f"parameter {name} = {x!r}: must be a finite number > 0")
+    r = v["robot_radius"]
+    if isinstance(r, bool) or not isinstance(r, int | float) or not math.isfinite(r) or r < 0:
+        raise ExecutiveError(f"parameter robot_radius = {r!r}: must be >= 0")
+    for name in ("lift_retries", "seed"):
+        if isinstance(v[name], bool) or not isinstance(v[name], int) or (name == "lift_retries" and v[name] < 0):
+            raise ExecutiveError(f"parameter {name} = {v[name]!r}: must be an integer"
+                                 + (" >= 0" if name == "lift_retries" else ""))
+    for name in ("interrupt_while_carrying", "interrupt_on_candidates"):
+        if not isinstance(v[name], bool):
+            raise ExecutiveError(f"parameter {name} = {v[name]!r}: must be true or false")
+    for name in ("scenario", "library"):
+        if not isinstance(v[name], str):
+            raise ExecutiveError(f"parameter {name} = {v[name]!r}: must be a string")
+    if v["library"] and not Path(v["library"]).is_file():
+        raise ExecutiveError(f"parameter library = {v['library']!r}: no such file")
+    return ExecutiveParams(**{name: (float(x) if isinstance(DEFAULTS[name], float) else x) for name, x in v.items()})

@@ -1,0 +1,256 @@
+"""Unit tests of the executive core (`subgoal_planner.executive`) against an in-process driver and
+perception double: no ROS, simulated time. The behaviours the node tests covered, and more."""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from executive_fake import CARRY_S, FakeRobot
+from subgoal_common.scenario import load_scenario
+from subgoal_planner.core.library import build_library
+from subgoal_planner.executive import (
+    DEFAULTS,
+    PARAM_DOCS,
+    DriverLinks,
+    ExecutiveError,
+    LiftKind,
+    Log,
+    Phase,
+    RequestLift,
+    SendGoal,
+    goal_key,
+    params_from,
+)
+
+
+@pytest.fixture(scope="module")
+def library(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    path = tmp_path_factory.mktemp("lib") / "field3.npz"
+    build_library(load_scenario("field3"), initial_states=4, seed=3, workers=1).save(path)
+    return path
+
+
+def finish_keeping_placements(fake: FakeRobot) -> None:
+    """The core finishes every object, never taking an object it placed for moved, every task done."""
+    fake.run_until(lambda: fake.all_at_goal("ABC"), 600, "all objects at their goals")
+    assert "not where it was put" not in fake.log()
+    done = fake.rec.of("task_done")
+    assert len(done) >= 3 and all(e["ok"] for e in done)
+
+
+def test_params_accept_an_int_for_a_float_and_name_a_bad_value() -> None:
+    assert params_from({"goal_timeout_s": 60}).goal_timeout_s == 60.0
+    assert isinstance(params_from({"goal_timeout_s": 60}).goal_timeout_s, float)
+    with pytest.raises(ExecutiveError, match=r"parameter goal_timeout_s = -1: must be a finite number > 0"):
+        params_from({"goal_timeout_s": -1})
+    with pytest.raises(ExecutiveError, match="parameter lift_retries"):
+        params_from({"lift_retries": 1.5})
+    with pytest.raises(ExecutiveError, match=r"parameter library = '/nonexistent\.npz': no such file"):
+        params_from({"library": "/nonexistent.npz"})
+    with pytest.raises(ExecutiveError, match="unknown parameter 'nope'"):
+        params_from({"nope": 1})
+    assert set(DEFAULTS) == set(PARAM_DOCS)
+
+
+def test_goal_keys_are_the_drivers_stamp_keys() -> None:
+    assert goal_key(12_000_000_345) == "12.000000345"
+    assert goal_key(0) == "0.000000000"
+
+
+def test_start_up_lowers_the_lift_first_and_waits_for_the_answer(library: Path) -> None:
+    fake = FakeRobot("field3", ["A"], library)
+    cmds = fake.core.tick(0.25, DriverLinks())
+    assert [c for c in cmds if isinstance(c, RequestLift)] == [RequestLift(False, 1, LiftKind.STARTUP)]
+    assert fake.core.phase is Phase.STARTUP
+    # no answer: the core goes on after STARTUP_S, without lowering twice
+    later = fake.core.tick(5.0, DriverLinks()) + fake.core.tick(10.5, DriverLinks())
+    assert not [c for c in later if isinstance(c, RequestLift)]
+    assert fake.core.phase is Phase.IDLE
+
+
+def test_one_object_then_reselection_for_three(library: Path) -> None:
+    fake = FakeRobot("field3", ["A"], library)
+    fake.run_until(lambda: fake.at_goal("A") and fake.state().get("state") == "idle", 300, "A carried to its goal")
+    sel = fake.rec.of("selected")
+    assert sel and sel[0]["kind"] == "direct" and sel[0]["goal_set"] == ["A"]
+    fake.recognize("B")
+    fake.recognize("C")
+    fake.run_until(lambda: fake.all_at_goal("ABC"), 600, "all objects at their goals")
+    assert fake.rec.kinds().count("discovered") == 3
+    lib_sel = [e for e in fake.rec.of("selected") if e["kind"] == "library"]
+    assert lib_sel and lib_sel[-1]["goal_set"] == ["A", "B", "C"] and lib_sel[-1]["series"] is not None
+    done = fake.rec.of("task_done")
+    assert done and all(e["ok"] for e in done)
+    assert "finished" in fake.rec.kinds() and fake.rec.markers > 0
+    # the latched state is published on changes only
+    assert all(a != b for a, b in zip(fake.rec.states, fake.rec.states[1:], strict=False))
+
+
+def test_a_stale_estimate_of_a_placed_object_does_not_override_where_it_was_put(library: Path) -> None:
+    finish_keeping_placements(FakeRobot("field3", ["A", "B", "C"], library, lagging=True))
+
+
+def test_a_mid_carry_estimate_handled_after_the_set_down_is_not_a_moved_object(library: Path) -> None:
+    fake = FakeRobot("field3", ["A", "B", "C"], library, late=True)
+    finish_keeping_placements(fake)
+    assert "finished" in fake.rec.kinds()
+
+
+def test_a_target_reached_off_by_7_cm_is_driven_to_again_before_lowering(library: Path) -> None:
+    fake = FakeRobot("field3", ["A"], library, overshoot=0.07)
+    fake.run_until(lambda: fake.at_goal("A") and fake.carrying is None and fake.state().get("state") == "idle",
+                   300, "A at its goal")
+    assert fake.rec.lift_calls == [False, True, False]  # start-up lower, lifted once, lowered once
+    assert "from it: sending the goal again (1 of 2)" in fake.log()
+
+
+def test_objects_perceived_near_their_goals_count_as_there(library: Path) -> None:
+    fake = FakeRobot("field3", [], library, late=True)
+    for o in fake.scen.objects:
+        fake.poses[o.id] = np.array(o.goal)
+    for oid in "ABC":
+        fake.known.append(oid)
+    fake.publish_objects()
+    fake.run_until(lambda: "finished" in fake.rec.kinds(), 120, "the executive to finish")
+    fake.run_for(5.0)
+    assert fake.state().get("all_at_goal")
+    assert True not in fake.rec.lift_calls and not fake.rec.of("task_started")
+
+
+def test_restart_lowers_what_is_on_the_lift_then_finishes(library: Path) -> None:
+    fake = FakeRobot("field3", ["A", "B", "C"], library)
+    fake.run_until(lambda: fake.carrying is not None, 300, "an object lifted")
+    carried = fake.carrying
+    n_lifts = len(fake.rec.lift_calls)
+    fake.pending_status = None  # the old process's goal dies with it
+    fake.start_core()  # a new process: everything from the latched topics
+    fake.run_until(lambda: len(fake.rec.lift_calls) > n_lifts, 60, "the restarted executive to use the lift")
+    assert fake.rec.lift_calls[n_lifts] is False and carried is not None
+    assert any(e["reason"] == "restart: lowered the object on the lift" for e in fake.rec.of("interrupted"))
+    fake.run_until(lambda: fake.all_at_goal("ABC"), 600, "all objects at their goals after restart")
+
+
+def test_a_reflector_seen_while_carrying_is_read_after_the_transfer(library: Path) -> None:
+    fake = FakeRobot("field3", ["B"], library)
+    fake.run_until(lambda: fake.carrying == "B", 300, "B lifted")
+    fake.candidates = [(1.75, 1.2, math.pi, None),  # B's near face where it stood: on its trace
+                       (1.65, 2.3, 0.0, "C")]  # C's +x face
+    fake.run_until(lambda: "C" in fake.known, 300, "the executive to go and read C's code")
+    fake.run_until(lambda: fake.all_at_goal("BC"), 600, "B and C at their goals")
+    assert not fake.rec.of("interrupted")  # B was not set down on the way
+    first_done = next(e for e in fake.rec.of("task_done") if e["id"] == "B")
+    assert first_done["ok"] and first_done["purpose"] == "goal"
+    disc = next(e for e in fake.rec.of("discovered") if e["id"] == "C")
+    assert disc["t"] >= first_done["t"]
+    assert any(e["t"] >= disc["t"] and "C" in e["goal_set"] for e in fake.rec.of("selected"))
+    front = [p for p in fake.approaches if math.hypot(p[0] - 1.65, p[1] - 2.3) <= 0.8]
+    assert front and abs(math.remainder(float(front[0][2]) - math.pi, 2 * math.pi)) < 0.6
+    assert "(1.75, 1.20)" not in fake.log()
+
+
+def test_a_reflector_seen_while_carrying_interrupts_an_unfinished_rearrangement_after_the_transfer(
+        library: Path) -> None:
+    fake = FakeRobot("field3", ["A", "B"], library)
+    fake.run_until(lambda: fake.carrying is not None, 300, "a first object lifted")
+    fake.candidates = [(1.65, 2.3, 0.0, "C")]
+    fake.run_until(lambda: "C" in fake.known, 300, "the executive to go and read C's code")
+    fake.run_until(lambda: fake.all_at_goal("ABC"), 900, "A, B and C at their goals")
+    first_done = fake.rec.of("task_done")[0]
+    interrupted = fake.rec.of("interrupted")
+    assert len(interrupted) == 1, interrupted
+    it = interrupted[0]
+    assert it["reason"] == "unrecognized reflector while carrying: read after the transfer"
+    assert it["id"] == first_done["id"] and it["dropped_at"] == pytest.approx(list(first_done["to"]), abs=1e-6)
+    disc = next(e for e in fake.rec.of("discovered") if e["id"] == "C")
+    assert disc["t"] >= it["t"] >= first_done["t"]
+    assert not [e for e in fake.rec.of("task_started") if first_done["t"] < e["t"] < disc["t"]]
+    assert any(e["t"] >= disc["t"] and e["goal_set"] == ["A", "B", "C"] for e in fake.rec.of("selected"))
+
+
+def test_a_new_object_while_carrying_interrupts_and_reselects(library: Path) -> None:
+    fake = FakeRobot("field3", ["A"], library)
+    fake.run_until(lambda: fake.carrying == "A", 300, "A lifted")
+    fake.recognize("B")
+    fake.run_until(lambda: fake.all_at_goal("AB"), 600, "A and B at their goals")
+    found = next(e for e in fake.rec.of("discovered") if e["id"] == "B")
+    interrupted = fake.rec.of("interrupted")
+    assert len(interrupted) == 1, interrupted
+    assert interrupted[0]["id"] == "A" and interrupted[0]["reason"] == "new object while carrying"
+    assert interrupted[0]["dropped_at"] is not None and interrupted[0]["t"] >= found["t"]
+    assert any(e["kind"] == "library" and e["goal_set"] == ["A", "B"] and e["t"] >= interrupted[0]["t"]
+               for e in fake.rec.of("selected"))
+    done = fake.rec.of("task_done")
+    assert done[0]["id"] == "A" and done[0]["to"] == pytest.approx(list(interrupted[0]["dropped_at"]), abs=1e-3)
+
+
+def test_an_unanswered_goal_is_sent_again_with_the_same_key(library: Path) -> None:
+    fake = FakeRobot("field3", ["A"], library, ack=False)
+    fake.run_until(lambda: len(fake.rec.goals) >= 2, 30, "the goal sent again")
+    first, again = fake.rec.goals[0], fake.rec.goals[1]
+    assert again.stamp_ns == first.stamp_ns and np.allclose(again.pose, first.pose)
+    assert fake.t >= 2.0  # not before ACK_S without a status
+
+
+def test_a_goal_the_driver_never_reaches_fails_after_the_timeout(library: Path) -> None:
+    fake = FakeRobot("field3", ["A"], library, goal_timeout_s=5.0)
+    fake.run_until(lambda: bool(fake.rec.goals), 30, "a first goal")
+    fake.ack = True
+    fake.pending_status = None
+    # an acknowledged goal that is never reached: the core counts its age and gives it up
+    key = goal_key(fake.rec.goals[-1].stamp_ns)
+    fake.apply(fake.core.on_status(key, "active", "", fake.t))
+    fake.run_until(lambda: bool(fake.rec.of("task_done")), 30, "the task given up")
+    failed = fake.rec.of("task_done")[0]
+    assert not failed["ok"] and failed["message"] == "the driver did not reach the goal in time"
+
+
+def test_a_blocked_carry_is_carried_back_where_it_was_lifted(library: Path) -> None:
+    fake = FakeRobot("field3", ["A"], library)
+    fake.run_until(lambda: fake.carrying == "A", 300, "A lifted")
+    source = fake.rec.of("task_started")[-1]["from"]
+    fake.block_next_goal = True
+    fake.pending_status = None
+    fake.apply(fake.core.on_status(goal_key(fake.rec.goals[-1].stamp_ns), "blocked", "blocked: no progress", fake.t))
+    failed = fake.rec.of("task_done")[-1]
+    assert not failed["ok"] and failed["message"].startswith("driver blocked")
+    # the undo: the next goal is the holding pose of where A was lifted, and A is set down there
+    fake.run_until(lambda: fake.carrying is None, 60, "A set down")
+    assert np.allclose(fake.poses["A"], source, atol=1e-6)
+    fake.run_until(lambda: fake.all_at_goal("A"), 300, "A at its goal in the end")
+
+
+def test_a_refused_lift_is_approached_again_then_given_up(library: Path) -> None:
+    fake = FakeRobot("field3", ["A"], library, lift_retries=1)
+    fake.refuse_lifts = 2
+    fake.run_until(lambda: bool(fake.rec.of("task_done")), 120, "the task given up")
+    failed = fake.rec.of("task_done")[0]
+    assert not failed["ok"] and failed["message"].startswith("lift refused")
+    assert fake.rec.lift_calls[:3] == [False, True, True]  # start-up lower, then the lift and one retry
+    assert "approaching again" in fake.log()
+    fake.run_until(lambda: fake.all_at_goal("A"), 300, "A at its goal on a later try")
+
+
+def test_the_carry_takes_its_time_and_the_state_says_busy(library: Path) -> None:
+    fake = FakeRobot("field3", ["A"], library)
+    fake.run_until(lambda: fake.carrying == "A", 300, "A lifted")
+    lifted_at = fake.t
+    assert fake.state()["state"] == "busy" and fake.state()["task"]["id"] == "A"
+    fake.run_until(lambda: fake.carrying is None, 60, "A set down")
+    assert fake.t - lifted_at >= CARRY_S
+    fake.run_until(lambda: fake.state().get("state") == "idle", 30, "idle again")
+
+
+def test_goals_are_sent_only_while_the_driver_is_there(library: Path) -> None:
+    fake = FakeRobot("field3", ["A"], library)
+    fake.run_for(1.0)  # start-up done
+    n = len(fake.rec.goals)
+    texts = []
+    for k in range(20):
+        cmds = fake.core.tick(fake.t + 0.25 * (k + 1), DriverLinks(goal_subscribed=False))
+        assert not [c for c in cmds if isinstance(c, SendGoal)]
+        texts += [c.text for c in cmds if isinstance(c, Log)]
+    assert len(fake.rec.goals) == n
+    # one warning while waiting, throttled: 5 s of ticks give it once
+    assert sum("waiting for the driver" in t for t in texts) == 1
