@@ -94,4 +94,5 @@ def params_from(values: dict[str, Any]) -> ExecutiveParams:
             raise ExecutiveError(f"parameter {name} = {v[name]!r}: must be a string")
     if v["library"] and not Path(v["library"]).is_file():
         raise ExecutiveError(f"parameter library = {v['library']!r}: no such file")
-    return ExecutiveParams(**{name: (float(x) if isinstance(DEFAULTS[name], float) else x) for name, x in v.items()})
+    typed: dict[str, Any] = {name: (float(x) if isinstance(DEFAULTS[name], float) else x) for name, x in v.items()}
+    return ExecutiveParams(**typed)
