@@ -5,6 +5,9 @@ ROOT := $(abspath .)
 VENV := $(ROOT)/.venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.requirements.stamp
+# the interpreter the venv is made from; Python 3.11 exactly (requirements.in says why)
+PYTHON ?= python3
+PYTHON_REQUIRED := 3.11
 SCENARIO ?= field3
 # the simulator at most RTF x real time (0: as fast as the machine allows). 4 is faster in wall time
 # and shorter in travel on this machine than unthrottled (bench_graph, README "The experiment run")
@@ -13,15 +16,23 @@ RTF ?= 4
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 export PATH := $(VENV)/bin:$(PATH)
 
-.PHONY: setup venv build demo test experiment clean
+.PHONY: setup python-version venv build demo test experiment clean
 
-setup: venv build
+setup: python-version venv build
+
+# the venv's interpreter if there is one, else $(PYTHON): one line and exit 2 if it is not 3.11
+python-version:
+	@py=$(PY); test -x $$py || py=$$(command -v $(PYTHON)) || { echo "make setup: $(PYTHON) not found; Python $(PYTHON_REQUIRED) is required (make setup PYTHON=/path/to/python$(PYTHON_REQUIRED))" >&2; exit 2; }; \
+	v=$$($$py -c 'import sys; print("Python %d.%d" % sys.version_info[:2])' 2>/dev/null) || v="not runnable"; \
+	test "$$v" = "Python $(PYTHON_REQUIRED)" || { echo "make setup: Python $(PYTHON_REQUIRED) is required (pybullet 3.2.7 has wheels up to 3.11, numpy/scipy need >= 3.11), but $$py is $$v; run make setup PYTHON=/path/to/python$(PYTHON_REQUIRED)$$(test $$py = $(PY) && echo ' after rm -rf .venv')" >&2; exit 2; }
 
 venv: $(STAMP)
 
-$(STAMP): requirements.txt
-	@test -x $(PY) || python3 -m venv $(VENV)
-	$(PY) -m pip install --disable-pip-version-check -q -r requirements.txt 2>&1 | { grep -v "^WARNING: Location" || true; }
+# requirements.txt is compiled from requirements.in with hashes (docs/dependencies.md); every
+# file pip installs must match one of them
+$(STAMP): requirements.txt | python-version
+	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --disable-pip-version-check -q --require-hashes -r requirements.txt 2>&1 | { grep -v "^WARNING: Location" || true; }
 	@touch $(STAMP)
 
 build: $(STAMP)
