@@ -6,6 +6,7 @@ grid window are computed in a few array operations.
 from __future__ import annotations
 
 import math
+from typing import overload
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -16,10 +17,28 @@ BoolArray = NDArray[np.bool_]
 TWO_PI = 2.0 * math.pi
 
 
-def wrap_angle(theta: ArrayLike) -> FloatArray:
-    """Angle(s) wrapped to [-pi, pi)."""
+@overload
+def wrap_angle(theta: float) -> float: ...
+@overload
+def wrap_angle(theta: ArrayLike) -> FloatArray: ...
+def wrap_angle(theta: ArrayLike) -> float | FloatArray:
+    """Angle(s) wrapped to [-pi, pi): a float for a float (also a numpy scalar), an array otherwise.
+
+    The one angle wrap of the code base (every package imports it from here)."""
+    if isinstance(theta, float | int) and not isinstance(theta, bool):
+        return float((theta + math.pi) % TWO_PI - math.pi)
     t = np.asarray(theta, dtype=np.float64)
     return np.asarray((t + math.pi) % TWO_PI - math.pi, dtype=np.float64)
+
+
+def yaw_from_quaternion(x: float, y: float, z: float, w: float) -> float:
+    """Yaw (rad, about z) of a unit quaternion (x, y, z, w): the z-y-x Euler yaw (REP-103)."""
+    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
+def quaternion_from_yaw(yaw: float) -> tuple[float, float, float, float]:
+    """(x, y, z, w) of the rotation by `yaw` about z."""
+    return 0.0, 0.0, math.sin(0.5 * yaw), math.cos(0.5 * yaw)
 
 
 def compose(a: ArrayLike, b: ArrayLike) -> FloatArray:

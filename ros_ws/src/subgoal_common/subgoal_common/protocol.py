@@ -1,4 +1,5 @@
-"""The JSON strings the explorer reads and writes (docs/interfaces.md), parsed without ROS."""
+"""The JSON strings of the graph (docs/interfaces.md): /driver/status written and parsed, /executive/state
+parsed, without ROS."""
 from __future__ import annotations
 
 import json
@@ -6,6 +7,8 @@ import math
 from dataclasses import dataclass
 from enum import Enum
 from typing import Any
+
+from .errors import InputError
 
 STAMP_MATCH_NS = 1000  # a status names our goal when its stamp is within 1 us of the one we sent
 
@@ -30,8 +33,11 @@ class DriverStatus:
     message: str = ""
 
 
-class ProtocolError(ValueError):
+class ProtocolError(InputError):
     """A JSON message that does not follow docs/interfaces.md; str() says why."""
+
+    def __init__(self, message: str) -> None:
+        super().__init__(message, "protocol")
 
 
 def stamp_to_ns(value: Any) -> int | None:
@@ -89,6 +95,13 @@ def parse_driver_status(text: str) -> DriverStatus:
     remaining = float(rem) if isinstance(rem, int | float) and not isinstance(rem, bool) else math.nan
     msg = data.get("message", "")
     return DriverStatus(stamp_to_ns(data.get("goal")), state, remaining, msg if isinstance(msg, str) else str(msg))
+
+
+def driver_status_json(goal: str, state: str, remaining_m: float, message: str) -> str:
+    """The /driver/status JSON: {"goal": "sec.nanosec", "state", "remaining_m" (-1: unknown), "message"}."""
+    remaining = float(remaining_m) if math.isfinite(remaining_m) else -1.0
+    return json.dumps({"goal": goal, "state": state, "remaining_m": round(remaining, 4), "message": message},
+                      separators=(",", ":"))
 
 
 def parse_executive_state(text: str) -> str:

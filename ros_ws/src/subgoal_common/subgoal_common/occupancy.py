@@ -1,21 +1,36 @@
-"""The static map as the driver uses it: an occupancy grid whose outside is wall.
+"""The static map as every package uses it: one occupancy grid whose outside is wall (no ROS).
 
-`/map` covers exactly the walled field (the simulator's walls lie just outside the grid), so
-everything outside the grid counts as occupied, as in the planner's C-space. The grid may sit
-anywhere in `map` (its `origin`); the planner works in grid coordinates (lower-left corner at
-the origin, as `subgoal_common.cspace.GridSpec` expects), hence `to_grid`/`from_grid`.
+`/map` covers exactly the walled field, so everything outside the grid counts as occupied, as
+in the planner's C-space. Cell (r, q) -- row = y, column = x -- spans origin + [q, q + 1) * cell
+along x and origin + [r, r + 1) * cell along y: `origin` is the map-frame position of the grid's
+lower-left corner (the OccupancyGrid origin rule, unrotated). The planner works in grid
+coordinates (lower-left corner at 0, as `cspace.GridSpec` expects), hence `to_grid`/`from_grid`.
+
+Occupancy values (OccupancyGrid data, 0..100, -1 unknown): a cell is occupied when its value is
+above `OCCUPIED_ABOVE` (50) or unknown; 0..50 is free. This is the one threshold of the code base.
 """
-
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
+
+from .cspace import GridSpec
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
+IntArray = NDArray[np.int64]
+
+OCCUPIED_ABOVE = 50  # an OccupancyGrid value > 50 is occupied, 0..50 free, < 0 (unknown) occupied
+
+
+def occupied_from_values(values: ArrayLike, height: int, width: int) -> BoolArray:
+    """OccupancyGrid data (row-major from the lower-left cell) -> occupied cells (height, width)."""
+    data = np.asarray(values, dtype=np.int16).reshape(height, width)
+    return np.asarray((data > OCCUPIED_ABOVE) | (data < 0))
 
 
 @dataclass(frozen=True, eq=False)
@@ -26,6 +41,12 @@ class MapGrid:
     cell: float
     origin: tuple[float, float] = (0.0, 0.0)
 
+    def __post_init__(self) -> None:
+        if self.occupied.ndim != 2 or self.occupied.size == 0:
+            raise ValueError(f"occupancy must be a non-empty 2-D array, got shape {self.occupied.shape}")
+        if not (math.isfinite(self.cell) and self.cell > 0):
+            raise ValueError(f"cell size must be positive, got {self.cell}")
+
     @property
     def ny(self) -> int:
         return int(self.occupied.shape[0])
@@ -35,12 +56,28 @@ class MapGrid:
         return int(self.occupied.shape[1])
 
     @property
+    def shape(self) -> tuple[int, int]:
+        return (self.ny, self.nx)
+
+    @property
     def width(self) -> float:
         return self.nx * self.cell
 
     @property
     def height(self) -> float:
         return self.ny * self.cell
+
+    @property
+    def free(self) -> BoolArray:
+        return np.asarray(~self.occupied)
+
+    def spec(self) -> GridSpec:
+        return GridSpec(self.width, self.height, self.cell)
+
+    def to_local(self, xy: Sequence[float] | FloatArray) -> FloatArray:
+        """Map-frame (x, y) -> grid-frame (origin at the grid's lower-left corner)."""
+        out: FloatArray = np.asarray(xy[:2], dtype=np.float64) - np.asarray(self.origin, dtype=np.float64)
+        return out
 
     def to_grid(self, poses: FloatArray) -> FloatArray:
         """Map-frame poses (..., 3) to grid coordinates (translation only)."""
@@ -68,6 +105,12 @@ class MapGrid:
         if 0 <= r < self.ny and 0 <= q < self.nx:
             return r, q
         return None
+
+    def centre(self, r: int | IntArray, q: int | IntArray) -> FloatArray:
+        """Map-frame centres of cells (row, col); broadcasts."""
+        x = (np.asarray(q, dtype=np.float64) + 0.5) * self.cell + self.origin[0]
+        y = (np.asarray(r, dtype=np.float64) + 0.5) * self.cell + self.origin[1]
+        return np.stack([x, y], axis=-1)
 
     def occupied_squares_near(self, x: float, y: float, reach: float) -> FloatArray:
         """Corners (K, 4, 2), map frame, of the occupied cells within `reach` of a point, plus the

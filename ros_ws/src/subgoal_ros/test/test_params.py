@@ -1,0 +1,101 @@
+"""One parameter specification: validation (no ROS) and its declaration on a real rclpy node."""
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator
+
+import pytest
+import rclpy
+from rcl_interfaces.msg import ParameterType
+from rclpy.context import Context
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from subgoal_common.errors import InputError
+from subgoal_ros.params import Kind, ParamSpec, Range, declare_params, validate
+
+SPECS = [
+    ParamSpec("timeout_s", 120.0, "s, a goal not reached by then is given up", Range(0.0, 3600.0, lo_open=True)),
+    ParamSpec("attempts", 3, "tries", Range(1, 20)),
+    ParamSpec("method", "lattice", "how", choices=("lattice", "greedy")),
+    ParamSpec("prune", False, "also prune"),
+    ParamSpec("start", None, "[x, y, theta]; unset: the first pose", kind=Kind.FLOATS, length=(2, 3)),
+    ParamSpec("pose", (), "[x, y, theta] or empty", kind=Kind.FLOATS, length=(0, 3)),
+]
+
+
+def test_integer_accepted_for_a_float_and_lists_of_integers() -> None:
+    v = validate(SPECS, {"timeout_s": 60, "start": [1, 2], "pose": [1, 2.5, 0]})
+    assert v["timeout_s"] == 60.0 and isinstance(v["timeout_s"], float)
+    assert v["start"] == (1.0, 2.0) and v["pose"] == (1.0, 2.5, 0.0)
+    assert v["attempts"] == 3 and v["method"] == "lattice" and v["prune"] is False
+
+
+@pytest.mark.parametrize(("values", "text"), [
+    ({"timeout_s": 0.0}, "parameter timeout_s = 0.0: must be in (0, 3600] (s, a goal not reached"),
+    ({"timeout_s": 5000}, "must be in (0, 3600]"),
+    ({"timeout_s": True}, "must be a number"),
+    ({"timeout_s": math.nan}, "must be a finite number"),
+    ({"timeout_s": "10"}, "must be a number"),
+    ({"attempts": 2.0}, "parameter attempts = 2.0: must be an integer"),
+    ({"attempts": 0}, "must be in [1, 20]"),
+    ({"method": "best"}, "must be one of lattice, greedy"),
+    ({"prune": 1}, "must be true or false"),
+    ({"start": [1.0]}, "must be a list of numbers of length 2 or 3"),
+    ({"pose": [1, "a", 2]}, "must be a number"),
+])
+def test_bad_values_are_one_line_naming_the_parameter(values: dict[str, object], text: str) -> None:
+    with pytest.raises(InputError) as err:
+        validate(SPECS, values)
+    assert text in str(err.value) and "\n" not in str(err.value) and err.value.kind == "parameter"
+
+
+def test_a_default_outside_its_range_is_a_bug() -> None:
+    with pytest.raises(InputError):
+        ParamSpec("x", 0.0, "", Range(0.0, 1.0, lo_open=True))
+    with pytest.raises(ValueError, match="kind"):
+        ParamSpec("y", None)
+
+
+@pytest.fixture()
+def context() -> Iterator[Context]:
+    ctx = Context()
+    rclpy.init(context=ctx)
+    yield ctx
+    rclpy.try_shutdown(context=ctx)
+
+
+def make_node(context: Context, overrides: list[Parameter]) -> Node:
+    return Node("params_test", context=context, parameter_overrides=overrides,
+                start_parameter_services=False, enable_rosout=False)
+
+
+def test_declared_with_descriptors_int_for_float(context: Context) -> None:
+    node = make_node(context, [Parameter("timeout_s", Parameter.Type.INTEGER, 60),
+                               Parameter("pose", Parameter.Type.INTEGER_ARRAY, [1, 2, 3])])
+    try:
+        values = declare_params(node, SPECS)
+        assert values["timeout_s"] == 60.0
+        p = node.get_parameter("timeout_s")
+        assert p.type_ is Parameter.Type.DOUBLE and p.value == 60.0
+        assert list(node.get_parameter("pose").value) == [1.0, 2.0, 3.0]
+        d = node.describe_parameter("timeout_s")
+        assert d.type == ParameterType.PARAMETER_DOUBLE and d.read_only
+        assert d.description.startswith("s, a goal")
+        assert (d.floating_point_range[0].from_value, d.floating_point_range[0].to_value) == (0.0, 3600.0)
+        a = node.describe_parameter("attempts")
+        assert (a.integer_range[0].from_value, a.integer_range[0].to_value) == (1, 20)
+        assert node.get_parameter("start").value is None
+        assert node.describe_parameter("method").additional_constraints == "one of lattice, greedy"
+        # read-only: the declared value stays
+        assert not node.set_parameters([Parameter("timeout_s", Parameter.Type.DOUBLE, 5.0)])[0].successful
+    finally:
+        node.destroy_node()
+
+
+def test_out_of_range_override_is_an_input_error(context: Context) -> None:
+    node = make_node(context, [Parameter("attempts", Parameter.Type.INTEGER, 99)])
+    try:
+        with pytest.raises(InputError, match=r"parameter attempts = 99: must be in \[1, 20\]"):
+            declare_params(node, SPECS)
+    finally:
+        node.destroy_node()
