@@ -2,6 +2,7 @@
 the robot's travel, shortest paths no longer than any merged series, storage without pickles."""
 from __future__ import annotations
 
+import itertools
 import subprocess
 import sys
 from functools import lru_cache
@@ -11,7 +12,6 @@ import numpy as np
 import pytest
 from subgoal_common.scenario import load_scenario
 from subgoal_common.world import PlannerConfig, World, same_configs
-
 from subgoal_planner.core.acquire import acquire
 from subgoal_planner.core.graph import (
     GraphError,
@@ -62,12 +62,12 @@ def test_shortest_path_is_no_longer_than_following_a_merged_series() -> None:
     for ser in series:
         chain = [index[np.round(s, 6).tobytes()] for s in ser]
         chain = [v for k, v in enumerate(chain) if k == 0 or chain[k - 1] != v]
-        if all((a, b) in weights for a, b in zip(chain[:-1], chain[1:], strict=True)):
-            along = sum(weights[(a, b)] for a, b in zip(chain[:-1], chain[1:], strict=True))
+        if all((a, b) in weights for a, b in itertools.pairwise(chain)):
+            along = sum(weights[(a, b)] for a, b in itertools.pairwise(chain))
             assert dist[chain[0]] <= along + 1e-9
         path = g.path_from(chain[0])
         assert path[0] == chain[0] and path[-1] == g.goal
-        assert sum(weights[(a, b)] for a, b in zip(path[:-1], path[1:], strict=True)) == pytest.approx(dist[chain[0]])
+        assert sum(weights[(a, b)] for a, b in itertools.pairwise(path)) == pytest.approx(dist[chain[0]])
 
 
 def test_following_the_graph_reaches_the_goal_from_the_start() -> None:
@@ -85,7 +85,7 @@ def test_graph_files_round_trip_and_reject_tampering(tmp_path: Path) -> None:
     g = build_graph(world, goal, series, robot)
     path = tmp_path / "g.npz"
     save_graphs(path, {"A+B": g}, {"scenario": "swap2", "scenario_hash": "h"})
-    header, graphs = load_graphs(path, "h")
+    _, graphs = load_graphs(path, "h")
     back = graphs["A+B"]
     assert np.array_equal(back.nodes, g.nodes) and np.array_equal(back.weight, g.weight)
     assert np.array_equal(back.to_goal()[0], g.to_goal()[0])

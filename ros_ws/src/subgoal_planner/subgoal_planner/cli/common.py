@@ -11,7 +11,10 @@ class CliError(Exception):
     """Bad input: printed as one line, exit code 2."""
 
 
-__all__ = ["CliError", "OneLineParser", "input_file", "non_negative_int", "output_file", "positive_int", "run_cli", "seed", "workers"]
+__all__ = [
+    "CliError", "OneLineParser", "input_file", "non_negative_int", "output_file", "positive_int", "run_cli", "seed",
+    "workers",
+]
 
 
 def run_cli(fn: Callable[[list[str] | None], int], args: list[str] | None, prog: str | None = None) -> int:

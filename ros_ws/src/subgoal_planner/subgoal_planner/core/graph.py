@@ -225,7 +225,7 @@ def build_graph(
     if robots[0] is None:
         robots[0] = np.asarray(robot, dtype=np.float64)
     rob = np.array([r if r is not None else robot for r in robots], dtype=np.float64)
-    robots = list(rob)
+    robots = list(rob)  # every node has its pose now: the edges below are measured from these
     arr = np.stack(nodes)
 
     def differ(u: int, v: int) -> int:
@@ -247,7 +247,7 @@ def build_graph(
     dst = np.array([e[1] for e in edges], dtype=np.int64)
     weight = np.array(list(edges.values()), dtype=np.float64)
     ids = tuple(ids) if ids is not None else tuple(world.ids)
-    return SubgoalGraph(ids, arr, np.stack(robots), src, dst, weight, 0, rho)
+    return SubgoalGraph(ids, arr, rob, src, dst, weight, 0, rho)
 
 
 def route(graph: SubgoalGraph, world: World, state: FloatArray, robot: FloatArray, entries: int = 8,
