@@ -5,14 +5,14 @@ import argparse
 import re
 
 from ..core.distributed import LOOPBACK, ClusterConfig
-from .common import CliError
+from .common import CliError, workers
 
 _ADDRESS = re.compile(r"^(tcp|tls|inproc|ucx)://[^\s/]+$|^[^\s/:]+:\d+$")
 
 
 def add_cluster_args(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("where the work runs (Dask, docs/dask.md)")
-    g.add_argument("--workers", type=int, default=0,
+    g.add_argument("--workers", type=workers, default=0,
                    help="local cluster: worker processes (default: one per core; 1: in this process, no cluster)")
     g.add_argument("--scheduler", metavar="ADDRESS",
                    help="run on an existing Dask cluster, e.g. tcp://10.0.0.5:8786 (default: a local cluster)")
@@ -24,8 +24,6 @@ def add_cluster_args(p: argparse.ArgumentParser) -> None:
 
 def cluster_from_args(ns: argparse.Namespace) -> ClusterConfig:
     """The ClusterConfig of the parsed options; CliError on a bad value."""
-    if ns.workers < 0:
-        raise CliError(f"--workers: must be >= 0, got {ns.workers}")
     if ns.scheduler is not None:
         if not _ADDRESS.match(ns.scheduler):
             raise CliError(f"--scheduler: {ns.scheduler!r} is not an address like tcp://HOST:PORT")
