@@ -21,6 +21,7 @@ from __future__ import annotations
 import math
 from collections import OrderedDict
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from scipy.signal import fftconvolve
@@ -39,11 +40,12 @@ class GridSpec:
     height: float
     cell: float
 
-    @property
+    # cached: the planners ask for them tens of thousands of times per library chunk
+    @cached_property
     def nx(self) -> int:
         return math.ceil(self.width / self.cell - 1e-9)
 
-    @property
+    @cached_property
     def ny(self) -> int:
         return math.ceil(self.height / self.cell - 1e-9)
 
@@ -180,6 +182,9 @@ class CSpace:
         blocked_free, blocked_rot = self._static(occupied)
         self.static_blocked = np.stack([blocked_free, blocked_rot])  # (2, K, H, W)
         self._templates: OrderedDict[tuple[float, ...], tuple[int, int, BoolArray]] = OrderedDict()
+        # the placed templates by the exact pose and size bytes: most masks place objects that stood
+        # there in the previous state too, and the rounded key below costs more than the lookup
+        self._placed: OrderedDict[tuple[bytes, bytes], tuple[int, int, BoolArray]] = OrderedDict()
         self.workspace = SearchWorkspace(self.n_layers * grid.ny * grid.nx)
 
     # --- static part -------------------------------------------------------------------------
@@ -219,6 +224,16 @@ class CSpace:
     # --- movable objects ----------------------------------------------------------------------
     def _template(self, pose: FloatArray, size: FloatArray) -> tuple[int, int, BoolArray]:
         """(row0, col0, blocked (2, K, h, w)) of a rectangle at pose, placed on the grid."""
+        exact = (np.asarray(pose, dtype=np.float64).tobytes(), np.asarray(size, dtype=np.float64).tobytes())
+        placed = self._placed.get(exact)
+        if placed is None:
+            placed = self._placed[exact] = self._place_template(pose, size)
+            if len(self._placed) > TEMPLATE_CACHE_SIZE:
+                self._placed.popitem(last=False)
+        return placed
+
+    def _place_template(self, pose: FloatArray, size: FloatArray) -> tuple[int, int, BoolArray]:
+        """_template without the exact-pose cache: the template by rounded key, placed."""
         c = self.grid.cell
         fx, fy = pose[0] / c, pose[1] / c
         bq, br = math.floor(fx), math.floor(fy)
