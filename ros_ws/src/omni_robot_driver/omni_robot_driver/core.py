@@ -26,10 +26,12 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 from subgoal_common.geometry import compose, point_rect_distance, rect_corners
+from subgoal_common.statefile import StateError, finite_floats
 from subgoal_common.world import World
 
 from .control import Command, ControlSettings, HeadingMode, PathFollower, Phase
@@ -190,6 +192,71 @@ class DriverCore:
         self._unknown_ns = np.zeros(0, dtype=np.int64)  # ... and when each was seen
         self.now_ns = 0
         self._twist = (0.0, 0.0, 0.0)  # measured body velocity of the newest odometry
+
+    # ------------------------------------------------------------------ restart
+    def snapshot(self) -> dict[str, Any]:
+        """What a restarted driver needs and cannot learn again from the graph (docs/restart.md): the
+        map->odom correction (the odometry runs on in the simulator: a driver started afresh at the
+        scenario's start would be off by all the drift corrected so far), the object on the lift
+        (the simulator holds it; planning without its footprint would drive it into things), the goal
+        in flight (its commander waits for that goal's status) or the last one that ended, and the
+        objects this driver set down (at the pose it set them down)."""
+        loc = self.localizer
+        map_odom = loc.map_odom if loc is not None else np.array(self.cfg.initial_pose)
+        final = None
+        if self._final is not None:
+            goal, st = self._final
+            final = {"stamp": goal.stamp, "pose": [float(v) for v in goal.pose], "state": st.state.value,
+                     "remaining_m": float(st.remaining_m) if math.isfinite(st.remaining_m) else -1.0,
+                     "message": st.message}
+        active = None
+        if self.active is not None:
+            active = {"stamp": self.active.goal.stamp, "pose": [float(v) for v in self.active.goal.pose]}
+        return {"map_odom": [float(v) for v in map_odom], "carried": self.book.carried, "active": active,
+                "final": final, "placed": self.book.placed_state()}
+
+    @staticmethod
+    def restarted_pose(state: dict[str, Any]) -> tuple[float, float, float]:
+        """The map->odom correction of a snapshot: the initial pose of the restarted driver's localiser."""
+        x, y, th = finite_floats(state.get("map_odom"), 3, "driver state map_odom")
+        return (x, y, th)
+
+    def restore(self, state: dict[str, Any], now_ns: int) -> Output:
+        """Take a snapshot back (a core made with `restarted_pose` as its initial pose): the load, the
+        placed objects, the last finished goal, and the goal in flight, driven on (planned as soon as
+        the map and the planner are there). StateError naming the first unusable field."""
+        carried = state.get("carried")
+        if carried is not None and not isinstance(carried, str):
+            raise StateError(f"driver state carried: {carried!r} is not an object id")
+        goals: dict[str, Goal | None] = {}
+        for name in ("active", "final"):
+            g = state.get(name)
+            if g is None:
+                goals[name] = None
+                continue
+            if not isinstance(g, dict) or not isinstance(g.get("stamp"), str):
+                raise StateError(f"driver state {name}: {g!r} is not a goal")
+            goals[name] = Goal(g["stamp"], np.array(finite_floats(g.get("pose"), 3, f"driver state {name}.pose")))
+        final_goal = goals["final"]
+        if final_goal is not None:
+            f = state["final"]
+            try:
+                st = Status(final_goal.stamp, GoalState(f.get("state")),
+                            finite_floats([f.get("remaining_m")], 1, "driver state final.remaining_m")[0],
+                            str(f.get("message", "")))
+            except ValueError as exc:
+                raise StateError(f"driver state final: {exc}") from None
+            self._final = (final_goal, st)
+        self.book.restore_placed(state.get("placed") or {})
+        out = Output()
+        if carried is not None:
+            self.book.lifted(carried)
+            out.log.append(f"restarted carrying object {carried}: planning with its footprint")
+        active = goals["active"]
+        if active is not None:
+            out.merge(self.on_goal(active, now_ns))
+            out.log.append(f"restarted with goal {active.stamp} in flight: driving on to it")
+        return out
 
     # ------------------------------------------------------------------ map and world
     def set_map(self, grid: MapGrid) -> None:

@@ -41,6 +41,7 @@ from sensor_msgs.msg import LaserScan
 from std_msgs.msg import String
 from std_srvs.srv import SetBool, Trigger
 from subgoal_common.scenario import ScenarioError, load_scenario
+from subgoal_common.statefile import StateError, read_state, write_state
 from subgoal_common.world import World
 from visualization_msgs.msg import MarkerArray
 
@@ -57,6 +58,7 @@ RELIABLE = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST, reliability=Rel
                       durability=DurabilityPolicy.VOLATILE)
 HOUSEKEEPING_PERIOD = 0.05  # s wall
 REPORT_PERIOD_WALL = 10.0  # s between localisation summary lines
+STATE_PERIOD_WALL = 0.5  # s between checks whether the restart state (state_file) changed
 
 
 class ConfigError(Exception):
@@ -78,7 +80,11 @@ class DriverNode(Node):
             raise ConfigError(f"parameter scenario: {exc}") from None
         radius = self.params.robot_radius or scenario.robot_radius
         start = self.params.initial_pose or scenario.robot_start
+        restart = self._read_state()
+        if restart is not None:
+            start = DriverCore.restarted_pose(restart)  # validated by _read_state
         self.core = DriverCore(CoreConfig.from_params(self.params, radius, start))
+        self._saved: str | None = None
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._warned: dict[str, float] = {}
         self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="driver_world")
@@ -86,6 +92,7 @@ class DriverNode(Node):
         self._failed_key: tuple[object, ...] | None = None
         self._lift_busy = False
         self._report_wall = time.monotonic()
+        self._state_wall = time.monotonic()
 
         self._pub_cmd = self.create_publisher(TwistStamped, "/cmd_vel", RELIABLE)
         self._pub_status = self.create_publisher(String, "/driver/status", LATCHED)
@@ -105,6 +112,11 @@ class DriverNode(Node):
         self._lift_client = self.create_client(SetBool, "/lift", callback_group=self._lift_group)
         self.create_timer(1.0 / self.params.control_rate, self._on_tick)
         self.create_timer(HOUSEKEEPING_PERIOD, self._housekeeping, clock=self._steady)
+        if restart is not None:
+            try:
+                self._emit(self.core.restore(restart, self._now_ns()))
+            except StateError as exc:
+                self.get_logger().warning(f"restart state only partly used: {exc}")
         self.get_logger().info(
             f"robot radius {radius:g} m, initial pose ({start[0]:g}, {start[1]:g}, {start[2]:g}), control "
             f"{self.params.control_rate:g} Hz, use_sim_time {self.get_parameter('use_sim_time').value}")
@@ -122,6 +134,32 @@ class DriverNode(Node):
             return parse_params(values)
         except ParamError as exc:
             raise ConfigError(str(exc)) from None
+
+    def _read_state(self) -> dict[str, Any] | None:
+        """The state a killed driver left in `state_file` (None: a first start, or an unusable file)."""
+        if not self.params.state_file:
+            return None
+        try:
+            state = read_state(self.params.state_file, "driver")
+            if state is not None:
+                DriverCore.restarted_pose(state)
+        except StateError as exc:
+            self.get_logger().warning(f"starting afresh: {exc}")
+            return None
+        if state is not None:
+            self.get_logger().info(f"restarting from {self.params.state_file}")
+        return state
+
+    def _save_state(self) -> None:
+        """Write the core's snapshot to `state_file` when it changed (map->odom to 1 mm / 1 mrad)."""
+        if not self.params.state_file:
+            return
+        snap = self.core.snapshot()
+        snap["map_odom"] = [round(v, 3) for v in snap["map_odom"]]
+        text = repr(snap)
+        if text != self._saved:
+            write_state(self.params.state_file, "driver", snap)
+            self._saved = text
 
     def _now_ns(self) -> int:
         return int(self.get_clock().now().nanoseconds)
@@ -151,6 +189,8 @@ class DriverNode(Node):
             self.get_logger().info(line)
         for kind, text in out.warnings:
             self._warn(kind, text)
+        if out.statuses:  # a goal started or ended: on disk before anyone hears of it
+            self._save_state()
 
     # ------------------------------------------------------------------ inputs
     def _on_odom(self, msg: Odometry) -> None:
@@ -231,6 +271,7 @@ class DriverNode(Node):
         for line in self.core.lift_done(bool(request.data), bool(result.success), str(result.message),
                                         self._now_ns()):
             self.get_logger().info(line)
+        self._save_state()
         response.success, response.message = bool(result.success), str(result.message)
         return response
 
@@ -276,6 +317,9 @@ class DriverNode(Node):
                 self._build = (wanted, self._pool.submit(build_world, wanted.grid, wanted.robot_radius,
                                                          wanted.objects))
         now = time.monotonic()
+        if now - self._state_wall >= STATE_PERIOD_WALL:
+            self._state_wall = now
+            self._save_state()
         if now - self._report_wall > REPORT_PERIOD_WALL and self.core.localizer is not None:
             self._report_wall = now
             loc = self.core.localizer

@@ -77,7 +77,10 @@ SPECS: Mapping[str, Spec] = MappingProxyType({
     "init_search_xy": Spec(0.15, 0.0, 2.0, doc="m, half-width of the start-up correlative search (0: off)"),
     "init_search_yaw": Spec(0.15, 0.0, math.pi, doc="rad, half-width of the start-up search in heading"),
     "warn_throttle": Spec(2.0, 0.0, 3600.0, doc="s (wall), one warning per kind of bad input per this period"),
+    # restart
+    "state_file": Spec("", doc="JSON file keeping what a restarted driver needs (docs/restart.md); empty: none"),
 })
+EMPTY_OK = ("state_file",)  # string parameters that may be empty
 
 
 @dataclass(frozen=True)
@@ -122,6 +125,7 @@ class DriverParams:
     init_search_xy: float
     init_search_yaw: float
     warn_throttle: float
+    state_file: str
 
 
 def defaults() -> dict[str, Any]:
@@ -153,7 +157,7 @@ def parse_params(values: Mapping[str, Any]) -> DriverParams:
     for name, spec in SPECS.items():
         value = values.get(name, spec.default)
         if isinstance(spec.default, str):
-            if not isinstance(value, str) or not value.strip():
+            if not isinstance(value, str) or (not value.strip() and name not in EMPTY_OK):
                 raise ParamError(f"parameter {name} = {value!r}: must be a non-empty string ({spec.doc})")
             out[name] = value.strip()
         elif isinstance(spec.default, tuple):

@@ -23,11 +23,13 @@ import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from enum import Enum
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 from subgoal_common.cspace import GridSpec
 from subgoal_common.geometry import compose, inverse, point_rect_distance, rect_corners, rect_rect_distance
+from subgoal_common.statefile import StateError, finite_floats
 from subgoal_common.world import Obstacles, PlanStatus, World
 
 from .maps import MapGrid
@@ -362,6 +364,23 @@ class ObjectBook:
             if seen is None or not np.allclose(cur.pose, seen, atol=1e-6):
                 del self._placed[oid]  # a fresh estimate after the lowering: trust perception again
         self.perceived = new
+
+    def placed_state(self) -> dict[str, Any]:
+        """The objects this driver set down (id -> pose, perception's pose then, time): restart state."""
+        return {oid: {"pose": [float(v) for v in pose], "seen": None if seen is None else [float(v) for v in seen],
+                      "t": int(t)} for oid, (pose, seen, t) in self._placed.items()}
+
+    def restore_placed(self, state: Mapping[str, Any]) -> None:
+        """`placed_state` back; StateError naming the first unusable entry."""
+        placed: dict[str, tuple[FloatArray, FloatArray | None, int]] = {}
+        for oid, e in state.items():
+            if not isinstance(e, dict) or not isinstance(e.get("t"), int):
+                raise StateError(f"driver state placed[{oid!r}]: {e!r} is not a placed object")
+            pose = np.array(finite_floats(e.get("pose"), 3, f"driver state placed[{oid!r}].pose"))
+            seen = None if e.get("seen") is None else np.array(
+                finite_floats(e.get("seen"), 3, f"driver state placed[{oid!r}].seen"))
+            placed[str(oid)] = (pose, seen, int(e["t"]))
+        self._placed = placed
 
     def lifted(self, object_id: str) -> None:
         self.carried = object_id

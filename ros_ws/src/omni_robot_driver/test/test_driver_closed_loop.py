@@ -298,3 +298,41 @@ def test_a_goal_no_plan_reaches_is_refused_for_its_own_reason_not_the_layers(loo
     loop.core.add_unknown(np.column_stack([0.4 + 0.21 * np.cos(a), 0.4 + 0.21 * np.sin(a)]), loop.world.time_ns)
     st = loop.run_until_final(loop.goal(2.3, 3.175, 0.0), 5.0)
     assert st.state is GoalState.REFUSED and st.message.startswith("no collision-free path"), st
+
+
+def test_a_driver_killed_while_carrying_goes_on_from_its_state(loops: list[ClosedLoop]) -> None:
+    """Issue 17: the driver process dies with A on the lift and a goal in flight; a new core made from
+    the snapshot it left (through JSON, as the state file holds it) localises where the robot is
+    (the odometry ran on), plans with A's footprint and drives the same goal to its end."""
+    import json
+
+    from omni_robot_driver.core import CoreConfig, DriverCore
+    from omni_robot_driver.maps import MapGrid
+    from omni_robot_driver.params import parse_params
+
+    loop = make(loops, sim={"seed": 2})
+    hold = (0.55, 1.15, math.pi / 2)
+    assert loop.run_until_final(loop.goal(*hold), 60.0).state is GoalState.REACHED
+    assert loop.lift(True) == (True, "A")
+    goal = (0.55, 2.15, math.pi / 2)
+    stamp = loop.goal(*goal)
+    loop.run_for(2.0)
+    assert loop.last_status(stamp).state is GoalState.ACTIVE  # type: ignore[union-attr]
+    state = json.loads(json.dumps(loop.core.snapshot()))
+    # the kill: a fresh core, its initial pose the killed one's map->odom correction
+    scen = loop.world.scenario
+    core = DriverCore(CoreConfig.from_params(parse_params({}), scen.robot_radius, DriverCore.restarted_pose(state)))
+    loop.core = core
+    loop.run_for(0.5)  # odometry and scans arrive before the map does
+    core.set_map(MapGrid(loop.world.occupancy() > 50, scen.cell))
+    loop._take(core.restore(state, loop.world.time_ns))
+    assert core.book.carried == "A" and core.active is not None and core.active.goal.stamp == stamp
+    loop.set_objects([o.id for o in scen.objects])
+    loop.build_world()
+    assert loop.truth_error()[0] < 0.03
+    st = loop.run_until_final(stamp, 120.0)
+    assert st.state is GoalState.REACHED, st
+    assert "carrying object A" in "".join(s.message for s in loop.rec.statuses if s.goal == stamp)
+    assert loop.truth_to(goal)[0] < 0.015
+    a = loop.world.object_pose("A")
+    assert math.hypot(a[0] - 0.55, a[1] - 2.6) < 0.02  # A came along: 0.45 m ahead of the robot

@@ -27,6 +27,7 @@ class Spec:
     lo_open: bool = False
     choices: tuple[str, ...] = ()
     doc: str = ""
+    empty_ok: bool = False  # a string parameter that may be empty
 
 
 SPECS: dict[str, Spec] = {
@@ -68,6 +69,8 @@ SPECS: dict[str, Spec] = {
     "scan_image_max_dt": Spec(0.3, 0.0, 10.0, True, doc="s, max stamp gap between a frame and the scan fused with it"),
     "warn_throttle_s": Spec(5.0, 0.0, 3600.0, doc="s, one warning per reason per this period"),
     "map_frame": Spec("map", doc="frame of /robot_pose, /map and the outputs"),
+    "state_file": Spec("", doc="JSON file keeping the recognized objects for a restart (docs/restart.md); "
+                       "empty: none", empty_ok=True),
 }
 
 
@@ -105,6 +108,7 @@ class Config:
     scan_image_max_dt: float
     warn_throttle_s: float
     map_frame: str
+    state_file: str
 
 
 def defaults() -> dict[str, Any]:
@@ -117,7 +121,7 @@ def _check(name: str, spec: Spec, value: object) -> float | int | str:
             raise ConfigError(f"parameter {name} must be a string, got {value!r}")
         if spec.choices and value not in spec.choices:
             raise ConfigError(f"parameter {name} must be one of {', '.join(spec.choices)}, got {value!r}")
-        if not spec.choices and not value.strip():
+        if not spec.choices and not spec.empty_ok and not value.strip():
             raise ConfigError(f"parameter {name} must not be empty")
         return value
     if isinstance(value, bool) or not isinstance(value, int | float):

@@ -35,6 +35,7 @@ from rclpy.qos import (
 from sensor_msgs.msg import CameraInfo, Image, LaserScan
 from std_msgs.msg import String
 from subgoal_common.payload import FieldBounds, Payload, PayloadError, parse_payload
+from subgoal_common.statefile import StateError, read_state, write_state
 from visualization_msgs.msg import MarkerArray
 
 from . import conversions as conv
@@ -164,6 +165,8 @@ class PerceptionNode(Node):
         self.frame_ms: deque[float] = deque(maxlen=500)
         self._last_now = self._now()
         self._published = (-1, -1)
+        self._saved_version = self.objects.version
+        self._restore()
 
         self.pub_candidates = self.create_publisher(PoseArray, "/perception/candidates", RELIABLE)
         self.pub_objects = self.create_publisher(MarkerArray, "/objects", LATCHED)
@@ -200,6 +203,27 @@ class PerceptionNode(Node):
         if unknown:
             self.get_logger().warning(f"ignoring unknown parameter(s): {', '.join(unknown)}")
         return validate(values)
+
+    def _restore(self) -> None:
+        """A restart: the recognized objects back from `state_file` (docs/restart.md)."""
+        if not self.cfg.state_file:
+            return
+        try:
+            state = read_state(self.cfg.state_file, "perception")
+            ids = [] if state is None else self.objects.restore(state)
+        except StateError as exc:
+            self.get_logger().warning(f"starting with no objects: {exc}")
+            return
+        self._saved_version = self.objects.version
+        if ids:
+            self.get_logger().info(f"restarted: {len(ids)} recognized object(s) back from {self.cfg.state_file}: "
+                                   f"{', '.join(ids)}")
+
+    def _save(self) -> None:
+        """Keep the recognized objects in `state_file` after a change (before it is published)."""
+        if self.cfg.state_file and self._saved_version != self.objects.version:
+            write_state(self.cfg.state_file, "perception", self.objects.to_state())
+            self._saved_version = self.objects.version
 
     def _guard(self, name: str, fn: Callable[..., None]) -> Callable[..., None]:
         """Wrap a callback so that nothing it raises reaches the executor."""
@@ -451,6 +475,7 @@ class PerceptionNode(Node):
         frame = self.cfg.map_frame
         self.pub_candidates.publish(conv.candidates_to_pose_array(self.candidates.published(), frame, stamp))
         if force or self._published[0] != self.objects.version:
+            self._save()
             self.pub_objects.publish(
                 conv.objects_to_markers(self.objects.objects.values(), frame, stamp, self.cfg.object_height)
             )

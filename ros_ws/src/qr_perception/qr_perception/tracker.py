@@ -19,8 +19,10 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable
 from dataclasses import dataclass, field
+from typing import Any
 
-from subgoal_common.payload import Payload
+from subgoal_common.payload import FieldBounds, Payload, PayloadError, encode_payload, parse_payload
+from subgoal_common.statefile import StateError, finite_floats
 
 from .geometry import Pose2D, angle_diff, box_distance, wrap_angle
 from .reflectors import Cluster
@@ -102,6 +104,42 @@ class ObjectTracker:
     def _near(self, a: Pose2D, b: Pose2D) -> bool:
         p = self.params
         return math.hypot(a.x - b.x, a.y - b.y) <= p.moved_dist and abs(angle_diff(a.yaw, b.yaw)) <= p.moved_angle
+
+    def to_state(self) -> dict[str, Any]:
+        """The recognized objects as plain data: what a restarted perception node reads back
+        (subgoal_common.statefile), so that no object it had recognized is forgotten."""
+        return {"objects": [
+            {"payload": encode_payload(o.payload), "pose": [o.pose.x, o.pose.y, o.pose.yaw], "weight": o.weight,
+             "index": o.index, "faces": sorted(o.faces), "seen": o.seen, "last_stamp": o.last_stamp,
+             "pose_stamp": o.pose_stamp} for o in self.objects.values()]}
+
+    def restore(self, state: dict[str, Any], bounds: FieldBounds | None = None) -> list[str]:
+        """Take the objects of `to_state` back (each payload validated again, as if read from a code);
+        the ids restored. StateError naming the first entry that is not usable (nothing is taken then)."""
+        entries = state.get("objects")
+        if not isinstance(entries, list):
+            raise StateError("perception state: 'objects' is not a list")
+        objects: dict[str, TrackedObject] = {}
+        for k, e in enumerate(entries):
+            what = f"perception state objects[{k}]"
+            if not isinstance(e, dict):
+                raise StateError(f"{what}: not an object")
+            try:
+                payload = parse_payload(str(e.get("payload", "")), bounds)
+            except PayloadError as exc:
+                raise StateError(f"{what}.payload: {exc}") from None
+            x, y, yaw = finite_floats(e.get("pose"), 3, f"{what}.pose")
+            weight, last, pose_stamp = (finite_floats([e.get(n)], 1, f"{what}.{n}")[0]
+                                        for n in ("weight", "last_stamp", "pose_stamp"))
+            index, seen, faces = e.get("index"), e.get("seen"), e.get("faces")
+            if not (isinstance(index, int) and isinstance(seen, int) and isinstance(faces, list)
+                    and all(isinstance(f, int) and 0 <= f < 4 for f in faces)) or weight <= 0 or payload.id in objects:
+                raise StateError(f"{what}: bad index, seen, faces or weight, or {payload.id!r} twice")
+            objects[payload.id] = TrackedObject(payload, Pose2D(x, y, yaw), weight, index, set(faces), seen, last,
+                                                pose_stamp=pose_stamp)
+        self.objects = objects
+        self.version += 1
+        return list(objects)
 
     def owner_of(self, x: float, y: float, associate_dist: float) -> TrackedObject | None:
         """The known object whose footprint boundary passes within associate_dist of (x, y)."""

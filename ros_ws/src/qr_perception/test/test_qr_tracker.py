@@ -151,3 +151,33 @@ def test_candidates_in_view_but_unseen_are_forgotten_out_of_view_kept() -> None:
     for _ in range(10):
         c.update([], objs, far, 0.8, FOV, 1.0)
     assert len(c.candidates) == 1
+
+
+def test_the_recognized_set_survives_a_restart_through_its_state() -> None:
+    """A restarted perception node reads the objects back (payloads checked again as if read)."""
+    import json
+
+    from subgoal_common.payload import FieldBounds
+    from subgoal_common.statefile import StateError
+
+    t = ObjectTracker()
+    t.observe(payload(0), Pose2D(1.0, 1.0, 0.1), 1.0, 1.0)
+    t.observe(payload(1), Pose2D(1.02, 1.0, 0.12), 0.2, 2.0)
+    t.observe(payload(2, "B"), Pose2D(2.0, 0.5, -1.0), 1.0, 3.0)
+    state = json.loads(json.dumps(t.to_state()))  # what the state file holds
+    fresh = ObjectTracker()
+    assert fresh.restore(state, FieldBounds(3.0, 3.0)) == ["A", "B"]
+    for oid in ("A", "B"):
+        a, b = t.objects[oid], fresh.objects[oid]
+        assert (b.payload, b.pose, b.weight, b.faces, b.seen, b.index) == (a.payload, a.pose, a.weight, a.faces,
+                                                                           a.seen, a.index)
+    assert fresh.version > 0  # published again at once
+    # later sightings fuse with the restored estimate, as before the restart
+    assert fresh.observe(payload(0), Pose2D(1.01, 1.0, 0.1), 1.0, 4.0) == "updated"
+    # a state whose payload a code could not carry (target outside the field) is refused whole
+    bad = json.loads(json.dumps(state))
+    bad["objects"][1]["payload"] = bad["objects"][1]["payload"].replace('"target":[2.0', '"target":[9.0')
+    other = ObjectTracker()
+    with pytest.raises(StateError, match=r"objects\[1\]\.payload"):
+        other.restore(bad, FieldBounds(3.0, 3.0))
+    assert other.objects == {}

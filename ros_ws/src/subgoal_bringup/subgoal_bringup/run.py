@@ -2,7 +2,7 @@
 
     subgoal-demo [--scenario field3|NAME|PATH] [--out runs/<UTC timestamp>] [--library FILE]
                  [--timeout-s 300] [--real-time-factor R] [--seed S] [--no-bag]
-                 [--external NODE ...] [--no-progress]
+                 [--external NODE ...] [--sim-param NAME=VALUE ...] [--no-progress]
 
 Claims a free ROS_DOMAIN_ID (loopback-only DDS), builds the scenario's subgoal library on first
 use, starts the recorder (`subgoal-bag record --all --use-sim-time -o <out>/bag`), `sim`,
@@ -13,7 +13,8 @@ on Ctrl-C / SIGTERM. Then the nodes get SIGINT (after a grace period SIGABRT, so
 writes its threads' stacks to its log, then SIGKILL): the simulator first
 (the clock and the sensor streams stop, so nothing moves), then the recorder, which takes what
 it has fallen behind on while every other publisher is still there, then the rest. `<out>/`
-receives `summary.json`, `trajectory.png`, the bag and `logs/<node>.log`.
+receives `summary.json`, `trajectory.png`, the bag, `logs/<node>.log` and `state/<node>.json`
+(what a node started again needs, docs/restart.md).
 
 Exit code 0 only when the rearrangement succeeded (ground truth: every object within 5 cm and
 5 deg of its goal, the robot back within 0.15 m of its start); 1 when it did not (one line says
@@ -94,8 +95,49 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--external", nargs="+", default=[], choices=NODE_NAMES, metavar="NODE",
                    help="do not start these nodes: you start them yourself on the printed ROS_DOMAIN_ID "
                         "(e.g. under a debugger)")
+    p.add_argument("--sim-param", action="append", default=[], type=_sim_param, metavar="NAME=VALUE",
+                   help="a parameter of the simulator (e.g. laser_noise=0.02), repeatable; checked by the "
+                        "simulator's own validation before anything starts")
     p.add_argument("--no-progress", action="store_true", help="no progress line")
     return p
+
+
+def _sim_param(text: str) -> tuple[str, Any]:
+    """NAME=VALUE of one simulator parameter: VALUE an integer, a number, true/false or else a string."""
+    name, sep, value = text.partition("=")
+    if not sep or not name.strip() or not value.strip():
+        raise argparse.ArgumentTypeError(f"not NAME=VALUE: {text!r}")
+    v = value.strip()
+    if v.lower() in ("true", "false"):
+        return name.strip(), v.lower() == "true"
+    for kind in (int, float):
+        try:
+            return name.strip(), kind(v)
+        except ValueError:
+            pass
+    return name.strip(), v
+
+
+def check_sim_params(params: Mapping[str, Any]) -> None:
+    """UsageError naming the first simulator parameter that is unknown, of the wrong type or invalid
+    (the simulator's own `SimConfig.validate`), so a typo fails before any process starts."""
+    from dataclasses import replace
+
+    from omni_robot_sim.config import SimConfig
+
+    base = SimConfig()
+    for name, value in params.items():
+        if name in ("scenario", "seed", "real_time_factor"):
+            raise UsageError(f"--sim-param {name}: set by --{name.replace('_', '-')}, not here")
+        if not hasattr(base, name):
+            raise UsageError(f"--sim-param {name}={value!r}: the simulator has no parameter {name}")
+        want = type(getattr(base, name))
+        got = _sim_values({name: value})[name]
+        if type(got) is not want:
+            raise UsageError(f"--sim-param {name}={value!r}: must be a {want.__name__}")
+    problems = replace(base, **_sim_values(params)).validate()
+    if problems:
+        raise UsageError(f"--sim-param: {problems[0]}")
 
 
 @dataclass
@@ -112,6 +154,7 @@ class RunOptions:
     bag: bool
     external: tuple[str, ...] = ()
     progress: bool = True
+    sim_params: Mapping[str, Any] = field(default_factory=dict)  # extra simulator parameters (--sim-param)
     root: Path = field(default_factory=Path.cwd)
 
 
@@ -125,18 +168,37 @@ def node_specs(opts: RunOptions) -> list[NodeSpec]:
                                "-o", str(opts.out / "bag"))))
     nodes = [
         # the simulator is the clock source: use_sim_time must stay false there
-        NodeSpec("sim", "omni_robot_sim", "sim", {"scenario": opts.scenario_param, "seed": opts.seed,
+        NodeSpec("sim", "omni_robot_sim", "sim", {**_sim_values(opts.sim_params), "scenario": opts.scenario_param,
+                                                  "seed": opts.seed,
                                                   "real_time_factor": float(opts.real_time_factor)}),
-        NodeSpec("driver", "omni_robot_driver", "driver", {"use_sim_time": True, "scenario": opts.scenario_param}),
-        NodeSpec("perception", "qr_perception", "perception", {"use_sim_time": True}),
+        # a node killed and started again (same parameters) goes on from its state file (docs/restart.md)
+        NodeSpec("driver", "omni_robot_driver", "driver", {"use_sim_time": True, "scenario": opts.scenario_param,
+                                                           "state_file": state_file(opts.out, "driver")}),
+        NodeSpec("perception", "qr_perception", "perception", {"use_sim_time": True,
+                                                               "state_file": state_file(opts.out, "perception")}),
         NodeSpec("explorer", "subgoal_planner", "explorer", {"use_sim_time": True,
-                                                             "robot_radius": float(scen.robot_radius)}),
+                                                             "robot_radius": float(scen.robot_radius),
+                                                             "state_file": state_file(opts.out, "explorer")}),
         NodeSpec("executive", "subgoal_planner", "executive", {
             "use_sim_time": True, "scenario": opts.scenario_param, "seed": opts.seed,
             "library": str(opts.library) if opts.library is not None else ""}),
     ]
     specs += [n for n in nodes if n.name not in opts.external]
     return specs
+
+
+def state_file(out: Path, node: str) -> str:
+    """Where a node of the run at `out` keeps what it needs after a restart (`<out>/state/<node>.json`)."""
+    return str(out / "state" / f"{node}.json")
+
+
+def _sim_values(params: Mapping[str, Any]) -> dict[str, Any]:
+    """--sim-param values as the simulator declares them (an integer given for a float parameter is a float)."""
+    from omni_robot_sim.config import SimConfig
+
+    base = SimConfig()
+    return {k: float(v) if isinstance(getattr(base, k, None), float) and type(v) is int else v
+            for k, v in params.items()}
 
 
 def run_info(opts: RunOptions, domain: int) -> dict[str, Any]:
@@ -153,6 +215,7 @@ def run_info(opts: RunOptions, domain: int) -> dict[str, Any]:
         "domain_id": domain,
         "started": datetime.now(UTC).isoformat(timespec="seconds"),
         "external": list(opts.external),
+        "sim_params": dict(opts.sim_params),
     }
 
 
@@ -382,6 +445,8 @@ def resolve_options(ns: argparse.Namespace) -> RunOptions:
     out = ns.out or root / "runs" / datetime.now(UTC).strftime("%Y%m%dT%H%M%SZ")
     if out.exists() and (not out.is_dir() or any(out.iterdir())):
         raise UsageError(f"--out {out}: exists and is not an empty directory")
+    sim_params = dict(ns.sim_param)
+    check_sim_params(sim_params)  # before the library: a typo fails at once
     library: Path | None = None
     starts_executive = "executive" not in ns.external  # the library is only the executive's
     if ns.library is not None:
@@ -397,7 +462,7 @@ def resolve_options(ns: argparse.Namespace) -> RunOptions:
             raise UsageError(f"--library: {exc}") from None
     return RunOptions(scenario=scen, scenario_param=scenario_param, out=out.resolve(), library=library,
                       timeout_s=ns.timeout_s, real_time_factor=ns.real_time_factor, seed=ns.seed, bag=not ns.no_bag,
-                      external=tuple(ns.external), progress=not ns.no_progress, root=root)
+                      external=tuple(ns.external), progress=not ns.no_progress, root=root, sim_params=sim_params)
 
 
 def main(args: Sequence[str] | None = None) -> int:

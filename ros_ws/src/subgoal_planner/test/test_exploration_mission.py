@@ -327,3 +327,36 @@ def test_a_candidate_without_an_approach_pose_is_tried_again_when_the_way_opens(
         ticks()
         assert ex.task is None
     assert ex.deferred == [] and ex.handled == [(0.55, 1.80)]
+
+
+def test_a_restarted_explorer_goes_on_with_the_tour_from_its_state() -> None:
+    """Issue 17: the explorer process dies half-way; a new one given the state the old one left
+    (through JSON, as the state file holds it) keeps the start it returns to and skips what was
+    sensed before, instead of touring the whole field again from where the robot stands."""
+    import json
+
+    from subgoal_common.statefile import StateError
+
+    sim = make_sim([])
+    while sim.explorer.coverage_fraction < 0.5:
+        sim.step()
+    assert sim.explorer.plan is not None and sim.explorer.start is not None
+    full, start = sim.explorer.plan.length, sim.explorer.start
+    before = sim.explorer.coverage_fraction
+    assert before < 0.9 and sim.explorer.phase is Phase.EXPLORING
+    state = json.loads(json.dumps(sim.explorer.snapshot()))
+    scen = load_scenario("field3")
+    logs: list[str] = []
+    fresh = Explorer(MissionConfig(), log=logs.append)  # no start_pose parameter: the state has it
+    fresh.restore(state)
+    fresh.set_map(MapGrid(occupancy_from_scenario(scen), scen.cell))
+    sim.explorer, sim.goal, sim.path = fresh, None, []  # the old goal died with the old process
+    driven = sim.distance
+    sim.run()
+    assert fresh.start == start
+    assert fresh.coverage_fraction == 1.0 and fresh.returned
+    assert np.hypot(*(sim.robot[:2] - np.array(start[:2]))) < 1e-6
+    assert sim.distance - driven < full - 2.0  # the part sensed before was not driven again
+    assert any("restarted" in line for line in logs)
+    with pytest.raises(StateError, match="covered"):
+        Explorer(MissionConfig()).restore({**state, "covered": "all"})

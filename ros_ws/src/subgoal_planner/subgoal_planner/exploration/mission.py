@@ -22,7 +22,9 @@ from dataclasses import dataclass, field
 from enum import Enum
 from typing import Any
 
+import numpy as np
 from subgoal_common.protocol import DriverState, DriverStatus, same_stamp
+from subgoal_common.statefile import StateError, finite_floats
 
 from .approach import ApproachPose, Candidate, approach_poses, near_known_object
 from .coverage import CoverageGrid
@@ -183,6 +185,44 @@ class Explorer:
         self._target: tuple[GoalKind, tuple[float, float, float]] | None = None
         self._aborts = 0  # aborts of the current target in a row
         self._ours: deque[int] = deque(maxlen=64)
+        self._restored_cells: list[int] | None = None  # covered cells of a restart, applied with the plan
+        self._restored_shape: tuple[int, ...] | None = None  # ... on a map of this shape
+
+    # ------------------------------------------------------------------ restart
+    def snapshot(self) -> dict[str, Any]:
+        """What a restarted explorer needs to go on with the tour instead of starting it again
+        (docs/restart.md): the start pose (where it returns to at the end), the cells sensed so far
+        (tour points whose cells are sensed are skipped: the tour's progress), the candidates it has
+        approached or given up, and its counters."""
+        cov = self.coverage
+        cells = [] if cov is None else np.flatnonzero(cov.covered).tolist()
+        return {"start": None if self.start is None else list(self.start), "covered": cells,
+                "shape": None if cov is None else list(cov.covered.shape),
+                "handled": [list(h) for h in self.handled], "approached": self.approached, "mop_ups": self.mop_ups}
+
+    def restore(self, state: dict[str, Any]) -> None:
+        """Take a snapshot back, before the map and the first pose arrive (the covered cells are
+        applied when the tour is planned). StateError naming the first unusable field."""
+        start = state.get("start")
+        cells = state.get("covered")
+        handled = state.get("handled")
+        if not isinstance(cells, list) or any(isinstance(c, bool) or not isinstance(c, int) or c < 0 for c in cells):
+            raise StateError("explorer state covered: not a list of cell indices")
+        if not isinstance(handled, list):
+            raise StateError("explorer state handled: not a list")
+        marks = [finite_floats(h, 2, "explorer state handled[]") for h in handled]
+        for name in ("approached", "mop_ups"):
+            if not isinstance(state.get(name), int):
+                raise StateError(f"explorer state {name}: not an integer")
+        if start is not None:
+            self.start = _pose3(finite_floats(start, 3, "explorer state start"))
+        self.handled = [(h[0], h[1]) for h in marks]
+        self.approached = int(state["approached"])
+        self.mop_ups = int(state["mop_ups"])
+        shape = state.get("shape")
+        self._restored_cells = cells
+        self._restored_shape = None if shape is None else tuple(int(v) for v in finite_floats(shape, 2, "shape"))
+        self._log(f"restarted: start {self.start}, {len(cells)} cells sensed before, {len(marks)} candidates handled")
 
     # ------------------------------------------------------------------ inputs
     def set_map(self, grid: MapGrid) -> bool:
@@ -501,6 +541,16 @@ class Explorer:
         self.coverage = CoverageGrid(self.grid, self.cfg.sensing_radius, plan.target)
         self.points = [_Point(p) for p in plan.points]
         self.index = 0
+        if self._restored_cells is not None and self._restored_shape != self.coverage.covered.shape:
+            self._log(f"restart state for a {self._restored_shape} map, not this {self.coverage.covered.shape} one: "
+                      "covering the field again")
+            self._restored_cells = None
+        if self._restored_cells is not None:
+            flat = self.coverage.covered.reshape(-1)
+            cells = [c for c in self._restored_cells if c < len(flat)]
+            flat[cells] = True
+            self.coverage.version += 1
+            self._restored_cells = None
         self._log(f"tour: {len(plan.points)} points, {plan.length:.2f} m (grid: nearest neighbour "
                   f"{plan.grid_length_nn:.2f} m, 2-opt {plan.grid_length:.2f} m), {plan.n_target} of {plan.n_free} "
                   f"free cells to sense, planned in {plan.seconds * 1000:.0f} ms")

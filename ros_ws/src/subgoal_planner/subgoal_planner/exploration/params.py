@@ -57,7 +57,9 @@ SPECS: dict[str, Spec] = {
     "tick_rate_hz": Spec(10.0, 0.0, 1000.0, True, doc="Hz (ROS time), mission updates"),
     "coverage_period_s": Spec(1.0, 0.0, 600.0, True, doc="s (ROS time), at most one /exploration/coverage per period"),
     "map_frame": Spec("map", doc="frame of /map, /robot_pose, the candidates and the goals"),
+    "state_file": Spec("", doc="JSON file keeping the tour's progress for a restart (docs/restart.md); empty: none"),
 }
+EMPTY_OK = ("state_file",)  # string parameters that may be empty
 # start_pose is declared apart: [x, y, theta] (map), or unset = the first /robot_pose
 
 
@@ -68,6 +70,7 @@ class NodeConfig:
     tick_rate_hz: float
     coverage_period_s: float
     map_frame: str
+    state_file: str = ""
 
 
 def defaults() -> dict[str, Any]:
@@ -84,7 +87,7 @@ def _check(name: str, spec: Spec, value: object) -> float | int | str | bool:
             raise ParamError(f"parameter {name} must be a string, got {value!r}")
         if spec.choices and value not in spec.choices:
             raise ParamError(f"parameter {name} must be one of {', '.join(spec.choices)}, got {value!r}")
-        if not value.strip():
+        if not value.strip() and name not in EMPTY_OK:
             raise ParamError(f"parameter {name} must not be empty")
         return value
     if isinstance(value, bool) or not isinstance(value, int | float):
@@ -124,4 +127,4 @@ def validate(values: Mapping[str, object], start_pose: object = None) -> NodeCon
     kw: dict[str, Any] = {k: val for k, val in v.items() if k in mission_fields}
     kw["cover_method"] = CoverMethod(v["cover_method"])
     return NodeConfig(MissionConfig(**kw), parse_start_pose(start_pose), float(v["tick_rate_hz"]),
-                      float(v["coverage_period_s"]), str(v["map_frame"]))
+                      float(v["coverage_period_s"]), str(v["map_frame"]), str(v["state_file"]))

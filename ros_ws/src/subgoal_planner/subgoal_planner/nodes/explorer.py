@@ -25,6 +25,7 @@ from __future__ import annotations
 import json
 import math
 import sys
+import time
 from collections.abc import Callable
 from typing import Any
 
@@ -38,6 +39,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import String
 from subgoal_common.protocol import MilestoneTracker, ProtocolError, parse_driver_status, parse_executive_state
+from subgoal_common.statefile import StateError, read_state, write_state
 from visualization_msgs.msg import Marker, MarkerArray
 
 from ..exploration.approach import Candidate
@@ -53,6 +55,7 @@ RELIABLE = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST, reliability=Rel
                       durability=DurabilityPolicy.VOLATILE)
 OBJECTS_NS = "objects"
 WARN_PERIOD_NS = 5_000_000_000  # one warning per kind per 5 s (ROS time)
+STATE_PERIOD_WALL_S = 1.0  # the restart state (state_file) is written at most this often, when it changed
 
 
 def yaw_of(q: Any) -> float:
@@ -91,6 +94,15 @@ class ExplorerNode(Node):
         super().__init__("explorer")
         self.cfg: NodeConfig = self._load_parameters()
         self.mission = Explorer(self.cfg.mission, self.cfg.start_pose, log=self.get_logger().info)
+        self._saved_state = ""
+        self._saved_wall = -math.inf
+        if self.cfg.state_file:
+            try:
+                state = read_state(self.cfg.state_file, "explorer")
+                if state is not None:
+                    self.mission.restore(state)
+            except StateError as exc:
+                self.get_logger().warning(f"starting the tour afresh: {exc}")
         self._warned: dict[str, int] = {}
         self._published_state = ""
         self._coverage_version = -1
@@ -204,6 +216,18 @@ class ExplorerNode(Node):
         self._publish_state()
         self._publish_coverage(now)
         self._publish_path()
+        self._save_state()
+
+    def _save_state(self) -> None:
+        """The tour's progress to `state_file` when it changed (a restart goes on from there)."""
+        if not self.cfg.state_file or time.monotonic() - self._saved_wall < STATE_PERIOD_WALL_S:
+            return
+        self._saved_wall = time.monotonic()
+        snap = self.mission.snapshot()
+        text = json.dumps(snap)
+        if text != self._saved_state:
+            write_state(self.cfg.state_file, "explorer", snap)
+            self._saved_state = text
 
     # ------------------------------------------------------------------ outputs
     def _publish_goal(self, cmd: GoalCommand) -> None:
