@@ -23,6 +23,7 @@ nanoseconds of the (sim) clock.
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
@@ -40,7 +41,17 @@ from .localization import Localizer, LocalizerSettings, MatchSettings, ScanMatch
 from .localization import SignedDistanceField as Sdf
 from .maps import MapGrid
 from .params import DriverParams
-from .planning import DriverPlan, DriverPlanner, KnownObject, ObjectBook, PlanOutcome, moved_objects, world_key
+from .planning import (
+    LASER_SQUARE,
+    DriverPlan,
+    DriverPlanner,
+    Footprint,
+    KnownObject,
+    ObjectBook,
+    PlanOutcome,
+    moved_objects,
+    world_key,
+)
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -50,6 +61,9 @@ UNKNOWN_SCAN_AGE_NS = 1_000_000_000  # a stall looks at the newest scan only if 
 UNKNOWN_LATTICE = 0.01  # m: one unknown-obstacle point is kept per lattice cell of this size
 UNKNOWN_NEW = 0.03  # m: a point this far from every point of the layer is new (the laser's noise is ~1 cm)
 UNKNOWN_LIFT_MARGIN = 0.15  # m: layer points this close to an object as believed go with it when it is lifted
+CLUSTER_MIN = 3  # an unknown obstacle on the path needs returns with this many others ...
+CLUSTER_RADIUS = 0.05  # m ... this close, in the same scan
+PATH_CHECK_STEP = 0.05  # m between the path poses checked against a new scan's unknown obstacles
 MAX_STALL_REPLANS = 3  # replans of one goal after stalls (the first always; later ones when the laser shows more)
 
 ALREADY_CARRYING = "refused: already carrying object "  # the simulator's refusal of a second lift
@@ -143,6 +157,27 @@ def _same_goal(a: Goal, b: Goal) -> bool:
     return a.stamp == b.stamp and bool(np.allclose(a.pose, b.pose, atol=1e-3))
 
 
+def _clustered(pts: FloatArray) -> FloatArray:
+    """The returns with at least CLUSTER_MIN others within CLUSTER_RADIUS: a surface (an object's face
+    gives a return every ~1 cm at 1 m), not the laser's noise past a wall's margin (single returns)."""
+    if len(pts) <= CLUSTER_MIN:
+        return np.zeros((0, 2))
+    d = np.hypot(pts[:, None, 0] - pts[None, :, 0], pts[:, None, 1] - pts[None, :, 1])
+    return pts[(d <= CLUSTER_RADIUS).sum(axis=1) - 1 >= CLUSTER_MIN]
+
+
+def _path_samples(poses: FloatArray, step: float) -> FloatArray:
+    """Poses along a polyline at most `step` apart (heading interpolated, as the follower turns)."""
+    out = [poses[:1]]
+    for a, b in itertools.pairwise(poses):
+        n = max(1, math.ceil(math.hypot(b[0] - a[0], b[1] - a[1]) / step))
+        f = np.arange(1, n + 1)[:, None] / n
+        turn = math.remainder(float(b[2] - a[2]), 2 * math.pi)
+        out.append(np.column_stack([a[0] + f[:, 0] * (b[0] - a[0]), a[1] + f[:, 0] * (b[1] - a[1]),
+                                    a[2] + f[:, 0] * turn]))
+    return np.vstack(out)
+
+
 def _lattice_firsts(pts: FloatArray) -> NDArray[np.int64]:
     """Indices of the first point in each UNKNOWN_LATTICE cell."""
     _, first = np.unique(np.floor(pts / UNKNOWN_LATTICE).astype(np.int64), axis=0, return_index=True)
@@ -168,6 +203,7 @@ class _Active:
     last_status_ns: int = -(10**18)
     last_cmd: Command | None = None
     stall: ProgressMonitor | None = None
+    checked_scan_ns: int = -1  # the newest scan looked at for unknown obstacles on the path
 
 
 class DriverCore:
@@ -355,18 +391,59 @@ class DriverCore:
         """Add the newest scan's returns within `unknown_range` of the robot that no wall or known
         object explains to the unknown-obstacle layer; how many are new (UNKNOWN_LATTICE cells the
         layer did not have)."""
+        return self.add_unknown(self._unexplained_scan(now_ns), now_ns)
+
+    def _unexplained_scan(self, now_ns: int) -> FloatArray:
+        """The newest scan's returns (map, (E, 2)) within `unknown_range` that no wall or known object explains."""
         cfg = self.cfg
+        none = np.zeros((0, 2))
         if cfg.unknown_range <= 0 or self._scan_points is None or self.localizer is None:
-            return 0
+            return none
         stamp, pose, points = self._scan_points
         if now_ns - stamp > UNKNOWN_SCAN_AGE_NS or len(points) == 0:
-            return 0
+            return none
         pts = transform(points, pose)
         pts = pts[np.hypot(pts[:, 0] - pose[0], pts[:, 1] - pose[1]) <= cfg.unknown_range]
         if len(pts):
             wall, _grad, valid = self.localizer.matcher.sdf.lookup(pts)
             pts = pts[valid & (wall > cfg.unknown_margin)]
-        return self.add_unknown(pts[~self._explained(pts)], now_ns)
+        return pts[~self._explained(pts)]
+
+    def _unknown_on_path(self, now_ns: int, pose: FloatArray) -> int:
+        """Issue 17: the core plans with the recognized objects only, and an object not recognized yet
+        may stand on the way (on a ring of objects, every way passes one). Rather than drive into it
+        and replan only after `stall_timeout` without progress, look at every new scan: returns no wall
+        or known object explains that come within the planner's clearance of the footprint along the
+        rest of the path go into the unknown-obstacle layer (how many are new is returned, 0: nothing
+        on the way), and the caller replans around them (the layer still never closes a way)."""
+        act = self.active
+        if (act is None or act.plan is None or act.follower is None or self.planner is None
+                or self._scan_points is None or self._scan_points[0] <= act.checked_scan_ns):
+            return 0
+        act.checked_scan_ns = self._scan_points[0]
+        if act.last_cmd is not None and act.last_cmd.phase is not Phase.FOLLOW:
+            return 0  # turning in place or on the final approach: the plan's end, nothing to go around
+        if act.around_unknown:
+            return 0  # the plan in use already failed with the layer: more points cannot open a way
+        pts = _clustered(self._unexplained_scan(now_ns))
+        if len(pts) == 0:
+            return 0
+        ends = [leg.b for leg in act.follower.legs[act.follower.leg:]]  # the rest of the path, from the pose
+        poses = _path_samples(np.vstack([pose[None], *ends]), PATH_CHECK_STEP)
+        carried = self.book.carried
+        load = self.book.current(pose).get(carried) if carried is not None else None
+        fp = Footprint(self.cfg.robot_radius, load)
+        # each return stands for a LASER_SQUARE square, as in the planner: within the planner's clearance
+        # of the footprint (disk, and the load's rectangle) at some path pose, it is in the way
+        need = self.planner.world.clearance + 0.5 * LASER_SQUARE
+        d = np.hypot(pts[:, None, 0] - poses[None, :, 0], pts[:, None, 1] - poses[None, :, 1]) - fp.radius
+        if fp.load_rel is not None and fp.load_size is not None:
+            rects = rect_corners(np.array([compose(q, fp.load_rel) for q in poses]), fp.load_size)
+            d = np.minimum(d, point_rect_distance(pts[:, None, :], rects[None, :, :, :]))
+        hit = (d < need).any(axis=1)
+        if not hit.any():
+            return 0
+        return self.add_unknown(pts[hit], now_ns)
 
     def add_unknown(self, points: FloatArray, now_ns: int) -> int:
         """Put map points (E, 2) into the unknown-obstacle layer, seen at `now_ns`; how many are new
@@ -562,6 +639,11 @@ class DriverCore:
                                     skip=self.book.carried)
             if changed:
                 why = f"object{'s' if len(changed) > 1 else ''} {', '.join(changed)} moved or appeared"
+            else:
+                seen = self._unknown_on_path(now_ns, pose)
+                if seen:
+                    why = (f"the laser shows {seen} new points of an obstacle on the path that no map or known "
+                           "object explains")
         if why:
             out.merge(self._plan_active(initial=False, why=why))
             if self.active is None:

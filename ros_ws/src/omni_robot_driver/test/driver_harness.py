@@ -38,6 +38,7 @@ class Record:
     statuses: list[Status] = field(default_factory=list)
     paths: list[FloatArray] = field(default_factory=list)
     log: list[str] = field(default_factory=list)
+    contacts: list[str] = field(default_factory=list)  # what the robot (or its load) touched, per physics step
 
     def errors(self) -> tuple[FloatArray, FloatArray]:
         """Position errors (m) of the localised pose and of raw odometry against the truth."""
@@ -135,6 +136,8 @@ class ClosedLoop:
         while self._cmds and self._cmds[0][0] <= w.time_ns:
             w.set_command(*self._cmds.popleft()[1])
         w.step()
+        if w.last_step.blocked:
+            self.rec.contacts.append(str(w.last_step.blocker))
         t = w.time_ns
         if t % round(1e9 / self.cfg.odom_rate) == 0:
             odom = w.odometry.pose.copy()

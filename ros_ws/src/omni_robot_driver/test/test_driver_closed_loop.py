@@ -6,12 +6,14 @@ from __future__ import annotations
 import copy
 import math
 from collections.abc import Iterator
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
 from driver_harness import ClosedLoop
 from omni_robot_driver.goals import GoalState
+from subgoal_common.geometry import compose
 from subgoal_common.scenario import Scenario, load_scenario, scenario_from_mapping
 
 
@@ -336,3 +338,76 @@ def test_a_driver_killed_while_carrying_goes_on_from_its_state(loops: list[Close
     assert loop.truth_to(goal)[0] < 0.015
     a = loop.world.object_pose("A")
     assert math.hypot(a[0] - 0.55, a[1] - 2.6) < 0.02  # A came along: 0.45 m ahead of the robot
+
+
+RING4 = Path(__file__).resolve().parents[4] / "tests" / "fixtures" / "scenarios" / "ring4.yaml"
+
+
+def _ring_transfers() -> list[tuple[str, tuple[float, float, float]]]:
+    """A plan of the core for ring4 (each goal is another object's start): A out of the way (a target
+    the core's World.transfer accepts, found once), then D, C, B to their goals, then A."""
+    scen = load_scenario(str(RING4))
+    goal = {o.id: tuple(o.goal) for o in scen.objects}
+    return [("A", (2.625, 2.325, -math.pi / 2)), ("D", goal["D"]), ("C", goal["C"]), ("B", goal["B"]),
+            ("A", goal["A"])]
+
+
+def test_carries_the_core_plans_on_the_ring_are_driven_without_touching_anything(loops: list[ClosedLoop]) -> None:
+    """Issue 17 item 2: on the 4-object ring every transfer the core (World.transfer) plans is driven,
+    with perception's estimates 1 cm / 0.6 deg off (so the load sits off its nominal place on the lift
+    too): the driver's footprint and clearance are the core's (the same World), the simulator's contact
+    model the exact shapes, and the 3.8 cm clearance covers the estimates' errors. (What blocked these
+    carries in the whole graph were objects not recognized yet: next test.)"""
+    from subgoal_common.world import TransferStatus, World
+
+    scen = load_scenario(str(RING4))
+    core_world = World.from_scenario(scen)
+    loop = make(loops, scen, sim={"seed": 4})
+    rng = np.random.default_rng(7)
+    ids = [o.id for o in scen.objects]
+
+    def perceive() -> None:
+        from omni_robot_driver.planning import KnownObject
+
+        loop.core.on_objects([KnownObject(o.id, loop.world.object_pose(o.id) + rng.normal(0.0, 1.0, 3)
+                                          * np.array([0.01, 0.01, 0.01]), np.array(o.size), np.array(o.holding))
+                              for o in scen.objects], loop.world.time_ns)
+
+    perceive()
+    for oid, target in _ring_transfers():
+        i = ids.index(oid)
+        known = np.array([loop.core.book.perceived[o].pose for o in ids])
+        plan = core_world.transfer(known, loop.world.robot_pose, i, np.array(target))
+        assert plan.status is TransferStatus.DONE, (oid, target, plan.status)  # the core says: feasible
+        hold, dest = core_world.holding_pose(i, known[i]), core_world.holding_pose(i, np.array(target))
+        assert loop.run_until_final(loop.goal(*hold), 120.0).state is GoalState.REACHED, (oid, loop.rec.log[-3:])
+        assert loop.lift(True) == (True, oid)
+        st = loop.run_until_final(loop.goal(*dest), 180.0)
+        assert st.state is GoalState.REACHED, (oid, st)
+        assert loop.lift(False)[0]
+        perceive()
+    assert not loop.rec.contacts, sorted(set(loop.rec.contacts))
+    for o in scen.objects:
+        p = loop.world.object_pose(o.id)
+        assert math.hypot(p[0] - o.goal[0], p[1] - o.goal[1]) < 0.05, (o.id, p)
+    assert not [s for s in loop.rec.statuses if "no progress" in s.message]
+
+
+def test_an_object_not_recognized_yet_on_the_way_is_driven_around_before_the_robot_touches_it(
+        loops: list[ClosedLoop]) -> None:
+    """The ring's failing case: only A recognized, the core plans the way to A's holding pose through
+    D (D is in no World yet). Before, the driver ran into D, stalled, replanned after 6 s of pushing
+    and gave up "blocked: no progress ... something the driver does not know blocks the way". Now a
+    scan showing a surface on the rest of the path that no map or known object explains puts it into
+    the unknown-obstacle layer and the path is replanned around it at once."""
+    scen = load_scenario(str(RING4))
+    loop = make(loops, scen, known=("A",))
+    hold = compose(np.array(scen.objects[0].start), np.array(scen.objects[0].holding))
+    st = loop.run_until_final(loop.goal(*hold), 120.0)
+    assert st.state is GoalState.REACHED, (st, loop.rec.log[-5:])
+    mine = [s.message for s in loop.rec.statuses if s.goal == st.goal]
+    assert any("on the path that no map or known object explains" in m for m in mine), mine
+    assert not any("no progress" in m for m in mine), mine
+    assert not loop.rec.contacts, sorted(set(loop.rec.contacts))
+    assert loop.truth_to(tuple(hold))[0] < 0.01
+    assert loop.lift(True) == (True, "A")
