@@ -163,7 +163,7 @@ def _clustered(pts: FloatArray) -> FloatArray:
     if len(pts) <= CLUSTER_MIN:
         return np.zeros((0, 2))
     d = np.hypot(pts[:, None, 0] - pts[None, :, 0], pts[:, None, 1] - pts[None, :, 1])
-    return pts[(d <= CLUSTER_RADIUS).sum(axis=1) - 1 >= CLUSTER_MIN]
+    return np.asarray(pts[(d <= CLUSTER_RADIUS).sum(axis=1) - 1 >= CLUSTER_MIN], dtype=np.float64)
 
 
 def _path_samples(poses: FloatArray, step: float) -> FloatArray:
@@ -407,7 +407,7 @@ class DriverCore:
         if len(pts):
             wall, _grad, valid = self.localizer.matcher.sdf.lookup(pts)
             pts = pts[valid & (wall > cfg.unknown_margin)]
-        return pts[~self._explained(pts)]
+        return np.asarray(pts[~self._explained(pts)], dtype=np.float64)
 
     def _unknown_on_path(self, now_ns: int, pose: FloatArray) -> int:
         """Issue 17: the core plans with the recognized objects only, and an object not recognized yet
