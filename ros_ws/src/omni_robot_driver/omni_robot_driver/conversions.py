@@ -18,11 +18,11 @@ from nav_msgs.msg import OccupancyGrid, Odometry, Path
 from numpy.typing import NDArray
 from sensor_msgs.msg import LaserScan
 from std_msgs.msg import String
+from subgoal_common.occupancy import MapGrid
 from visualization_msgs.msg import Marker, MarkerArray
 
 from .goals import Goal, Status, stamp_text
 from .localization import scan_points
-from .maps import MapGrid
 from .planning import KnownObject
 
 FloatArray = NDArray[np.float64]

@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 from subgoal_common.geometry import compose, point_rect_distance, rect_corners
+from subgoal_common.occupancy import MapGrid
 from subgoal_common.statefile import StateError, finite_floats
 from subgoal_common.world import World
 
@@ -39,7 +40,6 @@ from .control import Command, ControlSettings, HeadingMode, PathFollower, Phase
 from .goals import Goal, GoalState, ProgressMonitor, Status
 from .localization import Localizer, LocalizerSettings, MatchSettings, ScanMatcher, ScanOutcome, ScanUpdate, transform
 from .localization import SignedDistanceField as Sdf
-from .maps import MapGrid
 from .params import DriverParams
 from .planning import (
     LASER_SQUARE,

@@ -42,8 +42,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.ndimage import distance_transform_edt
 from subgoal_common.geometry import compose, inverse, point_rect_distance
-
-from .maps import MapGrid
+from subgoal_common.occupancy import MapGrid
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]

@@ -6,7 +6,6 @@ from __future__ import annotations
 import copy
 import math
 from collections.abc import Iterator
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -309,8 +308,8 @@ def test_a_driver_killed_while_carrying_goes_on_from_its_state(loops: list[Close
     import json
 
     from omni_robot_driver.core import CoreConfig, DriverCore
-    from omni_robot_driver.maps import MapGrid
     from omni_robot_driver.params import parse_params
+    from subgoal_common.occupancy import MapGrid
 
     loop = make(loops, sim={"seed": 2})
     hold = (0.55, 1.15, math.pi / 2)
@@ -340,13 +339,13 @@ def test_a_driver_killed_while_carrying_goes_on_from_its_state(loops: list[Close
     assert math.hypot(a[0] - 0.55, a[1] - 2.6) < 0.02  # A came along: 0.45 m ahead of the robot
 
 
-RING4 = Path(__file__).resolve().parents[4] / "tests" / "fixtures" / "scenarios" / "ring4.yaml"
+RING4 = "ring4"  # the suite's ring of four (subgoal_common/scenarios/ring4.yaml)
 
 
 def _ring_transfers() -> list[tuple[str, tuple[float, float, float]]]:
     """A plan of the core for ring4 (each goal is another object's start): A out of the way (a target
     the core's World.transfer accepts, found once), then D, C, B to their goals, then A."""
-    scen = load_scenario(str(RING4))
+    scen = load_scenario(RING4)
     goal = {o.id: tuple(o.goal) for o in scen.objects}
     return [("A", (2.625, 2.325, -math.pi / 2)), ("D", goal["D"]), ("C", goal["C"]), ("B", goal["B"]),
             ("A", goal["A"])]
@@ -360,7 +359,7 @@ def test_carries_the_core_plans_on_the_ring_are_driven_without_touching_anything
     carries in the whole graph were objects not recognized yet: next test.)"""
     from subgoal_common.world import TransferStatus, World
 
-    scen = load_scenario(str(RING4))
+    scen = load_scenario(RING4)
     core_world = World.from_scenario(scen)
     loop = make(loops, scen, sim={"seed": 4})
     rng = np.random.default_rng(7)
@@ -400,7 +399,7 @@ def test_an_object_not_recognized_yet_on_the_way_is_driven_around_before_the_rob
     and gave up "blocked: no progress ... something the driver does not know blocks the way". Now a
     scan showing a surface on the rest of the path that no map or known object explains puts it into
     the unknown-obstacle layer and the path is replanned around it at once."""
-    scen = load_scenario(str(RING4))
+    scen = load_scenario(RING4)
     loop = make(loops, scen, known=("A",))
     hold = compose(np.array(scen.objects[0].start), np.array(scen.objects[0].holding))
     st = loop.run_until_final(loop.goal(*hold), 120.0)
