@@ -83,6 +83,7 @@ class ParamSpec:
     choices: tuple[str, ...] = ()
     kind: Kind | None = None
     length: tuple[int, ...] = ()
+    allow_empty: bool = False  # a string parameter where "" means something (e.g. "none")
 
     def __post_init__(self) -> None:
         if self.value_kind is None:
@@ -125,7 +126,7 @@ class ParamSpec:
                 raise self._bad(value, "a string")
             if self.choices and value not in self.choices:
                 raise self._bad(value, f"one of {', '.join(self.choices)}")
-            if not value.strip():
+            if not value.strip() and not self.allow_empty:
                 raise self._bad(value, "a non-empty string")
             return value
         if kind in (Kind.INT, Kind.FLOAT):

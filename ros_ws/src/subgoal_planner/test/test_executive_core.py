@@ -14,7 +14,7 @@ from subgoal_planner.executive import (
     DEFAULTS,
     PARAM_DOCS,
     DriverLinks,
-    ExecutiveError,
+    InputError,
     LiftKind,
     Log,
     Phase,
@@ -43,13 +43,13 @@ def finish_keeping_placements(fake: FakeRobot) -> None:
 def test_params_accept_an_int_for_a_float_and_name_a_bad_value() -> None:
     assert params_from({"goal_timeout_s": 60}).goal_timeout_s == 60.0
     assert isinstance(params_from({"goal_timeout_s": 60}).goal_timeout_s, float)
-    with pytest.raises(ExecutiveError, match=r"parameter goal_timeout_s = -1: must be a finite number > 0"):
+    with pytest.raises(InputError, match=r"parameter goal_timeout_s = -1: must be"):
         params_from({"goal_timeout_s": -1})
-    with pytest.raises(ExecutiveError, match="parameter lift_retries"):
+    with pytest.raises(InputError, match="parameter lift_retries"):
         params_from({"lift_retries": 1.5})
-    with pytest.raises(ExecutiveError, match=r"parameter library = '/nonexistent\.npz': no such file"):
+    with pytest.raises(InputError, match=r"parameter library = '/nonexistent\.npz': no such file"):
         params_from({"library": "/nonexistent.npz"})
-    with pytest.raises(ExecutiveError, match="unknown parameter 'nope'"):
+    with pytest.raises(InputError, match=r"unknown parameter\(s\) nope"):
         params_from({"nope": 1})
     assert set(DEFAULTS) == set(PARAM_DOCS)
 

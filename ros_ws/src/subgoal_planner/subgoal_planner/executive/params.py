@@ -1,16 +1,15 @@
 """The executive's parameters: one specification (default, meaning, allowed range) and its validation.
 
-ROS-free: the node declares these with its ROS adapter, the unit tests build them directly."""
+ROS-free: the node declares `SPECS` with the ROS adapter (`subgoal_ros.params.declare_params`),
+the unit tests build `ExecutiveParams` with `params_from`."""
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
 
-
-class ExecutiveError(ValueError):
-    """A parameter or input the executive cannot use: one line saying which and why."""
+from subgoal_common.errors import InputError
+from subgoal_common.params import ParamSpec, Range, validate
 
 
 @dataclass(frozen=True)
@@ -57,42 +56,25 @@ PARAM_DOCS: dict[str, str] = {
                            "p95 error, below the task's 5 cm / 5 deg)",
     "at_goal_tolerance_deg": "deg, the angle part of at_goal_tolerance_m",
 }
-# Allowed ranges (inclusive lower, upper; None: unbounded) of the numeric parameters; the positive
-# ones exclude 0 (POSITIVE), the rest include their lower bound.
-POSITIVE = ("decision_period_s", "goal_timeout_s", "moved_tolerance_m", "object_settle_s", "candidate_margin_m",
-            "identify_timeout_s", "at_goal_tolerance_m", "at_goal_tolerance_deg")
-RANGES: dict[str, tuple[float, float | None]] = {
-    **{name: (0.0, None) for name in POSITIVE},
-    "robot_radius": (0.0, None),
-    "lift_retries": (0, None),
+POSITIVE = Range(0.0, None, lo_open=True)
+NON_NEGATIVE = Range(0.0, None)
+RANGES: dict[str, Range] = {
+    **{name: POSITIVE for name in ("decision_period_s", "goal_timeout_s", "moved_tolerance_m", "object_settle_s",
+                                   "candidate_margin_m", "identify_timeout_s", "at_goal_tolerance_m",
+                                   "at_goal_tolerance_deg")},
+    "robot_radius": NON_NEGATIVE,
+    "lift_retries": NON_NEGATIVE,
 }
+# The one specification the node declares (read-only: the executive reads them once at start).
+SPECS: tuple[ParamSpec, ...] = tuple(ParamSpec(name, default, PARAM_DOCS[name], RANGES.get(name),
+                                               allow_empty=name == "library")
+                                     for name, default in DEFAULTS.items())
 
 
 def params_from(values: dict[str, Any]) -> ExecutiveParams:
-    """Validated parameters from raw values (missing ones take their default); ExecutiveError names
-    the first bad one. An integer is accepted for a float."""
-    v = {**DEFAULTS, **values}
-    unknown = sorted(set(v) - set(DEFAULTS))
-    if unknown:
-        raise ExecutiveError(f"unknown parameter {unknown[0]!r}")
-    for name in POSITIVE:
-        x = v[name]
-        if isinstance(x, bool) or not isinstance(x, int | float) or not math.isfinite(x) or x <= 0:
-            raise ExecutiveError(f"parameter {name} = {x!r}: must be a finite number > 0")
-    r = v["robot_radius"]
-    if isinstance(r, bool) or not isinstance(r, int | float) or not math.isfinite(r) or r < 0:
-        raise ExecutiveError(f"parameter robot_radius = {r!r}: must be >= 0")
-    for name in ("lift_retries", "seed"):
-        if isinstance(v[name], bool) or not isinstance(v[name], int) or (name == "lift_retries" and v[name] < 0):
-            raise ExecutiveError(f"parameter {name} = {v[name]!r}: must be an integer"
-                                 + (" >= 0" if name == "lift_retries" else ""))
-    for name in ("interrupt_while_carrying", "interrupt_on_candidates"):
-        if not isinstance(v[name], bool):
-            raise ExecutiveError(f"parameter {name} = {v[name]!r}: must be true or false")
-    for name in ("scenario", "library"):
-        if not isinstance(v[name], str):
-            raise ExecutiveError(f"parameter {name} = {v[name]!r}: must be a string")
-    if v["library"] and not Path(v["library"]).is_file():
-        raise ExecutiveError(f"parameter library = {v['library']!r}: no such file")
-    typed: dict[str, Any] = {name: (float(x) if isinstance(DEFAULTS[name], float) else x) for name, x in v.items()}
-    return ExecutiveParams(**typed)
+    """Validated parameters from raw values (missing ones take their default); InputError names the
+    first bad one. An integer is accepted for a float."""
+    v = validate(SPECS, values, strict=True)
+    if v["library"] and not Path(str(v["library"])).is_file():
+        raise InputError(f"parameter library = {v['library']!r}: no such file", "parameter")
+    return ExecutiveParams(**v)  # type: ignore[arg-type]  # validate gives each spec's kind

@@ -12,35 +12,43 @@ from __future__ import annotations
 
 import json
 import math
-import sys
 from pathlib import Path
 from typing import Any
 
-import rclpy
-from builtin_interfaces.msg import Time
-from geometry_msgs.msg import PoseArray, PoseStamped
+import numpy as np
+from geometry_msgs.msg import Point, PoseArray, PoseStamped
 from nav_msgs.msg import OccupancyGrid
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from std_msgs.msg import ColorRGBA, String
+from std_msgs.msg import String
 from std_srvs.srv import SetBool, Trigger
+from subgoal_common.cspace import GridSpec
+from subgoal_common.errors import InputError
+from subgoal_common.geometry import rect_corners
+from subgoal_common.objects import recognized_object
 from subgoal_common.scenario import ScenarioError, load_scenario
-from visualization_msgs.msg import MarkerArray
+from subgoal_ros.conversions import (
+    Rgba,
+    driver_status_from_msg,
+    map_from_msg,
+    marker,
+    objects_from_msg,
+    planar_pose,
+    pose_msg,
+    pose_stamped,
+    stamp_sec,
+)
+from subgoal_ros.node import run_node
+from subgoal_ros.params import declare_params
+from subgoal_ros.qos import EVENTS, LATCHED
+from visualization_msgs.msg import Marker, MarkerArray
 
 from ..core.library import LibraryError, load_library
 from ..executive import (
-    DEFAULTS,
-    PARAM_DOCS,
-    RANGES,
+    SPECS,
     Command,
     DriverLinks,
     Event,
     Executive,
-    ExecutiveError,
-    ExecutiveParams,
     Log,
     LogLevel,
     Markers,
@@ -48,40 +56,26 @@ from ..executive import (
     RequestCancel,
     RequestLift,
     SendGoal,
+    goal_key,
     params_from,
 )
-from .conversions import (
-    ConversionError,
-    candidates_from_posearray,
-    delete_all,
-    grid_from_map,
-    json_msg,
-    marker_array,
-    objects_from_markers,
-    outline_marker,
-    pose_from_msg,
-    pose_stamped,
-    text_marker,
-)
 
-LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-EVENTS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
 WARN_PERIOD_S = 5.0
-CURRENT = ColorRGBA(r=1.0, g=0.6, b=0.0, a=1.0)  # the current intermediate goal
-REST = ColorRGBA(r=0.5, g=0.5, b=1.0, a=0.5)  # the rest of the series
+CURRENT: Rgba = (1.0, 0.6, 0.0, 1.0)  # the current intermediate goal
+REST: Rgba = (0.5, 0.5, 1.0, 0.5)  # the rest of the series
+TEXT: Rgba = (1.0, 1.0, 1.0, 1.0)
 
 
-def read_params(node: Node) -> ExecutiveParams:
-    """Declare every parameter (described, with its range) and validate the values given."""
-    for name, default in DEFAULTS.items():
-        desc = ParameterDescriptor(description=PARAM_DOCS[name], dynamic_typing=isinstance(default, float))
-        lo_hi = RANGES.get(name)
-        if lo_hi is not None and isinstance(default, float):
-            desc.floating_point_range = [FloatingPointRange(from_value=float(lo_hi[0]), to_value=1e9)]
-        elif lo_hi is not None and isinstance(default, int) and not isinstance(default, bool):
-            desc.integer_range = [IntegerRange(from_value=int(lo_hi[0]), to_value=2**31 - 1, step=1)]
-        node.declare_parameter(name, default, desc)
-    return params_from({name: node.get_parameter(name).value for name in DEFAULTS})
+def _json(data: dict[str, Any]) -> String:
+    return String(data=json.dumps(data, separators=(",", ":"), default=_jsonable))
+
+
+def _jsonable(x: object) -> object:
+    if isinstance(x, np.ndarray):
+        return [round(float(v), 4) for v in x.ravel()]
+    if isinstance(x, np.floating | np.integer):
+        return x.item()
+    raise TypeError(f"not JSON serialisable: {type(x).__name__}")
 
 
 class ExecutiveNode(Node):
@@ -91,9 +85,12 @@ class ExecutiveNode(Node):
         super().__init__("executive")
         if not self.has_parameter("use_sim_time"):
             self.declare_parameter("use_sim_time", False)
-        params = read_params(self)
-        scen = load_scenario(params.scenario)
-        library = load_library(Path(params.library), scen) if params.library else None
+        params = params_from(declare_params(self, SPECS))
+        try:
+            scen = load_scenario(params.scenario)
+            library = load_library(Path(params.library), scen) if params.library else None
+        except (ScenarioError, LibraryError) as exc:
+            raise InputError(str(exc), "parameter") from None
         self.core = Executive(params, scen, library)
         self._warned: dict[str, float] = {}
         self.pub_goal = self.create_publisher(PoseStamped, "/goal_pose", 10)
@@ -125,43 +122,49 @@ class ExecutiveNode(Node):
     # --- inputs -----------------------------------------------------------------------------------
     def _on_map(self, msg: OccupancyGrid) -> None:
         try:
-            grid, occupied = grid_from_map(msg)
-        except ConversionError as exc:
+            grid = map_from_msg(msg)
+            if grid.origin != (0.0, 0.0):
+                raise InputError("map origin must be the map frame's origin (the field's lower-left corner)", "map")
+        except InputError as exc:
             self.warn("map", f"map rejected: {exc}")
             return
-        self._apply(self.core.on_map(grid, occupied, self.now()))
+        spec = GridSpec(grid.width, grid.height, grid.cell)
+        self._apply(self.core.on_map(spec, grid.occupied, self.now()))
 
     def _on_candidates(self, msg: PoseArray) -> None:
         try:
-            self.core.on_candidates(candidates_from_posearray(msg))
-        except ConversionError as exc:
+            self.core.on_candidates(np.array([planar_pose(p) for p in msg.poses], dtype=np.float64).reshape(-1, 3))
+        except InputError as exc:
             self.warn("candidates", f"/perception/candidates rejected: {exc}")
 
     def _on_pose(self, msg: PoseStamped) -> None:
         try:
-            pose = pose_from_msg(msg.pose)
-        except ConversionError as exc:
+            pose = np.array(planar_pose(msg.pose), dtype=np.float64)
+        except InputError as exc:
             self.warn("pose", f"robot pose rejected: {exc}")
             return
-        stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
-        self._apply(self.core.on_pose(pose, stamp, self.now()))
+        self._apply(self.core.on_pose(pose, stamp_sec(msg.header.stamp), self.now()))
 
     def _on_objects(self, msg: MarkerArray) -> None:
+        markers, problems = objects_from_msg(msg)
         try:
-            objects = objects_from_markers(msg)
-        except ConversionError as exc:
+            if problems:  # all or nothing: a partial set would look like objects that vanished
+                raise InputError(problems[0], "objects")
+            objects = [recognized_object(m.id, m.pose, m.info) for m in markers]
+        except InputError as exc:
             self.warn("objects", f"/objects rejected: {exc}")
             return
         self._apply(self.core.on_objects(objects, self.now()))
 
     def _on_status(self, msg: String) -> None:
         try:
-            status = json.loads(msg.data)
-            goal, state, message = str(status["goal"]), str(status["state"]), str(status.get("message", ""))
-        except (ValueError, KeyError, TypeError):
-            self.warn("status", "driver status rejected: not the documented JSON")
+            status = driver_status_from_msg(msg)
+        except InputError as exc:
+            self.warn("status", f"driver status rejected: {exc}")
             return
-        self._apply(self.core.on_status(goal, state, message, self.now()))
+        if status.goal_ns is not None:
+            self._apply(self.core.on_status(goal_key(status.goal_ns), status.state.value, status.message,
+                                            self.now()))
 
     def _tick(self) -> None:
         if not self.context.ok():
@@ -175,8 +178,7 @@ class ExecutiveNode(Node):
     def _apply(self, commands: list[Command]) -> None:
         for c in commands:
             if isinstance(c, SendGoal):
-                stamp = Time(sec=c.stamp_ns // 1_000_000_000, nanosec=c.stamp_ns % 1_000_000_000)
-                self.pub_goal.publish(pose_stamped(c.pose, stamp))
+                self.pub_goal.publish(pose_stamped(float(c.pose[0]), float(c.pose[1]), float(c.pose[2]), c.stamp_ns))
             elif isinstance(c, RequestLift):
                 future = self.lift_client.call_async(SetBool.Request(data=c.up))
                 future.add_done_callback(lambda f, rid=c.request_id: self._lift_answered(rid, f))
@@ -184,13 +186,13 @@ class ExecutiveNode(Node):
                 future = self.cancel_client.call_async(Trigger.Request())
                 future.add_done_callback(lambda _f, rid=c.request_id: self._cancel_answered(rid))
             elif isinstance(c, Event):
-                self.pub_events.publish(json_msg(c.data))
+                self.pub_events.publish(_json(c.data))
             elif isinstance(c, Log):
                 (self.get_logger().info if c.level is LogLevel.INFO else self.get_logger().warning)(c.text)
             elif isinstance(c, Markers):
                 self._publish_markers(c)
             elif isinstance(c, PublishState):
-                self.pub_state.publish(json_msg(c.doc))
+                self.pub_state.publish(_json(c.doc))
 
     def _lift_answered(self, request_id: int, future: Any) -> None:
         if not self.context.ok():
@@ -204,31 +206,23 @@ class ExecutiveNode(Node):
             self._apply(self.core.on_cancel_done(request_id, self.now()))
 
     def _publish_markers(self, m: Markers) -> None:
+        """The series still to go as object outlines (LINE_STRIP), and the decision as text."""
         stamp = self.get_clock().now().to_msg()
-        markers = [delete_all(stamp)]
+        clear = Marker(action=Marker.DELETEALL)
+        clear.header.frame_id, clear.header.stamp = "map", stamp
+        markers = [clear]
         for o in m.outlines:
-            markers.append(outline_marker(o.ns, o.mid, o.pose, o.size, stamp, CURRENT if o.current else REST,
-                                          0.03 if o.current else 0.01))
-        markers.append(text_marker("executive_text", 0, m.text, m.text_xy[0], m.text_xy[1], stamp))
-        self.pub_markers.publish(marker_array(markers))
+            width = 0.03 if o.current else 0.01
+            line = marker(o.ns, o.mid, Marker.LINE_STRIP, pose_msg(0.0, 0.0, 0.0), (width, 0.0, 0.0),
+                          CURRENT if o.current else REST, "map", stamp)
+            corners = rect_corners(o.pose, np.array(o.size))
+            line.points = [Point(x=float(c[0]), y=float(c[1]), z=0.02) for c in [*corners, corners[0]]]
+            markers.append(line)
+        at = pose_msg(m.text_xy[0], m.text_xy[1], 0.0, 0.5)
+        markers.append(marker("executive_text", 0, Marker.TEXT_VIEW_FACING, at, (0.0, 0.0, 0.12), TEXT, "map", stamp,
+                              m.text))
+        self.pub_markers.publish(MarkerArray(markers=markers))
 
 
 def main(args: list[str] | None = None) -> int:
-    rclpy.init(args=args)
-    node: ExecutiveNode | None = None
-    try:
-        node = ExecutiveNode()
-        rclpy.spin(node)
-    except (ExecutiveError, ScenarioError, LibraryError) as exc:
-        print(f"executive: error: {exc}", file=sys.stderr)
-        return 2
-    except ParameterException as exc:  # a value of the wrong type or outside its declared range
-        print(f"executive: error: {str(exc).splitlines()[0]}", file=sys.stderr)
-        return 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(ExecutiveNode, args, "executive")
