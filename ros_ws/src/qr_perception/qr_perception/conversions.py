@@ -20,7 +20,7 @@ from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Pose, PoseArray, PoseStamped
 from nav_msgs.msg import OccupancyGrid
 from numpy.typing import NDArray
-from sensor_msgs.msg import CameraInfo, Image, LaserScan
+from sensor_msgs.msg import CameraInfo, CompressedImage, Image, LaserScan
 from std_msgs.msg import String
 from subgoal_common.payload import FieldBounds
 from visualization_msgs.msg import Marker, MarkerArray
@@ -129,6 +129,34 @@ def image_to_gray(msg: Image, expected: tuple[int, int] | None = None) -> UInt8A
     img = np.ascontiguousarray(buf).reshape(h, w, 3)
     code = cv2.COLOR_RGB2GRAY if enc == "rgb8" else cv2.COLOR_BGR2GRAY
     gray: UInt8Array = np.asarray(cv2.cvtColor(img, code), np.uint8)
+    return gray
+
+
+def compressed_to_gray(msg: CompressedImage, expected: tuple[int, int] | None = None) -> UInt8Array:
+    """A CompressedImage (PNG or JPEG, as image_transport and `subgoal-bag record --compress-images`
+    store camera frames) as 2-D uint8 grayscale. Decoded to colour first and converted with the
+    same cvtColor as `image_to_gray`, so a PNG of a frame gives exactly that frame's gray image."""
+    fmt = str(msg.format)
+    original = fmt.split(";", 1)[0].strip()
+    if original and original not in ENCODINGS:
+        raise InputError(f"unsupported encoding {original[:32]!r} in format {fmt[:48]!r} "
+                         "(expected rgb8, bgr8 or mono8)", "encoding")
+    buf = np.frombuffer(bytes(msg.data), dtype=np.uint8)
+    if buf.size == 0 or buf.size > MAX_IMAGE_SIDE * MAX_IMAGE_SIDE * 3:
+        raise InputError(f"compressed image of {buf.size} bytes", "size")
+    img = cv2.imdecode(buf, cv2.IMREAD_UNCHANGED)
+    if img is None:
+        raise InputError(f"compressed image ({fmt[:48]!r}, {buf.size} bytes) does not decode", "decode")
+    if img.dtype != np.uint8 or img.ndim not in (2, 3) or (img.ndim == 3 and img.shape[2] != 3):
+        raise InputError(f"compressed image decodes to {img.dtype} {img.shape}, not 8-bit gray or colour",
+                         "encoding")
+    h, w = img.shape[:2]
+    if expected is not None and (w, h) != expected:
+        raise InputError(f"image is {w}x{h}, camera_info says {expected[0]}x{expected[1]}", "size")
+    if img.ndim == 2:
+        return np.ascontiguousarray(img)
+    # OpenCV decodes colour as BGR whatever the original order was
+    gray: UInt8Array = np.asarray(cv2.cvtColor(img, cv2.COLOR_BGR2GRAY), np.uint8)
     return gray
 
 

@@ -32,7 +32,7 @@ from rclpy.qos import (
     ReliabilityPolicy,
     qos_profile_sensor_data,
 )
-from sensor_msgs.msg import CameraInfo, Image, LaserScan
+from sensor_msgs.msg import CameraInfo, CompressedImage, Image, LaserScan
 from std_msgs.msg import String
 from subgoal_common.payload import FieldBounds, Payload, PayloadError, parse_payload
 from visualization_msgs.msg import MarkerArray
@@ -170,6 +170,9 @@ class PerceptionNode(Node):
         self.pub_stats = self.create_publisher(String, "/perception/stats", LATCHED)
         self.create_subscription(LaserScan, "/scan", self._guard("scan", self.on_scan), qos_profile_sensor_data)
         self.create_subscription(Image, "/camera/image_raw", self._guard("image", self.on_image), LATEST_IMAGE)
+        # the same frames as PNG/JPEG (image_transport's name; what a bag with --compress-images replays)
+        self.create_subscription(CompressedImage, "/camera/image_raw/compressed",
+                                 self._guard("image", self.on_compressed_image), LATEST_IMAGE)
         self.create_subscription(
             CameraInfo,
             "/camera/camera_info",
@@ -300,6 +303,13 @@ class PerceptionNode(Node):
         self._drain()
 
     def on_image(self, msg: Image) -> None:
+        self._on_frame(msg, lambda expected: conv.image_to_gray(msg, expected))
+
+    def on_compressed_image(self, msg: CompressedImage) -> None:
+        self._on_frame(msg, lambda expected: conv.compressed_to_gray(msg, expected))
+
+    def _on_frame(self, msg: Image | CompressedImage,
+                  to_gray: Callable[[tuple[int, int]], conv.UInt8Array]) -> None:
         t = conv.stamp_to_sec(msg.header.stamp)
         if not self._check_stamp("image", t):
             return
@@ -315,7 +325,7 @@ class PerceptionNode(Node):
             return
         t0 = time.perf_counter()
         try:
-            gray = conv.image_to_gray(msg, (self.camera.width, self.camera.height))
+            gray = to_gray((self.camera.width, self.camera.height))
         except conv.InputError as exc:
             self._warn("bad_images", exc.reason, str(exc))
             return

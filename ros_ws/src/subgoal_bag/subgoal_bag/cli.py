@@ -1,6 +1,7 @@
 """``subgoal-bag``: record, play, inspect and recover rosbag2 bags without rosbag2.
 
     subgoal-bag record -o DIR (TOPIC ... | --topics T ... | --all) [--exclude REGEX] [--max-cache-s S]
+                       [--compress-images png|jpeg|none]
     subgoal-bag play BAG [--rate R] [--topics T ...] [--clock [HZ]] [--loop] [--start-offset S]
     subgoal-bag info BAG [--json]
     subgoal-bag recover BAG -o DIR
@@ -23,6 +24,7 @@ from pathlib import Path
 from typing import Any
 
 from .errors import BagError
+from .images import ImageFormat
 from .runtime import split_ros_args
 
 
@@ -78,6 +80,11 @@ def _record_args(p: argparse.ArgumentParser) -> None:
                    help="rclpy executor: events (rclpy.experimental.EventsExecutor, default) or single "
                         "(SingleThreadedExecutor)")
     p.add_argument("--node-name", default="subgoal_bag_recorder", help="recorder node name")
+    p.add_argument("--compress-images", choices=[f.value for f in ImageFormat], default="none",
+                   help="store every sensor_msgs/Image topic T as T/compressed (sensor_msgs/CompressedImage): "
+                        "png (lossless), jpeg (smaller, lossy) or none (as received, the default)")
+    p.add_argument("--jpeg-quality", type=int, default=90, metavar="Q",
+                   help="JPEG quality 1-100 for --compress-images jpeg (default 90)")
 
 
 def _record_run(ns: argparse.Namespace, ros_args: list[str]) -> int:
@@ -94,6 +101,8 @@ def _record_run(ns: argparse.Namespace, ros_args: list[str]) -> int:
                            ) from None
     if ns.qos_depth < 1:
         raise BagError(f"record: --qos-depth must be >= 1, got {ns.qos_depth}")
+    if not 1 <= ns.jpeg_quality <= 100:
+        raise BagError(f"record: --jpeg-quality must be in 1..100, got {ns.jpeg_quality}")
     output = ns.output or Path(datetime.now(UTC).astimezone().strftime("rosbag2_%Y_%m_%d-%H_%M_%S"))
     return record(RecordOptions(
         output=output,
@@ -107,6 +116,8 @@ def _record_run(ns: argparse.Namespace, ros_args: list[str]) -> int:
         node_name=ns.node_name,
         ros_args=tuple(ros_args),
         executor=ns.executor,
+        compress_images=ImageFormat(ns.compress_images),
+        jpeg_quality=ns.jpeg_quality,
     ))
 
 

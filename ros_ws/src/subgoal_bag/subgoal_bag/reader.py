@@ -3,21 +3,26 @@ that were never closed (SIGKILL, power loss), which have no ``metadata.yaml`` an
 without summary and footer.
 
 Intact bags are read with rosbags. An MCAP file rosbags rejects but that starts like an MCAP file
-is *recovered*: its records are scanned from the start, every complete chunk (or top-level
-message) is kept, and the scan stops at the first record that is cut short or inconsistent, so
-no partial message is ever returned. ``BagSummary.recovered`` then says what happened.
+is *recovered*: the ``mcap`` package's ``StreamReader`` reads its records from the start, every
+complete chunk (or top-level message) is kept, and the scan stops at the first record that is
+cut short or inconsistent, so no partial message is ever returned. ``BagSummary.recovered`` then
+says what happened.
 """
 from __future__ import annotations
 
 import re
 import struct
-import zlib
 from collections.abc import Collection, Iterator
 from contextlib import suppress
 from dataclasses import dataclass, field
+from io import BytesIO
 from pathlib import Path
-from typing import IO, Any, NamedTuple
+from typing import Any, NamedTuple
 
+from mcap.exceptions import EndOfFile, McapError
+from mcap.records import Channel as McapChannel
+from mcap.records import Chunk, DataEnd, Footer, Message, Schema
+from mcap.stream_reader import StreamReader, breakup_chunk
 from rosbags.interfaces import Qos
 from rosbags.rosbag2 import Reader
 
@@ -27,9 +32,6 @@ from .qos import qos_from_yaml
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 SQLITE_MAGIC = b"SQLite format 3\x00"
-_OP_HEADER, _OP_FOOTER, _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK, _OP_DATA_END = (
-    0x01, 0x02, 0x03, 0x04, 0x05, 0x06, 0x0F,
-)
 
 
 class RawMessage(NamedTuple):
@@ -86,11 +88,11 @@ def _sniff(path: Path, size: int = 16) -> bytes:
         raise BagError(f"{path}: cannot read: {exc.strerror or exc}") from None
 
 
-# -- truncated MCAP recovery ---------------------------------------------------------------------
+# -- unfinished MCAP recovery ---------------------------------------------------------------------
 
 
 class _TruncatedError(Exception):
-    """The scan reached a record that is cut short or inconsistent."""
+    """The scan reached a record that is inconsistent."""
 
 
 @dataclass
@@ -102,199 +104,102 @@ class _Channel:
 
 
 @dataclass
-class _Chunk:
-    offset: int  # file offset of the (possibly compressed) record bytes
-    size: int
-    compression: str
-    uncompressed_size: int
-    crc: int
-
-
-@dataclass
 class _Scan:
-    """Index of one MCAP file, built by scanning it sequentially."""
+    """What one MCAP file holds, found by reading it from the start with mcap's ``StreamReader``."""
 
     path: Path
     channels: dict[int, _Channel] = field(default_factory=dict)
-    chunks: list[_Chunk] = field(default_factory=list)
-    # (timestamp, order, chunk index or -1 for file offsets, offset, length, channel id)
-    index: list[tuple[int, int, int, int, int, int]] = field(default_factory=list)
+    spans: list[tuple[int, int]] = field(default_factory=list)
+    """File bytes [start, end) of each top-level record that holds messages (a chunk or a message)."""
+    index: list[tuple[int, int, int, int, int]] = field(default_factory=list)
+    """(log time, order in the file, span, message number within the span, channel id)."""
     complete: bool = False
     stop: str = ""
     valid_bytes: int = 0
     file_size: int = 0
 
 
-def _decompress(data: bytes, compression: str, size: int) -> bytes:
-    if compression == "":
-        return data
-    if compression == "zstd":
+def _span_messages(data: bytes) -> list[Message]:
+    """The messages of one span (the bytes of one chunk or message record)."""
+    record = next(iter(StreamReader(BytesIO(data), skip_magic=True, emit_chunks=True).records))
+    records = breakup_chunk(record) if isinstance(record, Chunk) else [record]
+    return [r for r in records if isinstance(r, Message)]
+
+
+def _scan(path: Path) -> _Scan:
+    """Index ``path``: every complete record up to the first one that is cut short or corrupt
+    (a chunk is kept whole or not at all: mcap's ``breakup_chunk`` checks its CRC first)."""
+    Entry = tuple[int, int, int, int, int]
+    scan = _Scan(path)
+    schemas: dict[int, str] = {}
+    order = 0
+    with path.open("rb") as f:
+        scan.file_size = size = f.seek(0, 2)
+        f.seek(0)
+        # a record cut short ends in EndOfFile, never returned: the reader reads a record's whole
+        # declared length (its fields, then any padding) before it returns it; a declared length
+        # beyond the end of the file is corruption (RecordLengthLimitExceeded)
+        reader = StreamReader(f, emit_chunks=True, record_size_limit=size)
+        pos = 8
         try:
-            from compression import zstd
-        except ImportError:
-            from backports import zstd
-        return bytes(zstd.decompress(data))
-    if compression == "lz4":
-        import lz4.frame
-
-        return bytes(lz4.frame.decompress(data))
-    raise _TruncatedError(f"unsupported chunk compression {compression!r}")
-
-
-def _string(buf: bytes, pos: int) -> tuple[str, int]:
-    (n,) = struct.unpack_from("<I", buf, pos)
-    end = pos + 4 + n
-    if end > len(buf):
-        raise _TruncatedError("string overruns its record")
-    return buf[pos + 4 : end].decode("utf-8"), end
-
-
-def _parse_channel_meta(buf: bytes, pos: int) -> dict[str, str]:
-    (total,) = struct.unpack_from("<I", buf, pos)
-    pos += 4
-    end = pos + total
-    meta: dict[str, str] = {}
-    while pos < end:
-        key, pos = _string(buf, pos)
-        value, pos = _string(buf, pos)
-        meta[key] = value
-    return meta
-
-
-class _McapScanner:
-    """Sequential MCAP scanner that never returns a partial record."""
-
-    def __init__(self, path: Path) -> None:
-        self.scan = _Scan(path)
-        self._schemas: dict[int, str] = {}
-        self._order = 0
-
-    def run(self) -> _Scan:
-        scan = self.scan
-        with scan.path.open("rb") as f:
-            f.seek(0, 2)
-            scan.file_size = f.tell()
-            f.seek(0)
-            if f.read(8) != MCAP_MAGIC:
-                raise BagError(f"{scan.path}: not an MCAP file (bad magic)")
-            pos = 8
-            scan.valid_bytes = pos
-            try:
-                while True:
-                    head = f.read(9)
-                    if len(head) == 0:
-                        scan.stop = f"file ends after {pos} bytes without MCAP footer"
-                        break
-                    if len(head) < 9:
-                        raise _TruncatedError(f"record header cut at byte {pos}")
-                    op, length = struct.unpack("<BQ", head)
-                    body_at = pos + 9
-                    if body_at + length > scan.file_size:
-                        raise _TruncatedError(
-                            f"record (opcode 0x{op:02x}, {length} bytes) at byte {pos} cut at byte "
-                            f"{scan.file_size}"
-                        )
-                    if op == _OP_FOOTER:
-                        scan.complete = True
-                        break
-                    if op == _OP_DATA_END:
-                        scan.complete = True
-                        break
-                    if op in (_OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_HEADER):
-                        body = f.read(length)
-                        self._record(op, body, -1, body_at)
-                    elif op == _OP_CHUNK:
-                        self._chunk(f, body_at, length)
-                    else:
-                        f.seek(length, 1)
-                    pos = body_at + length
-                    scan.valid_bytes = pos
-            except _TruncatedError as exc:
-                scan.stop = str(exc)
-            except (struct.error, UnicodeDecodeError, ValueError) as exc:
-                scan.stop = f"corrupt record after byte {scan.valid_bytes}: {exc}"
-        return scan
-
-    def _chunk(self, f: IO[bytes], body_at: int, length: int) -> None:
-        if length < 40:
-            raise _TruncatedError(f"chunk record at byte {body_at - 9} too short")
-        head = f.read(28)
-        _start, _end, usize, crc = struct.unpack("<QQQI", head)
-        (clen,) = struct.unpack("<I", f.read(4))
-        compression = f.read(clen).decode("utf-8")
-        (csize,) = struct.unpack("<Q", f.read(8))
-        records_at = body_at + 28 + 4 + clen + 8
-        if records_at + csize > body_at + length:
-            raise _TruncatedError(f"chunk at byte {body_at - 9} overruns its record")
-        raw = f.read(csize)
-        try:
-            data = _decompress(raw, compression, usize)
-        except _TruncatedError:
-            raise
-        except Exception as exc:  # corrupt compressed data
-            raise _TruncatedError(f"chunk at byte {body_at - 9} does not decompress: {exc}") from None
-        if len(data) != usize:
-            raise _TruncatedError(f"chunk at byte {body_at - 9} has {len(data)} of {usize} bytes")
-        if crc and zlib.crc32(data) != crc:
-            raise _TruncatedError(f"chunk at byte {body_at - 9} fails its CRC")
-        chunk_no = len(self.scan.chunks)
-        self.scan.chunks.append(_Chunk(records_at, csize, compression, usize, crc))
-        # Parse into a staging area: a chunk is kept whole or not at all.
-        saved_index = len(self.scan.index)
-        try:
-            pos = 0
-            while pos < len(data):
-                if pos + 9 > len(data):
-                    raise _TruncatedError(f"record header overruns chunk at byte {body_at - 9}")
-                op, rlen = struct.unpack_from("<BQ", data, pos)
-                start = pos + 9
-                if start + rlen > len(data):
-                    raise _TruncatedError(f"record overruns chunk at byte {body_at - 9}")
-                if op in (_OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE):
-                    base = (records_at + start) if compression == "" else start
-                    self._record(op, data[start : start + rlen], -1 if compression == "" else chunk_no, base)
-                pos = start + rlen
-        except BaseException:
-            del self.scan.index[saved_index:]
-            self.scan.chunks.pop()
-            raise
-
-    def _record(self, op: int, body: bytes, chunk_no: int, body_offset: int) -> None:
-        if op == _OP_SCHEMA:
-            (sid,) = struct.unpack_from("<H", body, 0)
-            name, _ = _string(body, 2)
-            self._schemas[sid] = name
-        elif op == _OP_CHANNEL:
-            cid, sid = struct.unpack_from("<HH", body, 0)
-            topic, pos = _string(body, 4)
-            encoding, pos = _string(body, pos)
-            meta = _parse_channel_meta(body, pos)
-            try:
-                qos = tuple(qos_from_yaml(meta.get("offered_qos_profiles", "")))
-            except ValueError:
-                qos = ()
-            self.scan.channels[cid] = _Channel(topic, self._schemas.get(sid, ""), encoding, qos)
-        elif op == _OP_MESSAGE:
-            if len(body) < 22:
-                raise _TruncatedError("message record too short")
-            cid, _seq, log_time, _pub = struct.unpack_from("<HIQQ", body, 0)
-            if cid not in self.scan.channels:
-                raise _TruncatedError(f"message on unknown channel {cid}")
-            self.scan.index.append((log_time, self._order, chunk_no, body_offset + 22, len(body) - 22, cid))
-            self._order += 1
+            for record in reader.records:
+                end = f.tell()
+                if isinstance(record, DataEnd | Footer):
+                    scan.complete = True
+                    break
+                if isinstance(record, Chunk):
+                    try:
+                        inner = breakup_chunk(record, validate_crc=True)
+                    except Exception as exc:  # decompression or CRC: corrupt data
+                        raise _TruncatedError(f"chunk at byte {pos} is corrupt ({_reason(exc)})") from None
+                else:
+                    inner = [record]
+                # staged, so that a chunk with a bad record adds nothing
+                channels = dict(scan.channels)
+                entries: list[Entry] = []
+                for r in inner:
+                    if isinstance(r, Schema):
+                        schemas[r.id] = r.name
+                    elif isinstance(r, McapChannel):
+                        try:
+                            qos = tuple(qos_from_yaml(r.metadata.get("offered_qos_profiles", "")))
+                        except ValueError:
+                            qos = ()
+                        channels[r.id] = _Channel(r.topic, schemas.get(r.schema_id, ""), r.message_encoding, qos)
+                    elif isinstance(r, Message):
+                        if r.channel_id not in channels:
+                            raise _TruncatedError(f"message on unknown channel {r.channel_id} at byte {pos}")
+                        entries.append((r.log_time, order + len(entries), len(scan.spans), len(entries),
+                                        r.channel_id))
+                scan.channels = channels
+                if entries:
+                    scan.spans.append((pos, end))
+                    scan.index.extend(entries)
+                    order += len(entries)
+                pos = scan.valid_bytes = end
+            else:
+                scan.stop = f"file ends after {pos} bytes without MCAP footer"
+        except EndOfFile:
+            scan.stop = (f"file ends after {pos} bytes without MCAP footer" if pos == size
+                         else f"record at byte {pos} cut at byte {size}")
+        except _TruncatedError as exc:
+            scan.stop = str(exc)
+        except (McapError, struct.error, UnicodeDecodeError, ValueError, KeyError) as exc:
+            scan.stop = f"corrupt record after byte {pos}: {_reason(exc)}"
+    return scan
 
 
 class _RecoveredMcap:
-    """Messages of scanned (possibly truncated) MCAP files, in timestamp order."""
+    """Messages of scanned (possibly unfinished) MCAP files, in timestamp order."""
 
     def __init__(self, paths: list[Path]) -> None:
-        self.scans = [_McapScanner(p).run() for p in paths]
+        self.scans = [_scan(p) for p in paths]
 
     def topics(self) -> list[TopicSummary]:
         counts: dict[tuple[str, str], int] = {}
         qos: dict[tuple[str, str], tuple[Qos, ...]] = {}
         for scan in self.scans:
-            for _, _, _, _, _, cid in scan.index:
+            for *_, cid in scan.index:
                 ch = scan.channels[cid]
                 counts[(ch.topic, ch.msgtype)] = counts.get((ch.topic, ch.msgtype), 0) + 1
             for ch in scan.channels.values():
@@ -311,23 +216,19 @@ class _RecoveredMcap:
             }
             entries = sorted(
                 e for e in scan.index
-                if e[5] in wanted and (start is None or e[0] >= start) and (stop is None or e[0] < stop)
+                if e[4] in wanted and (start is None or e[0] >= start) and (stop is None or e[0] < stop)
             )
-            cached: tuple[int, bytes] | None = None
+            cache: dict[int, list[Message]] = {}  # the last few spans read (stamps are nearly in order)
             with scan.path.open("rb") as f:
-                for stamp, _order, chunk_no, offset, length, cid in entries:
-                    if chunk_no < 0:
-                        f.seek(offset)
-                        data = f.read(length)
-                    else:
-                        if cached is None or cached[0] != chunk_no:
-                            ck = scan.chunks[chunk_no]
-                            f.seek(ck.offset)
-                            cached = (chunk_no, _decompress(f.read(ck.size), ck.compression,
-                                                            ck.uncompressed_size))
-                        data = cached[1][offset : offset + length]
+                for stamp, _order, span, k, cid in entries:
+                    if span not in cache:
+                        if len(cache) >= 4:
+                            del cache[next(iter(cache))]
+                        begin, end = scan.spans[span]
+                        f.seek(begin)
+                        cache[span] = _span_messages(f.read(end - begin))
                     ch = scan.channels[cid]
-                    yield RawMessage(ch.topic, ch.msgtype, stamp, data)
+                    yield RawMessage(ch.topic, ch.msgtype, stamp, cache[span][k].data)
 
     def describe(self) -> str:
         parts = []

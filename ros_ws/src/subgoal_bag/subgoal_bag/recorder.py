@@ -11,6 +11,9 @@
   time (messages arriving before the first /clock are stamped with the first clock value).
 - Callbacks do no work beyond stamping and enqueueing the bytes (``raw=True``: no deserialization);
   ``writer.ThreadedBagWriter`` writes and bounds what a hard kill can lose (``max_cache_s``).
+- Camera frames: with ``compress_images`` png or jpeg, each ``sensor_msgs/msg/Image`` topic ``T``
+  is stored as ``T/compressed`` (``sensor_msgs/msg/CompressedImage``, ``images.py``), encoded in
+  the writer thread; a frame that is not a valid image is counted as rejected, not stored.
 """
 from __future__ import annotations
 
@@ -23,6 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from .errors import BagError
+from .images import COMPRESSED_TYPE, IMAGE_TYPE, ImageCompressor, ImageFormat, compressed_topic
 from .msgtypes import UnknownMessageTypeError, import_message_type, normalize_type_name
 from .qos import describe, is_weaker_request, qos_from_rclpy, subscription_qos
 from .runtime import ros_node, stop_on_signals
@@ -80,7 +84,10 @@ class Recorder:
     depth: int = 100
     log: Callable[[str], None] = print
     warn: Callable[[str], None] = print
+    images: ImageCompressor | None = None
+    """Store Image topics as CompressedImage (``T/compressed``); None: as received."""
     _subscribed: dict[str, _Subscribed] = field(default_factory=dict)
+    _bag_topics: set[str] = field(default_factory=set)
     _skipped: set[str] = field(default_factory=set)
     received: int = 0  # messages handed to the sink so far
 
@@ -120,13 +127,23 @@ class Recorder:
             self._skipped.add(topic)
             self.warn(f"not recording {topic}: {exc}")
             return
+        bag_topic, bag_type, bag_hash = topic, msgtype, rihs01
+        transform = None
+        if self.images is not None and msgtype == IMAGE_TYPE:
+            bag_topic, bag_type, bag_hash, transform = compressed_topic(topic), COMPRESSED_TYPE, None, self.images
+        if bag_topic in self._bag_topics:
+            self._skipped.add(topic)
+            self.warn(f"not recording {topic}: the bag already has {bag_topic}")
+            return
         key = len(self._subscribed) + len(self._skipped) + 1
-        self.sink.add_topic(key, topic, msgtype, offers, rihs01)
+        self.sink.add_topic(key, bag_topic, bag_type, offers, bag_hash, transform)
+        self._bag_topics.add(bag_topic)
         request = subscription_qos(offers, self.depth)
         sub = self._create(cls, topic, key, request)
         self._subscribed[topic] = _Subscribed(key, msgtype, sub, request)
+        stored = f", stored as {bag_topic} [{bag_type}, {self.images.fmt.value}]" if self.images and transform else ""
         self.log(f"recording {topic} [{msgtype}] offered {describe(offers)}, "
-                 f"subscribed {request.reliability.name.lower()}/{request.durability.name.lower()}")
+                 f"subscribed {request.reliability.name.lower()}/{request.durability.name.lower()}{stored}")
 
     def _create(self, cls: Any, topic: str, key: int, request: Any) -> Any:
         from rclpy.event_handler import SubscriptionEventCallbacks
@@ -189,6 +206,8 @@ class RecordOptions:
     node_name: str = "subgoal_bag_recorder"
     ros_args: tuple[str, ...] = ()
     executor: str = "events"
+    compress_images: ImageFormat = ImageFormat.NONE
+    jpeg_quality: int = 90
 
 
 def _executor(kind: str, context: Any) -> Any:
@@ -238,8 +257,10 @@ def record(opts: RecordOptions) -> int:
         })
         sink = ThreadedBagWriter(writer, opts.max_cache_s, int(opts.max_queue_mb * 2**20),
                                  hold_zero_stamps=sim)
+        images = (None if opts.compress_images is ImageFormat.NONE
+                  else ImageCompressor(opts.compress_images, opts.jpeg_quality))
         rec = Recorder(node, sink, opts.selection, opts.qos_depth,
-                       log=logger.info, warn=logger.warning)
+                       log=logger.info, warn=logger.warning, images=images)
         executor = _executor(opts.executor, node.context)
         executor.add_node(node)
         started = time.monotonic()
@@ -271,6 +292,9 @@ def record(opts: RecordOptions) -> int:
         )
         for topic in sorted(stats.written):
             dropped = stats.dropped.get(topic, 0)
+            rejected = stats.rejected.get(topic, 0)
             logger.info(f"  {topic}: {stats.written[topic]} written"
-                        + (f", {dropped} DROPPED" if dropped else ""))
+                        + (f", {dropped} DROPPED" if dropped else "")
+                        + (f", {rejected} REJECTED (first: {stats.first_rejection.get(topic, '')})"
+                           if rejected else ""))
     return 0

@@ -136,17 +136,74 @@ def test_every_truncation_recovers_a_clean_prefix(tmp_path: Path) -> None:
     assert previous == len(written)
 
 
+def test_every_truncation_of_an_uncompressed_crc_less_file_recovers_a_clean_prefix(tmp_path: Path) -> None:
+    """rosbags' own MCAP writer: uncompressed chunks without CRC, so only the record lengths can
+    tell a cut chunk; a message cut short must never come back partial."""
+    store = get_typestore(Stores.ROS2_JAZZY)
+    w = Writer(tmp_path / "u", version=9, storage_plugin=StoragePlugin.MCAP)
+    w.open()
+    conn = w.add_connection("/status", "std_msgs/msg/String", typestore=store)
+    written = [text(i) * 20 for i in range(400)]  # ~1.1 MB: two chunks
+    for i, data in enumerate(written):
+        w.write(conn, 10 + i, data)
+    w.close()
+    data = (tmp_path / "u" / "u.mcap").read_bytes()
+    (tmp_path / "cut").mkdir()
+    previous = 0
+    for size in [*range(8, len(data), len(data) // 37), len(data) - 1]:
+        (tmp_path / "cut" / "cut.mcap").write_bytes(data[:size])
+        try:
+            with BagReader(tmp_path / "cut" / "cut.mcap") as r:
+                got = [m.data for m in r.messages()]
+        except BagError as exc:
+            assert "cut.mcap" in str(exc)
+            got = []
+        assert got == written[: len(got)], f"not a prefix at {size} bytes"
+        assert len(got) >= previous
+        previous = len(got)
+    assert 0 < previous < len(written) or previous == len(written)
+
+
+def test_a_corrupt_chunk_ends_the_recovery_before_it(tmp_path: Path) -> None:
+    """A flipped byte inside a zstd chunk (CRC mismatch or undecodable): that chunk and everything
+    after it are left out, and the summary says where it stopped."""
+    from mcap.reader import make_reader
+
+    w, written = write_sample(tmp_path / "bag", n=30, flush_every=5)
+    w.close()
+    data = bytearray(w.mcap_path.read_bytes())
+    with w.mcap_path.open("rb") as f:
+        summary = make_reader(f).get_summary()
+    assert summary is not None
+    third = summary.chunk_indexes[2]
+    data[third.chunk_start_offset + third.chunk_length - 5] ^= 0xFF  # inside its compressed records
+    last = summary.chunk_indexes[-1]
+    (tmp_path / "bad").mkdir()  # as a recording killed after its last chunk: no summary, no metadata.yaml
+    (tmp_path / "bad" / "bad.mcap").write_bytes(
+        bytes(data[: last.chunk_start_offset + last.chunk_length + last.message_index_length]))
+    with BagReader(tmp_path / "bad") as r:
+        got = [(m.topic, m.data) for m in r.messages()]
+        assert r.summary.recovered and f"chunk at byte {third.chunk_start_offset} is corrupt" in r.summary.recovered
+    assert got == written[: 1 + 2 * 5]
+
+
 def test_cut_file_of_a_closed_bag_is_recovered(tmp_path: Path) -> None:
     """metadata.yaml present but the MCAP file cut short (e.g. an interrupted copy)."""
+    from mcap.reader import make_reader
+
     w, written = write_sample(tmp_path / "bag", n=30, flush_every=5)
     w.close()
     mcap = tmp_path / "bag" / "bag.mcap"
     data = mcap.read_bytes()
-    mcap.write_bytes(data[: len(data) * 2 // 3])
+    with mcap.open("rb") as f:
+        summary = make_reader(f).get_summary()
+    assert summary is not None and len(summary.chunk_indexes) == 6  # one chunk per flush
+    middle = summary.chunk_indexes[3]
+    mcap.write_bytes(data[: middle.chunk_start_offset + middle.chunk_length // 2])  # cut in the 4th chunk
     with BagReader(tmp_path / "bag") as r:
         assert r.summary.recovered and "cut short" in r.summary.recovered
         got = [(m.topic, m.data) for m in r.messages()]
-    assert 0 < len(got) < len(written) and got == written[: len(got)]
+    assert len(got) == 1 + 3 * 5 and got == written[: len(got)]  # /map, then the first three chunks
 
 
 def test_zstd_chunks_are_recovered(tmp_path: Path) -> None:

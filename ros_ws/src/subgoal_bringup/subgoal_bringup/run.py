@@ -5,7 +5,7 @@
                  [--external NODE ...] [--no-progress]
 
 Claims a free ROS_DOMAIN_ID (loopback-only DDS), builds the scenario's subgoal library on first
-use, starts the recorder (`subgoal-bag record --all --use-sim-time -o <out>/bag`), `sim`,
+use, starts the recorder (`subgoal-bag record --all --use-sim-time --compress-images png -o <out>/bag`), `sim`,
 `driver`, `perception`, `explorer` and `executive`, and watches the run from its own node. The
 run ends when the explorer is `done` (field covered, back at the start) and the executive is
 `done` (or idle with every object at its goal), when a node dies, at `--timeout-s` (wall seconds) or
@@ -122,7 +122,8 @@ def node_specs(opts: RunOptions) -> list[NodeSpec]:
     if opts.bag:
         specs.append(NodeSpec("recorder", "subgoal_bag", "subgoal-bag", {},
                               ("record", "--all", "--use-sim-time", "--drain-s", f"{RECORDER_DRAIN_S:g}",
-                               "-o", str(opts.out / "bag"))))
+                               # camera frames as PNG (lossless): a field3 bag of ~2 GB is ~0.2 GB
+                               "--compress-images", "png", "-o", str(opts.out / "bag"))))
     nodes = [
         # the simulator is the clock source: use_sim_time must stay false there
         NodeSpec("sim", "omni_robot_sim", "sim", {"scenario": opts.scenario_param, "seed": opts.seed,

@@ -29,8 +29,9 @@ def test_node_table(tmp_path: Path) -> None:
     specs = {s.name: s for s in run.node_specs(options(tmp_path))}
     assert list(specs) == ["recorder", "sim", "driver", "perception", "explorer", "executive"]
     # the recorder may take up to a minute after SIGINT for what it has fallen behind on
+    # camera frames stored as PNG CompressedImage (issue 18: a field3 bag <= 300 MB)
     assert specs["recorder"].args == ("record", "--all", "--use-sim-time", "--drain-s", "60",
-                                      "-o", str(tmp_path / "out" / "bag"))
+                                      "--compress-images", "png", "-o", str(tmp_path / "out" / "bag"))
     # the simulator is the clock: it refuses use_sim_time; every other node runs on it
     assert "use_sim_time" not in specs["sim"].params
     assert specs["sim"].params == {"scenario": "field3", "seed": 3, "real_time_factor": 4.0}
