@@ -3,9 +3,10 @@ same objects as the live run.
 
 The run: `subgoal-demo` on field3 with the real sim, driver, perception and recorder; a test double
 in place of the explorer (it sends the driver to three viewpoints facing objects A, C and B, then
-home, then says "done"); no executive. Then `subgoal-bag play BAG --topics /scan /camera/image_raw
-/camera/camera_info /robot_pose /map --clock` feeds a new `perception` process on another domain,
-and its final /objects must name the same objects as the bag's last /objects, at the same poses.
+home, then says "done"); no executive. Then `subgoal-bag play BAG --topics /scan
+/camera/image_raw/compressed /camera/camera_info /robot_pose /map --clock` feeds a new
+`perception` process on another domain, and its final /objects must name the same objects as the
+bag's last /objects, at the same poses.
 """
 from __future__ import annotations
 
@@ -29,7 +30,9 @@ LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability
 # robot poses (map) looking at a face of A, C and B from ~0.5 m (field3), then the start
 VIEWPOINTS = [(0.55, 0.85, math.pi / 2), (1.45, 1.65, math.pi / 2), (1.95, 0.6, math.pi / 2), (0.4, 0.4, 0.0)]
 DWELL_S = 3.0  # sim seconds at each viewpoint
-REPLAYED = ["/scan", "/camera/image_raw", "/camera/camera_info", "/robot_pose", "/map"]
+# the demo records camera frames as PNG CompressedImage (/camera/image_raw/compressed); perception
+# takes those as it takes /camera/image_raw
+REPLAYED = ["/scan", "/camera/image_raw/compressed", "/camera/camera_info", "/robot_pose", "/map"]
 
 
 class FakeExplorer:

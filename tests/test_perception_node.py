@@ -23,7 +23,7 @@ from qr_perception.scenes import Scene, look_at_face
 from qr_perception.synth import SynthObject
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import CameraInfo, Image, LaserScan
+from sensor_msgs.msg import CameraInfo, CompressedImage, Image, LaserScan
 from std_msgs.msg import String
 from subgoal_common.payload import Payload
 from visualization_msgs.msg import MarkerArray
@@ -40,21 +40,23 @@ B = SynthObject(Payload("B", 0, (0.3, 0.3), (0.5, 0.5, 0.0), (0.0, -0.4, 1.57)),
 class Feeder:
     """Publishers on the probe node for every input of the perception node."""
 
-    def __init__(self, probe: Any, scene: Scene) -> None:
+    def __init__(self, probe: Any, scene: Scene, compressed: bool = False) -> None:
         n = probe.node
-        self.probe, self.scene = probe, scene
+        self.probe, self.scene, self.compressed = probe, scene, compressed
         self.map = n.create_publisher(OccupancyGrid, "/map", LATCHED)
         self.info = n.create_publisher(CameraInfo, "/camera/camera_info", qos_profile_sensor_data)
         self.pose = n.create_publisher(PoseStamped, "/robot_pose", RELIABLE)
         self.scan = n.create_publisher(LaserScan, "/scan", qos_profile_sensor_data)
         self.image = n.create_publisher(Image, "/camera/image_raw", qos_profile_sensor_data)
+        # frames as PNG, as a bag recorded with --compress-images png replays them
+        self.png = n.create_publisher(CompressedImage, "/camera/image_raw/compressed", qos_profile_sensor_data)
         self.t = 1000.0
         probe.subscribe("/objects", MarkerArray, LATCHED)
         probe.subscribe("/perception/stats", String, LATCHED)
         probe.subscribe("/perception/candidates", PoseArray, RELIABLE)
 
     def wait_connected(self, timeout: float = 30.0) -> None:
-        pubs = [self.map, self.info, self.pose, self.scan, self.image]
+        pubs = [self.map, self.info, self.pose, self.scan, self.image, self.png]
         self.probe.wait_for(
             lambda: all(p.get_subscription_count() > 0 for p in pubs), timeout, "perception to subscribe to its inputs"
         )
@@ -66,7 +68,7 @@ class Feeder:
         robot: Pose2D,
         image: bool = True,
         scan: LaserScan | None = None,
-        img: Image | None = None,
+        img: Image | CompressedImage | None = None,
         period: float = 0.2,
         keep_stamp: bool = False,
     ) -> float:
@@ -82,7 +84,13 @@ class Feeder:
         time.sleep(0.03)
         self.scan.publish(scan if scan is not None else self.scene.scan(robot, t))
         if image:
-            self.image.publish(img if img is not None else self.scene.image(robot, t))
+            frame = img if img is not None else self.scene.image(robot, t)
+            if self.compressed and isinstance(frame, Image):
+                frame = to_png(frame)
+            if isinstance(frame, CompressedImage):
+                self.png.publish(frame)
+            else:
+                self.image.publish(frame)
         time.sleep(period)
         return t
 
@@ -101,6 +109,16 @@ class Feeder:
             if predicate():
                 return
         raise AssertionError(f"not reached after {max_steps} sensor cycles: {what}; stats {self.stats()}")
+
+
+def to_png(img: Image) -> CompressedImage:
+    """The frame as image_transport's compressed PNG (BGR order inside, format names the original)."""
+    import cv2
+
+    rgb = np.frombuffer(bytes(img.data), np.uint8).reshape(img.height, img.width, 3)
+    ok, buf = cv2.imencode(".png", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))
+    assert ok
+    return CompressedImage(header=img.header, format=f"{img.encoding}; png compressed bgr8", data=buf.tobytes())
 
 
 def stat(f: Feeder, *path: str) -> Any:
@@ -214,6 +232,27 @@ def test_hostile_inputs_are_counted_and_the_node_keeps_working(launch: Any, prob
     f.run_until(look_at_face(A, 0, 0.5), lambda: [o.id for o in f.objects()] == ["A"], "A recognized after all that")
     assert node.alive()
     assert node.stop() == 0
+    assert "Traceback" not in node.log_path.read_text()
+
+
+def test_compressed_frames_are_recognized_as_raw_ones_are(launch: Any, probe: Any) -> None:
+    """/camera/image_raw/compressed (PNG) gives the same object and pose; an undecodable frame is
+    counted and the node keeps working."""
+    node = launch("qr_perception", "perception", params={"publish_rate_hz": 10.0})
+    f = Feeder(probe, Scene([A], seed=3), compressed=True)
+    f.wait_connected()
+    view = look_at_face(A, 0, 0.55, 10.0)
+    garbage = CompressedImage(format="rgb8; png compressed bgr8", data=b"\x89PNG not really")
+    f.run_until(view, lambda: stat(f, "bad_images", "decode") >= 1, "undecodable frame counted", img=garbage,
+                max_steps=20)
+    f.run_until(view, lambda: [o.id for o in f.objects()] == ["A"], "A recognized from PNG frames")
+    for _ in range(3):
+        f.step(view)
+    (a,) = f.objects()
+    assert math.hypot(a.pose.x - A.pose.x, a.pose.y - A.pose.y) <= 0.02
+    assert math.degrees(abs(angle_diff(a.pose.yaw, A.pose.yaw))) <= 2.0
+    assert stat(f, "decoded") >= 1 and node.alive()
+    assert node.stop(signal.SIGTERM) == 0
     assert "Traceback" not in node.log_path.read_text()
 
 
