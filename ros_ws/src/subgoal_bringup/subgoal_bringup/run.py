@@ -5,7 +5,7 @@
                  [--external NODE ...] [--no-progress]
 
 Claims a free ROS_DOMAIN_ID (loopback-only DDS), builds the scenario's subgoal library on first
-use, starts the recorder (`subgoal-bag record --all --use-sim-time -o <out>/bag`), `sim`,
+use, starts the recorder (`subgoal-bag record --all --use-sim-time --compress-images png -o <out>/bag`), `sim`,
 `driver`, `perception`, `explorer` and `executive`, and watches the run from its own node. The
 run ends when the explorer is `done` (field covered, back at the start) and the executive is
 `done` (or idle with every object at its goal), when a node dies, at `--timeout-s` (wall seconds) or
@@ -35,6 +35,8 @@ from pathlib import Path
 from types import FrameType
 from typing import Any
 
+from subgoal_common.cliargs import OneLineParser
+from subgoal_common.cliargs import seed as seed_arg
 from subgoal_common.scenario import Scenario, ScenarioError, load_scenario
 from subgoal_evaluation.summary import executive_finished
 from subgoal_planner.core.library import LibraryError
@@ -79,7 +81,7 @@ def _non_negative(text: str) -> float:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog=PROG, description="Run the whole node graph on one scenario and evaluate it.")
+    p = OneLineParser(prog=PROG, description="Run the whole node graph on one scenario and evaluate it.")
     p.add_argument("--scenario", default="field3", help="built-in scenario name or YAML path (default field3)")
     p.add_argument("--out", type=Path, help="output directory (default runs/<UTC timestamp> in the repository)")
     p.add_argument("--library", type=Path,
@@ -87,7 +89,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--timeout-s", type=_positive, default=300.0, help="wall seconds before giving up (default 300)")
     p.add_argument("--real-time-factor", type=_non_negative, default=0.0,
                    help="sim speed / wall speed for the simulator; 0 = as fast as possible (default)")
-    p.add_argument("--seed", type=int, default=1,
+    p.add_argument("--seed", type=seed_arg, default=1,
                    help="seed of the simulator (odometry drift, sensor noise) and the executive (random actions "
                         "between intermediate goals), default 1")
     p.add_argument("--no-bag", action="store_true", help="do not record a bag")
@@ -122,7 +124,8 @@ def node_specs(opts: RunOptions) -> list[NodeSpec]:
     if opts.bag:
         specs.append(NodeSpec("recorder", "subgoal_bag", "subgoal-bag", {},
                               ("record", "--all", "--use-sim-time", "--drain-s", f"{RECORDER_DRAIN_S:g}",
-                               "-o", str(opts.out / "bag"))))
+                               # camera frames as PNG (lossless): a field3 bag of ~2 GB is ~0.2 GB
+                               "--compress-images", "png", "-o", str(opts.out / "bag"))))
     nodes = [
         # the simulator is the clock source: use_sim_time must stay false there
         NodeSpec("sim", "omni_robot_sim", "sim", {"scenario": opts.scenario_param, "seed": opts.seed,

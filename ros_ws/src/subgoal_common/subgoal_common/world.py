@@ -18,7 +18,7 @@ import numpy as np
 from .cspace import CSpace, Footprint, GridSpec, footprint_hits_any
 from .geometry import BoolArray, FloatArray, compose, inverse, rect_corners, wrap_angle
 from .gridsearch import astar, connected, shortcut
-from .scenario import Scenario, ScenarioError
+from .scenario import Scenario, ScenarioError, default_clearance
 
 POSE_TOL = 1e-6
 
@@ -104,7 +104,7 @@ class PlannerConfig:
     paths: bool = True  # False: feasibility only (exact, by the connectivity floods), no path, length 0
 
     def resolved_clearance(self, cell: float) -> float:
-        return cell * (math.sqrt(2.0) / 2.0 + 0.05) if self.clearance is None else self.clearance
+        return default_clearance(cell) if self.clearance is None else self.clearance
 
 
 def occupancy_from_scenario(scen: Scenario) -> BoolArray:
@@ -155,6 +155,7 @@ class World:
         self._mask_cache: OrderedDict[tuple[int, bytes], tuple[BoolArray, BoolArray]] = OrderedDict()
         self._placeable: dict[tuple[int, int], FloatArray] = {}
         self.queries = 0
+        self.mask_cache_size = 16  # states whose masks are kept (a search over many states may raise it)
 
     @classmethod
     def from_scenario(cls, scen: Scenario, config: PlannerConfig | None = None, check: bool = True) -> World:
@@ -256,7 +257,7 @@ class World:
             sizes = np.concatenate([sizes, extra.sizes])
         masks = self.disk.masks(poses, sizes) if which < 0 else self.carry[which].masks(poses, sizes)
         self._mask_cache[key] = masks
-        if len(self._mask_cache) > 16:
+        if len(self._mask_cache) > self.mask_cache_size:
             self._mask_cache.popitem(last=False)
         return masks
 
