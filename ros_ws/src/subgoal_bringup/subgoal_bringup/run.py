@@ -5,7 +5,7 @@
                  [--external NODE ...] [--sim-param NAME=VALUE ...] [--no-progress]
 
 Claims a free ROS_DOMAIN_ID (loopback-only DDS), builds the scenario's subgoal library on first
-use, starts the recorder (`subgoal-bag record --all --use-sim-time -o <out>/bag`), `sim`,
+use, starts the recorder (`subgoal-bag record --all --use-sim-time --compress-images png -o <out>/bag`), `sim`,
 `driver`, `perception`, `explorer` and `executive`, and watches the run from its own node. The
 run ends when the explorer is `done` (field covered, back at the start) and the executive is
 `done` (or idle with every object at its goal), when a node dies, at `--timeout-s` (wall seconds) or
@@ -167,7 +167,8 @@ def node_specs(opts: RunOptions) -> list[NodeSpec]:
     if opts.bag:
         specs.append(NodeSpec("recorder", "subgoal_bag", "subgoal-bag", {},
                               ("record", "--all", "--use-sim-time", "--drain-s", f"{RECORDER_DRAIN_S:g}",
-                               "-o", str(opts.out / "bag"))))
+                               # camera frames as PNG (lossless): a field3 bag of ~2 GB is ~0.2 GB
+                               "--compress-images", "png", "-o", str(opts.out / "bag"))))
     nodes = [
         # the simulator is the clock source: use_sim_time must stay false there
         NodeSpec("sim", "omni_robot_sim", "sim", {**_sim_values(opts.sim_params), "scenario": opts.scenario_param,
