@@ -11,7 +11,9 @@ What it measures (field3, --states series per goal set, 4 goal sets: 8,000 serie
   scaling   the same build on a running local cluster of 1 and of 2 workers (start-up excluded)
   overhead  no-op tasks shaped like a chunk's (same arguments) on 2 workers: scheduling cost per
             task, and per series at the default chunk size
-  profile   --profile-series series in this process under cProfile: ms per series, top functions
+  profile   --profile-series series in this process: wall and CPU ms per series (CPU time does not
+            depend on what else runs on the machine), the CPU ms per series of --today's code, then
+            under cProfile: the top functions
 
 Run it alone on the machine (the heavy lock): the wall times need both cores.
 """
@@ -51,6 +53,38 @@ print(json.dumps({{"wall_s": time.perf_counter() - t0, "data_sha256": lib.header
 """
 
 
+CPU_PER_SERIES = """
+import json, time
+from subgoal_common.scenario import load_scenario
+from subgoal_common.world import PlannerConfig
+from subgoal_planner.core.library import _build_chunk, goal_sets
+scen = load_scenario("field3")
+sj = json.dumps(scen.to_dict(), sort_keys=True)
+sets = goal_sets(scen)
+pc = PlannerConfig(paths=False)
+_build_chunk((sj, pc, {seed}, 3, sets[3], [0], 20_000))
+c0 = time.process_time()
+for si, ids in enumerate(sets):
+    _build_chunk((sj, pc, {seed}, si, ids, list(range({per_set})), 20_000))
+print(json.dumps({{"cpu_ms_per_series": 1e3 * (time.process_time() - c0) / ({per_set} * len(sets))}}))
+"""
+
+
+def _run_old(rev: str, code: str) -> dict[str, Any]:
+    """Run `code` on the code base of git revision `rev` (git archive into a temporary directory)."""
+    with tempfile.TemporaryDirectory() as tmp:
+        blob = subprocess.run(["git", "-C", str(ROOT), "archive", rev, "ros_ws/src"], capture_output=True,
+                              check=True).stdout
+        with tarfile.open(fileobj=io.BytesIO(blob)) as tar:
+            tar.extractall(tmp, filter="data")
+        src = Path(tmp) / "ros_ws" / "src"
+        env = {**os.environ, "PYTHONPATH": os.pathsep.join(str(p) for p in sorted(src.iterdir()) if p.is_dir())}
+        out = subprocess.run([sys.executable, "-c", code], env=env, cwd=tmp, capture_output=True, text=True,
+                             check=True)
+    doc: dict[str, Any] = json.loads(out.stdout.strip().splitlines()[-1])
+    return doc
+
+
 def bench_local(states: int, seed: int) -> dict[str, Any]:
     t0 = time.perf_counter()
     lib = build_library(load_scenario("field3"), states, seed, cluster=ClusterConfig())
@@ -60,16 +94,7 @@ def bench_local(states: int, seed: int) -> dict[str, Any]:
 
 
 def bench_today(rev: str, states: int, seed: int) -> dict[str, Any]:
-    with tempfile.TemporaryDirectory() as tmp:
-        blob = subprocess.run(["git", "-C", str(ROOT), "archive", rev, "ros_ws/src"], capture_output=True,
-                              check=True).stdout
-        with tarfile.open(fileobj=io.BytesIO(blob)) as tar:
-            tar.extractall(tmp, filter="data")
-        src = Path(tmp) / "ros_ws" / "src"
-        env = {**os.environ, "PYTHONPATH": os.pathsep.join(str(p) for p in sorted(src.iterdir()) if p.is_dir())}
-        out = subprocess.run([sys.executable, "-c", TODAY.format(states=states, seed=seed)], env=env, cwd=tmp,
-                             capture_output=True, text=True, check=True)
-    doc = json.loads(out.stdout.strip().splitlines()[-1])
+    doc = _run_old(rev, TODAY.format(states=states, seed=seed))
     return {"rev": rev, "wall_s": round(doc["wall_s"], 1), "data_sha256": doc["data_sha256"]}
 
 
@@ -109,17 +134,18 @@ def bench_overhead(tasks: int) -> dict[str, Any]:
             "ms_per_series_at_chunk_25": round(1e3 * dt / tasks / CHUNK, 3)}
 
 
-def bench_profile(series: int, seed: int) -> dict[str, Any]:
+def bench_profile(series: int, seed: int, rev: str) -> dict[str, Any]:
     scen = load_scenario("field3")
     sj = json.dumps(scen.to_dict(), sort_keys=True)
     sets = goal_sets(scen)
     pc = PlannerConfig(paths=False)
     _build_chunk((sj, pc, seed, 3, sets[3], [0], 20_000))  # World, numba and template caches
     per_set = max(1, series // len(sets))
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     for si, ids in enumerate(sets):
         _build_chunk((sj, pc, seed, si, ids, list(range(per_set)), 20_000))
     plain = (time.perf_counter() - t0) / (per_set * len(sets))
+    cpu = (time.process_time() - c0) / (per_set * len(sets))
     prof = cProfile.Profile()
     prof.enable()
     for si, ids in enumerate(sets):
@@ -127,7 +153,9 @@ def bench_profile(series: int, seed: int) -> dict[str, Any]:
     prof.disable()
     text = io.StringIO()
     pstats.Stats(prof, stream=text).sort_stats("tottime").print_stats(12)
+    old = _run_old(rev, CPU_PER_SERIES.format(seed=seed, per_set=per_set))
     return {"series": per_set * len(sets), "ms_per_series_one_process": round(1e3 * plain, 2),
+            "cpu_ms_per_series": round(1e3 * cpu, 2), f"cpu_ms_per_series_{rev}": round(old["cpu_ms_per_series"], 2),
             "top_tottime": [line.strip() for line in text.getvalue().splitlines() if "(" in line][:12]}
 
 
@@ -140,7 +168,8 @@ def main() -> int:
     p.add_argument("--tasks", type=int, default=2000, help="no-op tasks for the overhead")
     p.add_argument("--profile-series", type=int, default=200)
     ns = p.parse_args()
-    out: dict[str, Any] = {"cpus": ClusterConfig().local_workers(), "series": 4 * ns.states, "seed": ns.seed}
+    out: dict[str, Any] = {"cpus": ClusterConfig().local_workers(), "series": 4 * ns.states, "seed": ns.seed,
+                           "load_average_at_start": os.getloadavg()[0]}
     steps = ["local", "today", "scaling", "overhead", "profile"] if ns.what == "all" else [ns.what]
     for step in steps:
         if step == "local":
@@ -152,8 +181,10 @@ def main() -> int:
         elif step == "overhead":
             out["overhead"] = bench_overhead(ns.tasks)
         else:
-            out["profile"] = bench_profile(ns.profile_series, ns.seed)
+            out["profile"] = bench_profile(ns.profile_series, ns.seed, ns.today)
         print(json.dumps({step: out[step]}, indent=2), flush=True)
+    out["load_average_at_end"] = os.getloadavg()[0]
+    print(f"load average: {out['load_average_at_start']:.1f} at the start, {out['load_average_at_end']:.1f} at the end")
     if "local" in out and "today" in out:
         out["same_data_as_today"] = out["local"]["data_sha256"] == out["today"]["data_sha256"]
         print(f"same data as {ns.today}: {out['same_data_as_today']}")
