@@ -2,6 +2,7 @@
 
     flock /tmp/heavy.lock .venv/bin/python benchmarks/bench_dask.py all --today b5f7114
     flock /tmp/heavy.lock .venv/bin/python benchmarks/bench_dask.py local      # the default build only
+    flock /tmp/heavy.lock .venv/bin/python benchmarks/bench_dask.py scaling overhead profile --states 250
 
 What it measures (field3, --states series per goal set, 4 goal sets: 8,000 series by default):
   local     `build_library` as `subgoal-library build` runs it: a local cluster sized to the machine,
@@ -161,7 +162,7 @@ def bench_profile(series: int, seed: int, rev: str) -> dict[str, Any]:
 
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("what", choices=["local", "today", "scaling", "overhead", "profile", "all"])
+    p.add_argument("what", nargs="+", choices=["local", "today", "scaling", "overhead", "profile", "all"])
     p.add_argument("--states", type=int, default=2000, help="initial states per goal set (4 goal sets)")
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--today", default="b5f7114", help="git revision of the build before Dask")
@@ -170,7 +171,7 @@ def main() -> int:
     ns = p.parse_args()
     out: dict[str, Any] = {"cpus": ClusterConfig().local_workers(), "series": 4 * ns.states, "seed": ns.seed,
                            "load_average_at_start": os.getloadavg()[0]}
-    steps = ["local", "today", "scaling", "overhead", "profile"] if ns.what == "all" else [ns.what]
+    steps = ["local", "today", "scaling", "overhead", "profile"] if "all" in ns.what else ns.what
     for step in steps:
         if step == "local":
             out["local"] = bench_local(ns.states, ns.seed)
