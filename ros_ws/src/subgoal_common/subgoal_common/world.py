@@ -275,11 +275,11 @@ class World:
         return self._plan(self.carry[i], free, rot, start, goal, smooth,
                           lambda: self._corners(state, exclude=i, extra=extra))
 
-    def _smoothed(self, which: int, plan: PathPlan, state: FloatArray) -> PathPlan:
+    def _smoothed(self, which: int, plan: PathPlan, state: FloatArray, extra: Obstacles | None = None) -> PathPlan:
         """`plan` shortened by line-of-sight shortcuts (done only for transfers that happen)."""
         if not self.config.smooth or plan.layers is None or len(plan.poses) <= 2:
             return plan
-        free, _ = self._masks(which, state)
+        free, _ = self._masks(which, state, extra)
         keep = shortcut(free, np.ascontiguousarray(plan.poses[:, :2]), plan.layers, self.grid.cell,
                         self.clearance - 0.05 * self.grid.cell)
         poses = plan.poses[keep]
@@ -445,23 +445,28 @@ class World:
         return PathPlan(PlanStatus.OK, poses, _polyline_length(poses), layers)
 
     # --- the action ------------------------------------------------------------------------------
-    def transfer(self, state: FloatArray, robot: FloatArray, i: int, target: FloatArray) -> Transfer:
-        """Carry object i to target: empty path to its holding pose, loaded path to the target."""
+    def transfer(self, state: FloatArray, robot: FloatArray, i: int, target: FloatArray,
+                 extra: Obstacles | None = None) -> Transfer:
+        """Carry object i to target: empty path to its holding pose, loaded path to the target.
+
+        `extra`: rectangles that block both paths and the target besides the objects of `state`, e.g.
+        what the robot's sensors show of objects not recognized yet (issue 17: on a ring of objects the
+        transfers planned without them ran into them; a target where one stands is BLOCKED)."""
         if same_config(state[i], target):
             return Transfer(TransferStatus.NOOP, state, robot)
         hold = self.holding_pose(i, state[i])
         dest = self.holding_pose(i, target)
-        free, rot = self._masks(i, state)
-        if self._connect(self.carry[i], free, rot, dest, lambda: self._corners(state, exclude=i)) is None:
+        free, rot = self._masks(i, state, extra)
+        if self._connect(self.carry[i], free, rot, dest, lambda: self._corners(state, exclude=i, extra=extra)) is None:
             return Transfer(TransferStatus.BLOCKED, state, robot, loaded=PathPlan(PlanStatus.GOAL_BLOCKED))
-        empty = self.plan_empty(robot, hold, state, smooth=False)
+        empty = self.plan_empty(robot, hold, state, smooth=False, extra=extra)
         if not empty.ok:
             return Transfer(TransferStatus.UNREACHABLE, state, robot, empty=empty)
-        loaded = self.plan_carry(i, hold, dest, state, smooth=False)
+        loaded = self.plan_carry(i, hold, dest, state, smooth=False, extra=extra)
         if not loaded.ok:
             return Transfer(TransferStatus.BLOCKED, state, robot, empty=empty, loaded=loaded)
-        empty = self._smoothed(-1, empty, state)
-        loaded = self._smoothed(i, loaded, state)
+        empty = self._smoothed(-1, empty, state, extra)
+        loaded = self._smoothed(i, loaded, state, extra)
         new_state = state.copy()
         new_state[i] = target
         return Transfer(TransferStatus.DONE, new_state, dest, empty.length + loaded.length, empty, loaded)

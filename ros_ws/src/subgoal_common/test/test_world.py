@@ -239,3 +239,27 @@ def test_an_object_set_down_in_the_door_cuts_the_free_space_and_one_beside_it_do
     assert world.cuts_free_space(state, 0, np.array([1.0, 0.8, 0.0]), robot)  # in the 0.4 m door
     assert not world.cuts_free_space(state, 0, np.array([0.5, 0.5, 0.0]), robot)
     assert not world.cuts_free_space(state, 0, np.array([1.6, 0.3, 0.0]), robot)
+
+
+def test_a_transfer_plans_around_extra_obstacles_and_refuses_a_target_they_take() -> None:
+    """Issue 17: what the sensors show of objects not recognized yet (here B, unknown to a World of A
+    alone) blocks the transfer's paths and its target, as the objects of the state do."""
+    from subgoal_common.scenario import load_scenario
+
+    scen = load_scenario("ring4")
+    world = World.from_scenario(scen).subset([0])  # only A recognized
+    a, b = scen.objects[0], scen.objects[1]
+    state = np.array([a.start])
+    robot = np.array(scen.robot_start)
+    b_seen = Obstacles(np.array([b.start]), np.array([b.size]))
+    # A's goal is where B stands: feasible for a World that does not know B, blocked with B seen
+    assert world.transfer(state, robot, 0, np.array(a.goal)).status is TransferStatus.DONE
+    assert world.transfer(state, robot, 0, np.array(a.goal), extra=b_seen).status is TransferStatus.BLOCKED
+    # elsewhere the paths keep the clearance from B
+    target = np.array([2.625, 2.325, -math.pi / 2])
+    tr = world.transfer(state, robot, 0, target, extra=b_seen)
+    assert tr.status is TransferStatus.DONE and tr.loaded is not None
+    both = World.from_scenario(scen).subset([0, 1])
+    known = both.transfer(np.array([a.start, b.start]), robot, 0, target)
+    assert known.status is TransferStatus.DONE
+    assert tr.distance == pytest.approx(known.distance, rel=1e-6)  # B as an extra rectangle = B known
