@@ -13,9 +13,10 @@ robot back at its start), the objects' final position and angle errors against t
         [--first-seed 1] [--real-time-factor 4] [--timeout-s 600] [--lock /tmp/heavy.lock]
         [--json runs/bench_noise.json] [--png docs/images/bench_noise.png] [--library FILE]
 
-With `--lock FILE` every run holds an exclusive flock on FILE while it runs (other heavy jobs
-of the machine run between two runs, never beside one). Prints a Markdown table (the results
-doc's "Noise" section).
+`--from-json FILE` makes the table and the figure from the runs a (possibly interrupted) benchmark
+wrote, without running anything. With `--lock FILE` every run holds an exclusive flock on FILE
+while it runs (other heavy jobs of the machine run between two runs, never beside one). Prints a
+Markdown table (the results doc's "Noise" section).
 """
 from __future__ import annotations
 
@@ -183,7 +184,20 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--lock", type=Path, help="hold an exclusive flock on this file during each run")
     p.add_argument("--json", type=Path, help="write the runs here")
     p.add_argument("--png", type=Path, help="write the figure here")
+    p.add_argument("--from-json", type=Path, help="no runs: the table and figure of the runs in this --json file")
     a = p.parse_args(argv)
+    if a.from_json is not None:
+        try:
+            doc = json.loads(a.from_json.read_text())
+            done = [RunResult(**r) for r in doc["runs"]]
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            print(f"bench_noise: error: --from-json {a.from_json}: {exc}", file=sys.stderr)
+            return 2
+        print(table(done))
+        if a.png:
+            plot(done, a.png, str(doc.get("scenario", a.scenario)))
+            print(f"figure: {a.png}")
+        return 0
     if a.seeds < 1:
         p.error(f"--seeds {a.seeds}: must be >= 1")
     if any(not (s >= 0 and math.isfinite(s)) for s in a.scales):
