@@ -184,6 +184,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--lock", type=Path, help="hold an exclusive flock on this file during each run")
     p.add_argument("--json", type=Path, help="write the runs here")
     p.add_argument("--png", type=Path, help="write the figure here")
+    p.add_argument("--out", type=Path, help="keep every run's directory (summary, logs) under this one (default: "
+                   "a temporary directory, removed)")
     p.add_argument("--from-json", type=Path, help="no runs: the table and figure of the runs in this --json file")
     a = p.parse_args(argv)
     if a.from_json is not None:
@@ -209,11 +211,12 @@ def main(argv: list[str] | None = None) -> int:
 
     jobs = [(scale, a.first_seed + k) for scale in a.scales for k in range(a.seeds)]
     results: list[RunResult] = []
-    with tempfile.TemporaryDirectory(prefix="bench_noise_") as tmp, tqdm(total=len(jobs), unit="run") as bar:
-        for n, (scale, seed) in enumerate(jobs):
+    with tempfile.TemporaryDirectory(prefix="bench_noise_") as scratch, tqdm(total=len(jobs), unit="run") as bar:
+        tmp = str(a.out) if a.out is not None else scratch
+        for scale, seed in jobs:
             bar.set_description(f"{scale:g}x seed {seed}")
             with held(a.lock):
-                r = run_once(a.scenario, scale, seed, Path(tmp) / f"run{n}", a.library, a.timeout_s,
+                r = run_once(a.scenario, scale, seed, Path(tmp) / f"{scale:g}x_seed{seed}", a.library, a.timeout_s,
                              a.real_time_factor)
             results.append(r)
             verdict = "SUCCESS" if r.success else "FAILED"
