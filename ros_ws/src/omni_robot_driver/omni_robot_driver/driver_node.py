@@ -174,6 +174,8 @@ class DriverNode(Node):
     # ------------------------------------------------------------------ outputs
     def _emit(self, out: Output) -> None:
         now = self._now_ns()
+        if out.statuses:  # a goal started or ended: on disk before its commander hears of it
+            self._save_state()
         if out.cmd is not None:
             self._pub_cmd.publish(conv.twist_msg(out.cmd, now))
         if out.path is not None:
@@ -189,8 +191,6 @@ class DriverNode(Node):
             self.get_logger().info(line)
         for kind, text in out.warnings:
             self._warn(kind, text)
-        if out.statuses:  # a goal started or ended: on disk before anyone hears of it
-            self._save_state()
 
     # ------------------------------------------------------------------ inputs
     def _on_odom(self, msg: Odometry) -> None:
