@@ -209,7 +209,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     from tqdm import tqdm
 
-    jobs = [(scale, a.first_seed + k) for scale in a.scales for k in range(a.seeds)]
+    # seed by seed, every scale each time: a benchmark cut short still has every scale
+    jobs = [(scale, a.first_seed + k) for k in range(a.seeds) for scale in a.scales]
     results: list[RunResult] = []
     with tempfile.TemporaryDirectory(prefix="bench_noise_") as scratch, tqdm(total=len(jobs), unit="run") as bar:
         tmp = str(a.out) if a.out is not None else scratch
