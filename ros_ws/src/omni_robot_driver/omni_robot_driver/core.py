@@ -64,6 +64,7 @@ UNKNOWN_LIFT_MARGIN = 0.15  # m: layer points this close to an object as believe
 CLUSTER_MIN = 3  # an unknown obstacle on the path needs returns with this many others ...
 CLUSTER_RADIUS = 0.05  # m ... this close, in the same scan
 PATH_CHECK_STEP = 0.05  # m between the path poses checked against a new scan's unknown obstacles
+RESTART_LOAD_WAIT_NS = 20_000_000_000  # a restarted driver's goal waits this long (sim) for its load's footprint
 MAX_STALL_REPLANS = 3  # replans of one goal after stalls (the first always; later ones when the laser shows more)
 
 ALREADY_CARRYING = "refused: already carrying object "  # the simulator's refusal of a second lift
@@ -228,6 +229,7 @@ class DriverCore:
         self._unknown_ns = np.zeros(0, dtype=np.int64)  # ... and when each was seen
         self.now_ns = 0
         self._twist = (0.0, 0.0, 0.0)  # measured body velocity of the newest odometry
+        self._load_wait_until = 0  # a restart with a load: its goal waits for /objects until then (ns)
 
     # ------------------------------------------------------------------ restart
     def snapshot(self) -> dict[str, Any]:
@@ -287,12 +289,21 @@ class DriverCore:
         out = Output()
         if carried is not None:
             self.book.lifted(carried)
+            self._load_wait_until = now_ns + RESTART_LOAD_WAIT_NS
             out.log.append(f"restarted carrying object {carried}: planning with its footprint")
         active = goals["active"]
         if active is not None:
             out.merge(self.on_goal(active, now_ns))
             out.log.append(f"restarted with goal {active.stamp} in flight: driving on to it")
         return out
+
+    def _awaiting_load(self, now_ns: int) -> bool:
+        """After a restart with a load: its footprint comes with /objects and a World built with it; a
+        goal planned before (a planner of the map alone) would be refused as carrying an unknown load."""
+        carried = self.book.carried
+        if carried is None or now_ns >= self._load_wait_until:
+            return False
+        return carried not in self.book.perceived or self.planner is None or carried not in self.planner.index
 
     # ------------------------------------------------------------------ map and world
     def set_map(self, grid: MapGrid) -> None:
@@ -624,7 +635,7 @@ class DriverCore:
         pose = self.pose()
         stamp = self.pose_stamp()
         if act.follower is None:  # waiting for the map / planner / odometry
-            if self.planner is None or pose is None:
+            if self.planner is None or pose is None or self._awaiting_load(now_ns):
                 return Output()
             self._world_fresh = False
             return self._plan_active(initial=True)

@@ -328,6 +328,9 @@ def test_a_driver_killed_while_carrying_goes_on_from_its_state(loops: list[Close
     core.set_map(MapGrid(loop.world.occupancy() > 50, scen.cell))
     loop._take(core.restore(state, loop.world.time_ns))
     assert core.book.carried == "A" and core.active is not None and core.active.goal.stamp == stamp
+    loop.build_world()  # a planner of the map alone, before /objects: the goal waits for A's footprint
+    loop.run_for(1.0)
+    assert loop.last_status(stamp).state is GoalState.ACTIVE  # type: ignore[union-attr]
     loop.set_objects([o.id for o in scen.objects])
     loop.build_world()
     assert loop.truth_error()[0] < 0.03
