@@ -28,6 +28,7 @@ from subgoal_planner.executive import (
     PublishState,
     RequestCancel,
     RequestLift,
+    SaveLibrary,
     SendGoal,
     goal_key,
     params_from,
@@ -48,6 +49,7 @@ class Record:
     markers: int = 0
     lift_calls: list[bool] = field(default_factory=list)
     goals: list[SendGoal] = field(default_factory=list)
+    saves: list[int] = field(default_factory=list)
 
     def kinds(self) -> list[str]:
         return [e["type"] for e in self.events]
@@ -118,6 +120,8 @@ class FakeRobot:
                 self.rec.states.append(c.doc)
             elif isinstance(c, Markers):
                 self.rec.markers += 1
+            elif isinstance(c, SaveLibrary):
+                self.rec.saves.append(c.series)
 
     def state(self) -> dict[str, Any]:
         return self.rec.states[-1] if self.rec.states else {}

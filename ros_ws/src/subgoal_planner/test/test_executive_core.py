@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from executive_fake import CARRY_S, FakeRobot
 from subgoal_common.scenario import load_scenario
-from subgoal_planner.core.library import build_library
+from subgoal_planner.core.library import LibraryError, SeriesRecord, build_library, load_library
 from subgoal_planner.executive import (
     DEFAULTS,
     PARAM_DOCS,
@@ -254,3 +254,56 @@ def test_goals_are_sent_only_while_the_driver_is_there(library: Path) -> None:
     assert len(fake.rec.goals) == n
     # one warning while waiting, throttled: 5 s of ticks give it once
     assert sum("waiting for the driver" in t for t in texts) == 1
+
+
+def _without_full_set(library: Path, out: Path) -> Path:
+    """The library without its series for the whole set {A, B, C}."""
+    lib = load_library(library)
+    k = list(lib.sets).index("A+B+C")
+    del lib.sets["A+B+C"]
+    del lib.header["sets"][k]
+    lib.save(out)
+    return out
+
+
+def test_a_set_the_library_lacks_is_planned_online_added_and_followed(library: Path, tmp_path: Path) -> None:
+    path = _without_full_set(library, tmp_path / "partial.npz")
+    # a budget for a loaded test machine: what is tested is the use of the plan, not its speed
+    # (benchmarks/bench_online.py measures that)
+    fake = FakeRobot("field3", ["A", "B", "C"], path, plan_budget_s=30.0)
+    fake.run_until(lambda: fake.all_at_goal("ABC"), 600, "all objects at their goals")
+    planned = fake.rec.of("planned")
+    assert len(planned) == 1 and planned[0]["goal_set"] == ["A", "B", "C"] and planned[0]["transfers"] >= 3
+    assert planned[0]["status"] in ("optimal", "feasible")
+    assert fake.rec.saves  # the node writes the grown library
+    assert "A+B+C" in fake.core.library.sets if fake.core.library else False
+    lib_sel = [e for e in fake.rec.of("selected") if e["kind"] == "library" and e["goal_set"] == ["A", "B", "C"]]
+    assert lib_sel and lib_sel[0]["series"] == planned[0]["series"]
+    assert all(e["ok"] for e in fake.rec.of("task_done"))
+
+
+def test_without_online_planning_a_missing_set_goes_straight(library: Path, tmp_path: Path) -> None:
+    path = _without_full_set(library, tmp_path / "partial.npz")
+    fake = FakeRobot("field3", ["A", "B", "C"], path, plan_online=False)
+    fake.run_until(lambda: fake.all_at_goal("ABC"), 600, "all objects at their goals")
+    assert not fake.rec.of("planned") and not fake.rec.saves
+
+
+def test_a_series_added_to_a_library_survives_save_and_load(library: Path, tmp_path: Path) -> None:
+    lib = load_library(library)
+    before = lib.sets["A+B"].n_series
+    scen = load_scenario("field3")
+    goal = np.array([o.goal for o in scen.objects if o.id in "AB"])
+    start = goal + np.array([0.5, 0.0, 0.0])
+    rec = SeriesRecord(initial=start, states=np.stack([start, goal]), allowed=np.ones((2, 2), bool),
+                       task=np.array([0, 1]), steps=2, ok=True)
+    sid = lib.add_series(("A", "B"), rec)
+    assert sid == before
+    lib.save(tmp_path / "grown.npz")
+    again = load_library(tmp_path / "grown.npz", scen)
+    assert again.sets["A+B"].n_series == before + 1
+    sel = again.select(("A", "B"), start)
+    assert sel.series_id == sid and sel.distance == pytest.approx(0.0)
+    assert again.header["sets"][list(again.sets).index("A+B")]["planned"] == 1
+    with pytest.raises(LibraryError, match="not in the library's order"):
+        lib.add_series(("B", "A"), rec)

@@ -252,6 +252,39 @@ class Library:
             out.append(Selection(canon, s, m, d, series.states[m:], series))
         return out
 
+    def add_series(self, ids: Sequence[str], record: SeriesRecord, source: str = "planned") -> int:
+        """Append one series for goal set `ids` (a new set if the library has none for it); returns its
+        series id. The executive grows its library this way with series it planned at run time."""
+        order = self.header["objects"]
+        canon = tuple(sorted(ids, key=order.index))
+        if canon != tuple(ids):
+            raise LibraryError(f"objects {list(ids)} are not in the library's order {order}")
+        key = set_key(canon)
+        n = len(canon)
+        gs = self.sets.get(key)
+        if gs is None:
+            gs = GoalSetSeries(ids=canon, initial=np.zeros((0, n, 3)), offsets=np.zeros(1, np.int64),
+                               states=np.zeros((0, n, 3)), allowed=np.zeros((0, n), bool), task=np.zeros(0, np.int64),
+                               steps=np.zeros(0, np.int64), ok=np.zeros(0, bool),
+                               rho=float(self.header.get("rho", DEFAULT_RHO)))
+            self.sets[key] = gs
+            self.header["sets"].append({"ids": list(canon), "series": 0, "failed": 0, "intermediate_goals": 0})
+        info = self.header["sets"][list(self.sets).index(key)]
+        m = len(record.states)
+        gs.initial = np.concatenate([gs.initial, record.initial[None]])
+        gs.offsets = np.append(gs.offsets, gs.offsets[-1] + m).astype(np.int64)
+        gs.states = np.concatenate([gs.states, record.states])
+        gs.allowed = np.concatenate([gs.allowed, record.allowed])
+        gs.task = np.concatenate([gs.task, record.task.astype(np.int64)])
+        gs.steps = np.append(gs.steps, record.steps).astype(np.int64)
+        gs.ok = np.append(gs.ok, record.ok)
+        gs._tree, gs._row_series = None, None
+        info["series"] = gs.n_series
+        info["intermediate_goals"] = int(len(gs.states))
+        info[source] = int(info.get(source, 0)) + 1
+        self.header["series"] = sum(int(i["series"]) for i in self.header["sets"])
+        return gs.n_series - 1
+
     # --- storage --------------------------------------------------------------------------------
     def arrays(self) -> dict[str, np.ndarray]:
         """The stored arrays, by name (what `data_sha256` covers)."""

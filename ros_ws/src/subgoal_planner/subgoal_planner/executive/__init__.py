@@ -13,6 +13,7 @@ from .commands import (
     PublishState,
     RequestCancel,
     RequestLift,
+    SaveLibrary,
     SendGoal,
     goal_key,
 )
@@ -21,4 +22,4 @@ from .params import DEFAULTS, PARAM_DOCS, RANGES, SPECS, ExecutiveParams, params
 
 __all__ = ["DEFAULTS", "PARAM_DOCS", "RANGES", "SPECS", "Command", "DriverLinks", "Event", "Executive",
            "ExecutiveParams", "InputError", "LiftKind", "Log", "LogLevel", "Markers", "Outline", "Phase",
-           "PublishState", "RequestCancel", "RequestLift", "SendGoal", "goal_key", "params_from"]
+           "PublishState", "RequestCancel", "RequestLift", "SaveLibrary", "SendGoal", "goal_key", "params_from"]

@@ -91,4 +91,11 @@ class PublishState:
     doc: dict[str, Any] = field(default_factory=dict)
 
 
-Command = SendGoal | RequestLift | RequestCancel | Event | Log | Markers | PublishState
+@dataclass(frozen=True)
+class SaveLibrary:
+    """The library grew (a series planned at run time): write it to its file, atomically."""
+
+    series: int  # series in the library now
+
+
+Command = SendGoal | RequestLift | RequestCancel | Event | Log | Markers | PublishState | SaveLibrary

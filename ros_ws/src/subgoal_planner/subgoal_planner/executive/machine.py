@@ -46,12 +46,14 @@ from .commands import (
     PublishState,
     RequestCancel,
     RequestLift,
+    SaveLibrary,
     SendGoal,
     goal_key,
 )
 from .identify import IDENTIFY_LOOK_S, GoalLink, Identify, approach_poses, new_candidate
 from .params import ExecutiveParams
 from .placement import free_placement, reachable_temporary
+from .planning import coverage, plan_series
 
 WARN_PERIOD_S = 5.0
 MAX_TICK_S = 2.0  # s between two decision ticks beyond which the gap is a clock jump, not age
@@ -173,6 +175,7 @@ class Executive:
         self._next_request = 0
         self._requests: dict[int, tuple[LiftKind, bool]] = {}  # lift requests awaiting an answer
         self._lower_after_cancel: set[int] = set()
+        self._planned_for: set[tuple[tuple[str, ...], bytes]] = set()  # (set, state) planned online once
 
     # --- output ---------------------------------------------------------------------------------
     def _drain(self) -> list[Command]:
@@ -410,6 +413,7 @@ class Executive:
             self._rebuild_world()
             self.reselect = False
         self.beliefs.refresh(self.carrying)
+        self._plan_if_uncovered()
         assert self.rearranger is not None
         decision = self.rearranger.decide(self._state(), self.robot, banned=self._banned())
         if decision.move is None:
@@ -434,6 +438,38 @@ class Executive:
         self._markers(decision)
         self.last_decision = decision
         self._start_task(decision.move)
+
+    def _plan_if_uncovered(self) -> None:
+        """With a library that has no series for the recognized set (or none near enough), plan one
+        from here, add it to the library and follow it as a library series."""
+        lib, world = self.library, self.world
+        if (lib is None or world is None or self.robot is None or not self.params.plan_online or len(self.order) < 2
+                or any(i not in lib.header["objects"] for i in self.order)):
+            return
+        state = self._state()
+        key = (self.order, np.round(state, 3).tobytes())
+        if key in self._planned_for or self.beliefs.all_at_goal():
+            return
+        cov = coverage(lib, self.order, state)
+        if cov.has_set and not (self.params.plan_distance_m > 0 and cov.distance > self.params.plan_distance_m):
+            return
+        self._planned_for.add(key)
+        goals = np.array([self.known[i].target for i in self.order])
+        why = "no series for this set" if not cov.has_set else f"nearest intermediate goal {cov.distance:.2f} away"
+        online = plan_series(world, state, self.robot, goals, self.params.plan_budget_s, self.params.seed)
+        plan = online.plan
+        if online.record is None:
+            self.warn("plan", f"online planning for {list(self.order)} ({why}) found no series: {plan.summary()}")
+            self.event("plan_failed", goal_set=list(self.order), status=plan.status.value, reason=plan.reason.value,
+                       detail=plan.detail, time_s=round(plan.time_s, 3))
+            return
+        sid = lib.add_series(self.order, online.record)
+        self.info(f"planned a series for {list(self.order)} ({why}): {plan.summary()}; library series {sid}")
+        self.event("planned", goal_set=list(self.order), series=sid, status=plan.status.value,
+                   transfers=len(plan.steps), cost=round(plan.cost, 3), lower_bound=round(plan.lower_bound, 3),
+                   time_s=round(plan.time_s, 3), intermediate_goals=len(online.record.states))
+        self._out.append(SaveLibrary(int(lib.header["series"])))
+        self.rearranger = Rearranger(world, goals, lib, self.rng)
 
     def _markers(self, decision: Decision) -> None:
         """The selected series' current intermediate goal and the rest of the series."""

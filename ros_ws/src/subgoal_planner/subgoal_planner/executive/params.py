@@ -31,6 +31,9 @@ class ExecutiveParams:
     identify_timeout_s: float = 60.0
     at_goal_tolerance_m: float = 0.03
     at_goal_tolerance_deg: float = 4.0
+    plan_online: bool = True
+    plan_budget_s: float = 2.0
+    plan_distance_m: float = 0.0
 
 
 DEFAULTS: dict[str, Any] = {f.name: f.default for f in fields(ExecutiveParams)}
@@ -55,13 +58,19 @@ PARAM_DOCS: dict[str, str] = {
                            "impossible once the next object stands on its holding pose (default: above perception's "
                            "p95 error, below the task's 5 cm / 5 deg)",
     "at_goal_tolerance_deg": "deg, the angle part of at_goal_tolerance_m",
+    "plan_online": "with a library: plan a series at run time (rearrangement planner, eqs. 1-6 on its plan) when "
+                   "the library has none for the recognized set, and add it to the library file",
+    "plan_budget_s": "s (wall) the planner may take for one online series (the best plan found by then)",
+    "plan_distance_m": "also plan online when the library's nearest intermediate goal is farther than this from "
+                       "the believed state (library metric: m, and rad x 0.1 m); 0: only when the set is missing",
 }
 POSITIVE = Range(0.0, None, lo_open=True)
 NON_NEGATIVE = Range(0.0, None)
 RANGES: dict[str, Range] = {
     **{name: POSITIVE for name in ("decision_period_s", "goal_timeout_s", "moved_tolerance_m", "object_settle_s",
                                    "candidate_margin_m", "identify_timeout_s", "at_goal_tolerance_m",
-                                   "at_goal_tolerance_deg")},
+                                   "at_goal_tolerance_deg", "plan_budget_s")},
+    "plan_distance_m": NON_NEGATIVE,
     "robot_radius": NON_NEGATIVE,
     "lift_retries": NON_NEGATIVE,
 }
@@ -77,4 +86,4 @@ def params_from(values: dict[str, Any]) -> ExecutiveParams:
     v = validate(SPECS, values, strict=True)
     if v["library"] and not Path(str(v["library"])).is_file():
         raise InputError(f"parameter library = {v['library']!r}: no such file", "parameter")
-    return ExecutiveParams(**v)  # type: ignore[arg-type]  # validate gives each spec's kind
+    return ExecutiveParams(**v)

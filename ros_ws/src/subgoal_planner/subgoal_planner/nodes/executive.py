@@ -55,6 +55,7 @@ from ..executive import (
     PublishState,
     RequestCancel,
     RequestLift,
+    SaveLibrary,
     SendGoal,
     goal_key,
     params_from,
@@ -92,6 +93,7 @@ class ExecutiveNode(Node):
         except (ScenarioError, LibraryError) as exc:
             raise InputError(str(exc), "parameter") from None
         self.core = Executive(params, scen, library)
+        self.library_path = params.library
         self._warned: dict[str, float] = {}
         self.pub_goal = self.create_publisher(PoseStamped, "/goal_pose", 10)
         self.pub_state = self.create_publisher(String, "/executive/state", LATCHED)
@@ -193,6 +195,19 @@ class ExecutiveNode(Node):
                 self._publish_markers(c)
             elif isinstance(c, PublishState):
                 self.pub_state.publish(_json(c.doc))
+            elif isinstance(c, SaveLibrary):
+                self._save_library(c.series)
+
+    def _save_library(self, series: int) -> None:
+        """Write the grown library to its file (atomically: a reader sees the old or the new file)."""
+        if self.core.library is None or not self.library_path:
+            return
+        try:
+            size = self.core.library.save(Path(self.library_path))
+        except OSError as exc:
+            self.get_logger().warning(f"library {self.library_path}: not written ({exc})")
+            return
+        self.get_logger().info(f"library {self.library_path}: {series} series, {size / 1e6:.1f} MB")
 
     def _lift_answered(self, request_id: int, future: Any) -> None:
         if not self.context.ok():
