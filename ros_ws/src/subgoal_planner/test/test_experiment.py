@@ -109,3 +109,39 @@ def test_cli_json_and_plot(tmp_path: Path) -> None:
         assert c["success_rate"] == 1.0 and c["mean_distance_m"] > 0
     png = (tmp_path / "s.png").read_bytes()
     assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 10_000
+
+
+def test_planner_series_and_conditions_subset() -> None:
+    """Series from the planner: ig, ig_reduced and ig_planned follow it; planned and optimal are the
+    planner's own plans; the conditions not asked for are absent from the results and the JSON."""
+    from subgoal_planner.core.experiment import planned_source
+
+    scen = parse_scenario(BAY2, "bay2.yaml")
+    cfg = ExperimentConfig(trials=3, seed=2, workers=1, series_source="planned",
+                           conditions=("ig_reduced", "ig_planned", "planned", "optimal"))
+    results = run_experiment(scen, cfg)
+    assert all(set(r.runs) == {"ig_reduced", "ig_planned", "planned", "optimal"} for r in results)
+    doc = summary(scen, cfg, results)
+    assert set(doc["conditions"]) == {"ig_reduced", "ig_planned", "planned", "optimal"}
+    assert "no_ig" not in doc["failures"] and doc["series_source"] == "planned"
+    assert all(r.runs[c].success for r in results for c in r.runs)
+    world = World.from_scenario(scen)
+    source, plans = planned_source(scen, world, cfg)
+    assert plans["optimal"].status.value == "optimal"
+    assert plans["planned"].cost >= plans["optimal"].cost - 1e-9
+    assert doc["conditions"]["optimal"]["mean_distance_m"] == plans["optimal"].cost
+    # the planner's series is backtracked by eqs. 1-6: the series length is that of its acquisition
+    assert source.series_states is not None
+    series = acquire(np.array(source.series_states), scen.goal_state())
+    assert all(r.series_length == len(series) for r in results)
+    # a planned transition along the planner's own series costs what the plan costs
+    assert doc["conditions"]["ig_planned"]["mean_distance_m"] <= plans["planned"].cost + 1e-6
+
+
+def test_failures_are_counted_by_reason() -> None:
+    scen = parse_scenario(BAY2, "bay2.yaml")
+    cfg = ExperimentConfig(trials=2, seed=3, workers=1, max_steps=1, conditions=("no_ig", "ig"))
+    results = run_experiment(scen, cfg)
+    doc = summary(scen, cfg, results)
+    assert doc["failures"] == {"no_ig": {"step_cap": 2}, "ig": {"no_series": 2}}
+    assert set(doc["conditions"]) == {"no_ig", "ig"}

@@ -5,15 +5,19 @@ import argparse
 import json
 import sys
 import time
+from dataclasses import replace
 
 from subgoal_common.scenario import ScenarioError, load_scenario
 from subgoal_common.world import World
 
 from ..core.experiment import (
+    ALL_CONDITIONS,
     CONDITIONS,
     LIBRARY_CONDITIONS,
+    SERIES_SOURCES,
     ExperimentConfig,
     condition_stats,
+    exact_allowed,
     run_experiment,
     run_library_experiment,
     run_trial,
@@ -27,6 +31,8 @@ DESCRIPTIONS = {
     "ig": "series used, no reduction",
     "ig_reduced": "series used, completed tasks reduced",
     "ig_planned": "series used, planned transitions (beyond)",
+    "planned": "the planner's own plan from the start (beyond)",
+    "optimal": "exact search on the candidate set (beyond)",
     "library_no_ig": "fresh initial states: trial and error",
     "library_reduced": "fresh states: library, reduced (paper)",
     "library": "fresh states: library, planned transitions",
@@ -45,8 +51,32 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--library", type=input_file, help="also run the library conditions with this library file")
     p.add_argument("--library-states", type=positive_int, default=100,
                    help="fresh random initial states for the library conditions")
+    p.add_argument("--series-source", type=series_source, default="random",
+                   help="where the series of ig, ig_reduced, ig_planned come from: random (each trial's own "
+                        "trial-and-error run, the paper) or planned (the rearrangement planner's plan)")
+    p.add_argument("--conditions", type=condition_list, default=CONDITIONS,
+                   help=f"comma-separated conditions to run, of {','.join(ALL_CONDITIONS)} "
+                        f"(default {','.join(CONDITIONS)}); a condition not run is absent from the JSON")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return p
+
+
+def series_source(text: str) -> str:
+    if text not in SERIES_SOURCES:
+        raise argparse.ArgumentTypeError(f"must be one of {', '.join(SERIES_SOURCES)}, got {text!r}")
+    return text
+
+
+def condition_list(text: str) -> tuple[str, ...]:
+    names = [t.strip() for t in text.split(",")]
+    if not text.strip() or any(not n for n in names):
+        raise argparse.ArgumentTypeError(f"a comma-separated list of conditions, got {text!r}")
+    bad = [n for n in names if n not in ALL_CONDITIONS]
+    if bad:
+        raise argparse.ArgumentTypeError(f"unknown condition {bad[0]!r} (known: {', '.join(ALL_CONDITIONS)})")
+    if len(set(names)) != len(names):
+        raise argparse.ArgumentTypeError(f"a condition is named twice in {text!r}")
+    return tuple(n for n in ALL_CONDITIONS if n in names)
 
 
 def format_table(doc: dict[str, object], conditions: tuple[str, ...]) -> str:
@@ -54,14 +84,19 @@ def format_table(doc: dict[str, object], conditions: tuple[str, ...]) -> str:
     stats = doc["conditions"]
     assert isinstance(stats, dict)
     width = max(len("condition"), *(len(n) for n in conditions))
+    failures = doc.get("failures", {})
+    assert isinstance(failures, dict)
     head = (f"{'condition':<{width}} {'mean m':>9} {'std m':>9} {'min m':>8} {'max m':>9} {'success':>8} "
-            f"{'steps':>8}  meaning")
+            f"{'steps':>8}  {'failures':<16} meaning")
     lines = [head, "-" * len(head)]
     for name in conditions:
+        if name not in stats:
+            continue
         s = stats[name]
+        fails = ",".join(f"{k}:{v}" for k, v in failures.get(name, {}).items()) or "-"
         lines.append(f"{name:<{width}} {s['mean_distance_m']:9.1f} {s['std_distance_m']:9.1f} "
                      f"{s['min_distance_m']:8.1f} {s['max_distance_m']:9.1f} {100 * s['success_rate']:7.0f}% "
-                     f"{s['mean_steps']:8.0f}  "
+                     f"{s['mean_steps']:8.0f}  {fails:<16} "
                      f"{DESCRIPTIONS.get(name, '')}")
     return "\n".join(lines)
 
@@ -84,7 +119,15 @@ def _main(argv: list[str] | None) -> int:
             load_library(ns.library, scen)
         except LibraryError as exc:
             raise CliError(str(exc)) from None
-    cfg = ExperimentConfig(trials=ns.trials, seed=ns.seed, max_steps=ns.max_steps, workers=ns.workers)
+    conditions: tuple[str, ...] = ns.conditions
+    cfg = ExperimentConfig(trials=ns.trials, seed=ns.seed, max_steps=ns.max_steps, workers=ns.workers,
+                           series_source=ns.series_source)
+    if "optimal" in conditions:
+        why = exact_allowed(cfg, len(scen.objects))
+        if why:
+            print(why)
+            conditions = tuple(c for c in conditions if c != "optimal")
+    cfg = replace(cfg, conditions=conditions)
     t0 = time.perf_counter()
     from tqdm import tqdm
 
@@ -92,7 +135,6 @@ def _main(argv: list[str] | None) -> int:
               file=sys.stderr) as bar:
         results = run_experiment(scen, cfg, progress=bar.update)
     elapsed = time.perf_counter() - t0
-    conditions: tuple[str, ...] = CONDITIONS
     if ns.library:
         with tqdm(total=ns.library_states, desc=f"{scen.name} library", unit="state", disable=ns.no_progress,
                   file=sys.stderr) as bar:
@@ -100,18 +142,20 @@ def _main(argv: list[str] | None) -> int:
                 results += run_library_experiment(scen, str(ns.library), cfg, ns.library_states, progress=bar.update)
             except LibraryError as exc:
                 raise CliError(str(exc)) from None
-        conditions = CONDITIONS + LIBRARY_CONDITIONS
+        conditions = conditions + LIBRARY_CONDITIONS
     doc = summary(scen, cfg, results, conditions)
     doc["wall_time_s"] = round(time.perf_counter() - t0, 2)
     if ns.library:
         doc["library"] = {"file": str(ns.library), "fresh_states": ns.library_states}
-    print(f"{scen.name}: {cfg.trials} trials, seed {cfg.seed}, {elapsed:.1f} s "
+    print(f"{scen.name}: {cfg.trials} trials, seed {cfg.seed}, series from {cfg.series_source} runs, {elapsed:.1f} s "
           f"(mean series length {doc['mean_series_length']:.1f} intermediate goals)")
     print(format_table(doc, conditions))
     r = doc["ratios"]
     print(f"no_ig / ig_reduced = {r['no_ig_over_ig_reduced']:.2f} (paper: 15)   "
           f"ig_reduced / ig = {r['ig_reduced_over_ig']:.2f} (paper: 0.67)   "
           f"no_ig / ig_planned = {r['no_ig_over_ig_planned']:.2f}")
+    if "planned_over_optimal" in r:
+        print(f"planned / optimal = {r['planned_over_optimal']:.3f}")
     if ns.library:
         lr = doc["library_ratios"]
         print(f"library / no_ig on the same fresh states = {lr['library_over_no_ig']:.3f} (bar: <= 0.2); "
@@ -126,10 +170,16 @@ def _main(argv: list[str] | None) -> int:
         from ..core.plotting import plot_series
 
         world = World.from_scenario(scen)
-        _, series = run_trial(scen, world, cfg.seed, 0, cfg.max_steps)
+        source = None
+        if cfg.series_source == "planned":
+            from ..core.experiment import planned_source
+
+            source, _ = planned_source(scen, world, replace(cfg, conditions=("ig",)))
+        _, series = run_trial(scen, world, cfg.seed, 0, cfg.max_steps, ("ig",), source, cfg.series_source)
         if series is not None:
             plot_series(scen, scen.start_state(), series, ns.plot)
-    failed = [c for c in conditions if condition_stats(results, c).success_rate < 1.0]
+    failed = [c for c in conditions if any(c in r.runs for r in results)
+              and condition_stats(results, c).success_rate < 1.0]
     if failed:
         print(f"warning: not every run succeeded in: {', '.join(failed)}", file=sys.stderr)
     return 0

@@ -1,0 +1,149 @@
+"""Benchmarks of the rearrangement planner (issue 16); numbers go to docs/results.md "Planner".
+
+    .venv/bin/python benchmarks/bench_planner.py ratio --states 100     # planned / optimal, paper3 + field3
+    .venv/bin/python benchmarks/bench_planner.py table2                 # paper3 100 trials, both series sources
+    .venv/bin/python benchmarks/bench_planner.py scale --scenario bay10 # planning time, one core
+
+Run under the heavy lock (`flock /tmp/heavy.lock ...`). `--json` writes the numbers, `--png` a picture.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+
+from subgoal_common.scenario import load_scenario  # noqa: E402
+from subgoal_common.world import World  # noqa: E402
+from subgoal_planner.core.experiment import ALL_CONDITIONS, ExperimentConfig, run_experiment, summary  # noqa: E402
+from subgoal_planner.core.library import fresh_initial_states  # noqa: E402
+from subgoal_planner.core.planner import Mode, PlannerSettings, PlanStatus, plan_rearrangement  # noqa: E402
+
+
+def bench_ratio(scenarios: list[str], states: int, seed: int, planned_evals: int, exact_evals: int,
+                png: Path | None) -> dict[str, Any]:
+    """planned (anytime, evaluation budget) against optimal (exact) from fresh random start states."""
+    from tqdm import tqdm
+
+    out: dict[str, Any] = {}
+    for name in scenarios:
+        scen = load_scenario(name)
+        world = World.from_scenario(scen)
+        goal = scen.goal_state()
+        rows = []
+        for state, robot in tqdm(fresh_initial_states(world, scen, None, seed, states), desc=name, file=sys.stderr):
+            t0 = time.perf_counter()
+            p = plan_rearrangement(world, state, robot, goal, PlannerSettings(
+                mode=Mode.ANYTIME, time_budget=3600.0, max_evaluations=planned_evals))
+            tp = time.perf_counter() - t0
+            t0 = time.perf_counter()
+            o = plan_rearrangement(world, state, robot, goal, PlannerSettings(
+                mode=Mode.EXACT, time_budget=3600.0, max_evaluations=exact_evals))
+            to = time.perf_counter() - t0
+            exact = o.status is PlanStatus.OPTIMAL
+            ref = o.cost if exact else max(o.lower_bound, p.lower_bound)
+            rows.append({"planned_m": p.cost, "planned_status": p.status.value, "planned_s": tp,
+                         "optimal_m": o.cost if exact else math.nan, "lower_bound_m": ref, "exact": exact,
+                         "optimal_s": to, "ratio": p.cost / ref if ref > 0 else 1.0,
+                         "transfers": len(p), "temporaries": sum(s.temporary for s in p.steps)})
+        ratios = np.array([r["ratio"] for r in rows])
+        ex = [r for r in rows if r["exact"]]
+        exr = np.array([r["ratio"] for r in ex]) if ex else np.array([math.nan])
+        out[name] = {"states": states, "exact_proven": len(ex),
+                     "ratio_mean_exact": float(exr.mean()), "ratio_worst_exact": float(exr.max()),
+                     "ratio_mean_all": float(ratios.mean()), "ratio_worst_all": float(ratios.max()),
+                     "planned_mean_m": float(np.mean([r["planned_m"] for r in rows])),
+                     "planned_s_mean": float(np.mean([r["planned_s"] for r in rows])),
+                     "planned_s_max": float(np.max([r["planned_s"] for r in rows])),
+                     "optimal_s_mean": float(np.mean([r["optimal_s"] for r in rows])),
+                     "planned_failed": sum(r["planned_status"] not in ("optimal", "feasible") for r in rows),
+                     "rows": rows}
+    if png is not None:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        fig, axes = plt.subplots(1, len(out), figsize=(5 * len(out), 3.5), squeeze=False)
+        for ax, (name, doc) in zip(axes[0], out.items(), strict=True):
+            r = np.array([x["ratio"] for x in doc["rows"]])
+            e = np.array([x["exact"] for x in doc["rows"]], dtype=bool)
+            ax.hist([r[e], r[~e]], bins=20, stacked=True, label=["vs optimum", "vs lower bound"])
+            ax.set_title(f"{name}: planned / optimal")
+            ax.set_xlabel("ratio")
+            ax.legend()
+        fig.tight_layout()
+        png.parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(png, dpi=100)
+    return out
+
+
+def bench_table2(trials: int, seed: int) -> dict[str, Any]:
+    """paper3, all conditions, series from random runs and from the planner."""
+    scen = load_scenario("paper3")
+    out: dict[str, Any] = {}
+    for source in ("random", "planned"):
+        cfg = ExperimentConfig(trials=trials, seed=seed, series_source=source, conditions=ALL_CONDITIONS)
+        t0 = time.perf_counter()
+        results = run_experiment(scen, cfg)
+        wall = time.perf_counter() - t0
+        doc = summary(scen, cfg, results)
+        out[source] = {"wall_s": round(wall, 1), "ratios": doc["ratios"], "failures": doc["failures"],
+                       "mean_series_length": doc["mean_series_length"],
+                       "means_m": {k: round(v["mean_distance_m"], 2) for k, v in doc["conditions"].items()},
+                       "success": {k: v["success_rate"] for k, v in doc["conditions"].items()}}
+    return out
+
+
+def bench_scale(scenario: str, budget: float) -> dict[str, Any]:
+    """Planning time on one core from the scenario's start: first plan and final plan."""
+    scen = load_scenario(scenario)
+    t0 = time.perf_counter()
+    world = World.from_scenario(scen)
+    build = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    p = plan_rearrangement(world, scen.start_state(), np.array(scen.robot_start), scen.goal_state(),
+                           PlannerSettings(mode=Mode.ANYTIME, time_budget=budget, max_evaluations=10**7))
+    return {"scenario": scenario, "objects": world.n_objects, "world_build_s": round(build, 2),
+            "plan_s": round(time.perf_counter() - t0, 2), "status": p.status.value, "cost_m": p.cost,
+            "lower_bound_m": p.lower_bound, "transfers": len(p), "temporaries": sum(s.temporary for s in p.steps),
+            "evaluations": p.evaluations, "passes": p.passes, "summary": p.summary()}
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("what", choices=["ratio", "table2", "scale"])
+    ap.add_argument("--states", type=int, default=100)
+    ap.add_argument("--trials", type=int, default=100)
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--scenarios", default="paper3,field3")
+    ap.add_argument("--scenario", default="bay10")
+    ap.add_argument("--budget", type=float, default=20.0, help="s, scale: the anytime budget")
+    ap.add_argument("--planned-evals", type=int, default=20_000)
+    ap.add_argument("--exact-evals", type=int, default=100_000)
+    ap.add_argument("--json", type=Path)
+    ap.add_argument("--png", type=Path)
+    ns = ap.parse_args()
+    if ns.what == "ratio":
+        doc = bench_ratio(ns.scenarios.split(","), ns.states, ns.seed, ns.planned_evals, ns.exact_evals, ns.png)
+        show = {k: {kk: vv for kk, vv in v.items() if kk != "rows"} for k, v in doc.items()}
+    elif ns.what == "table2":
+        doc = show = bench_table2(ns.trials, ns.seed)
+    else:
+        doc = show = bench_scale(ns.scenario, ns.budget)
+    print(json.dumps(show, indent=2, default=float))
+    if ns.json:
+        ns.json.parent.mkdir(parents=True, exist_ok=True)
+        ns.json.write_text(json.dumps(doc, indent=2, default=float) + "\n", encoding="utf-8")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
