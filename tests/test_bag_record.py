@@ -252,3 +252,46 @@ def test_resubscribes_when_an_incompatible_publisher_appears(launch: Any, probe:
     assert got.count("first") == 1
     assert sorted(got) == sorted(["first", *[f"latched {i}" for i in range(5)],
                                   *[f"best effort {i}" for i in range(5)]])
+
+
+def test_writes_tf_from_odometry_and_localisation(launch: Any, probe: Any, tmp_path: Path) -> None:
+    """/tf (odom->base_link per /odom, map->odom per /robot_pose) and the latched /tf_static mounts."""
+    from geometry_msgs.msg import PoseStamped
+    from nav_msgs.msg import Odometry
+
+    bag = tmp_path / "tf"
+    rec = launch("subgoal_bag", "subgoal-bag", args=["record", "-o", str(bag), "--topics", "/odom", "/robot_pose"])
+    odom = probe.node.create_publisher(Odometry, "/odom", qos_profile_sensor_data)
+    pose = probe.node.create_publisher(PoseStamped, "/robot_pose", RELIABLE)
+    wait_matched(probe, [odom, pose])
+    for i in range(1, 21):
+        o = Odometry()
+        o.header.frame_id, o.child_frame_id = "odom", "base_link"
+        o.header.stamp.sec = i
+        o.pose.pose.position.x = 0.1 * i
+        o.pose.pose.orientation.w = 1.0
+        odom.publish(o)
+        time.sleep(0.02)
+        p = PoseStamped()
+        p.header.frame_id, p.header.stamp.sec = "map", i
+        p.pose.position.x, p.pose.position.y = 0.1 * i + 0.5, 0.25  # map->odom = (0.5, 0.25, 0)
+        p.pose.orientation.w = 1.0
+        pose.publish(p)
+        time.sleep(0.02)
+    time.sleep(0.5)
+    assert rec.stop(signal.SIGINT) == 0, rec.log()
+    meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    qos = {t["topic_metadata"]["name"]: t["topic_metadata"]["offered_qos_profiles"]
+           for t in meta["topics_with_message_count"]}
+    assert [(q["reliability"], q["durability"], q["depth"]) for q in qos["/tf_static"]] == [
+        ("reliable", "transient_local", 1)]
+    with any_reader(bag) as reader:
+        msgs: dict[str, list[Any]] = {}
+        for conn, _, raw in reader.messages():
+            msgs.setdefault(conn.topic, []).append(reader.deserialize(raw, conn.msgtype))
+    assert [c for c in msgs] and {c for c in msgs} == {"/odom", "/robot_pose", "/tf", "/tf_static"}
+    pairs = [(t.header.frame_id, t.child_frame_id) for m in msgs["/tf"] for t in m.transforms]
+    assert pairs.count(("odom", "base_link")) == 20 and pairs.count(("map", "odom")) >= 19
+    map_odom = [t.transform.translation for m in msgs["/tf"] for t in m.transforms if t.child_frame_id == "odom"]
+    assert all(abs(v.x - 0.5) < 1e-9 and abs(v.y - 0.25) < 1e-9 for v in map_odom)
+    assert [t.child_frame_id for t in msgs["/tf_static"][0].transforms] == ["laser", "camera_optical"]

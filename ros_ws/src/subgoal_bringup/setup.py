@@ -24,6 +24,8 @@ setup(
     entry_points={
         "console_scripts": [
             "subgoal-demo = subgoal_bringup.run:main",
+            "subgoal-foxglove = subgoal_bringup.foxglove_bridge:main",
+            "tf_broadcaster = subgoal_bringup.tf_broadcaster:main",
         ],
     },
 )

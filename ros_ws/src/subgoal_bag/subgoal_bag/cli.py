@@ -78,6 +78,8 @@ def _record_args(p: argparse.ArgumentParser) -> None:
                    help="rclpy executor: events (rclpy.experimental.EventsExecutor, default) or single "
                         "(SingleThreadedExecutor)")
     p.add_argument("--node-name", default="subgoal_bag_recorder", help="recorder node name")
+    p.add_argument("--no-tf", action="store_true",
+                   help="do not write /tf and /tf_static derived from /odom and /robot_pose (record live ones)")
 
 
 def _record_run(ns: argparse.Namespace, ros_args: list[str]) -> int:
@@ -107,6 +109,7 @@ def _record_run(ns: argparse.Namespace, ros_args: list[str]) -> int:
         node_name=ns.node_name,
         ros_args=tuple(ros_args),
         executor=ns.executor,
+        tf=not ns.no_tf,
     ))
 
 
@@ -262,6 +265,18 @@ def _analyse_run(ns: argparse.Namespace, ros_args: list[str]) -> int:
     return run(ns, ros_args)
 
 
+def _check_tf_args(p: argparse.ArgumentParser) -> None:
+    from .tfcheck import add_arguments
+
+    add_arguments(p)
+
+
+def _check_tf_run(ns: argparse.Namespace, ros_args: list[str]) -> int:
+    from .tfcheck import run
+
+    return run(ns)
+
+
 COMMANDS: tuple[Command, ...] = (
     Command("record", "record topics into a rosbag2 (MCAP) bag", _record_args, _record_run),
     Command("play", "publish a bag's messages with their original timing", _play_args, _play_run),
@@ -270,6 +285,8 @@ COMMANDS: tuple[Command, ...] = (
             _recover_run),
     Command("analyse", "recompute a run's summary.json, trajectory.png and --at snapshots from its bag",
             _analyse_args, _analyse_run),
+    Command("check-tf", "map->base_link from /tf against the ground truth /sim/robot_pose (p95 error)",
+            _check_tf_args, _check_tf_run),
 )
 
 

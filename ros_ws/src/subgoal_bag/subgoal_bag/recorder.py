@@ -11,6 +11,11 @@
   time (messages arriving before the first /clock are stamped with the first clock value).
 - Callbacks do no work beyond stamping and enqueueing the bytes (``raw=True``: no deserialization);
   ``writer.ThreadedBagWriter`` writes and bounds what a hard kill can lose (``max_cache_s``).
+- /tf and /tf_static (``tf2_msgs/msg/TFMessage``, which the PyPI wheels cannot publish) are written
+  from what is recorded (``tf.TfFeed``): ``odom -> base_link`` per /odom message, ``map -> odom`` per
+  /robot_pose message, and once the static sensor mounts on /tf_static, stored with the latched
+  (transient local) QoS a static broadcaster offers. Live /tf and /tf_static topics (a real install's
+  broadcaster) are then not recorded a second time. ``--no-tf`` records them as any other topic.
 """
 from __future__ import annotations
 
@@ -26,9 +31,11 @@ from .errors import BagError
 from .msgtypes import UnknownMessageTypeError, import_message_type, normalize_type_name
 from .qos import describe, is_weaker_request, qos_from_rclpy, subscription_qos
 from .runtime import ros_node, stop_on_signals
+from .tf import TF_QOS, TF_STATIC_QOS, TF_STATIC_TOPIC, TF_TOPIC, TF_TYPE, TfCodecError, TfFeed
 from .writer import BagWriter, ThreadedBagWriter
 
 DRAIN_QUIET_S = 0.3  # after SIGINT: no message for this long means the delivered backlog is taken
+TF_KEY, TF_STATIC_KEY = -1, -2  # sink keys of the derived topics (subscribed topics count from 1)
 
 
 @dataclass(frozen=True)
@@ -83,6 +90,20 @@ class Recorder:
     _subscribed: dict[str, _Subscribed] = field(default_factory=dict)
     _skipped: set[str] = field(default_factory=set)
     received: int = 0  # messages handed to the sink so far
+    tf: TfFeed | None = None  # derive /tf and /tf_static from the recorded /odom and /robot_pose
+    tf_errors: int = 0
+
+    _tf_started: bool = False
+
+    def _start_tf(self) -> None:
+        """Register /tf and /tf_static (with the first recorded source topic) and write the mounts."""
+        if self.tf is None or self._tf_started:
+            return
+        self._tf_started = True
+        self.sink.add_topic(TF_KEY, TF_TOPIC, TF_TYPE, [TF_QOS])
+        self.sink.add_topic(TF_STATIC_KEY, TF_STATIC_TOPIC, TF_TYPE, [TF_STATIC_QOS])
+        self.sink.put(TF_STATIC_KEY, self.node.get_clock().now().nanoseconds, TfFeed.static_message())
+        self.log(f"writing {TF_TOPIC} (from {', '.join(self.tf.sources)}) and {TF_STATIC_TOPIC} (sensor mounts)")
 
     @property
     def topics(self) -> list[str]:
@@ -93,6 +114,10 @@ class Recorder:
         """Subscribe to newly seen wanted topics; weaken subscriptions new publishers cannot serve."""
         for topic, types in self.node.get_topic_names_and_types():
             if not self.selection.wants(topic) or topic in self._skipped:
+                continue
+            if self.tf is not None and topic in (TF_TOPIC, TF_STATIC_TOPIC):
+                self._skipped.add(topic)
+                self.log(f"not recording the live {topic}: it is written from {', '.join(self.tf.sources)}")
                 continue
             if topic in self._subscribed:
                 self._check_compatible(topic)
@@ -121,6 +146,8 @@ class Recorder:
             self.warn(f"not recording {topic}: {exc}")
             return
         key = len(self._subscribed) + len(self._skipped) + 1
+        if self.tf is not None and topic in self.tf.sources:
+            self._start_tf()
         self.sink.add_topic(key, topic, msgtype, offers, rihs01)
         request = subscription_qos(offers, self.depth)
         sub = self._create(cls, topic, key, request)
@@ -133,10 +160,22 @@ class Recorder:
 
         clock = self.node.get_clock()
         put = self.sink.put
+        feed = self.tf if self.tf is not None and topic in self.tf.sources else None
 
         def on_message(data: bytes) -> None:
             self.received += 1
-            put(key, clock.now().nanoseconds, data)
+            now = clock.now().nanoseconds
+            put(key, now, data)
+            if feed is not None:
+                try:
+                    tf = feed.feed(topic, data)
+                except TfCodecError as exc:
+                    self.tf_errors += 1
+                    if self.tf_errors in (1, 10, 100, 1000):
+                        self.warn(f"{topic}: message {self.tf_errors} not usable for {TF_TOPIC}: {exc}")
+                    return
+                if tf is not None:
+                    put(TF_KEY, now, tf)
 
         def on_incompatible(event: Any) -> None:
             self.warn(f"{topic}: a publisher offers a QoS incompatible with the recorder "
@@ -189,6 +228,7 @@ class RecordOptions:
     node_name: str = "subgoal_bag_recorder"
     ros_args: tuple[str, ...] = ()
     executor: str = "events"
+    tf: bool = True  # write /tf and /tf_static derived from /odom and /robot_pose
 
 
 def _executor(kind: str, context: Any) -> Any:
@@ -239,7 +279,7 @@ def record(opts: RecordOptions) -> int:
         sink = ThreadedBagWriter(writer, opts.max_cache_s, int(opts.max_queue_mb * 2**20),
                                  hold_zero_stamps=sim)
         rec = Recorder(node, sink, opts.selection, opts.qos_depth,
-                       log=logger.info, warn=logger.warning)
+                       log=logger.info, warn=logger.warning, tf=TfFeed.create() if opts.tf else None)
         executor = _executor(opts.executor, node.context)
         executor.add_node(node)
         started = time.monotonic()

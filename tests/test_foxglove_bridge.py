@@ -1,0 +1,92 @@
+"""`subgoal-foxglove` as a process: channels in the topics' ROS types, ROS subscriptions only while a
+client subscribes, latched topics for late clients, /tf made from /odom and /robot_pose, loopback only."""
+from __future__ import annotations
+
+import asyncio
+import socket
+import time
+from typing import Any
+
+import pytest
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import OccupancyGrid, Odometry
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rosbags.typesys import Stores, get_typestore
+from sensor_msgs.msg import LaserScan
+from subgoal_bringup.foxglove_bridge import main as bridge_main
+from subgoal_bringup.foxglove_client import watch
+
+pytestmark = pytest.mark.topic
+
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+STORE = get_typestore(Stores.ROS2_JAZZY)
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def test_serves_topics_latched_map_and_tf_to_clients(launch: Any, probe: Any) -> None:
+    node = probe.node
+    grid = node.create_publisher(OccupancyGrid, "/map", LATCHED)
+    m = OccupancyGrid()
+    m.header.frame_id = "map"
+    m.info.width = m.info.height = 4
+    m.info.resolution = 0.5
+    m.data = [0] * 16
+    grid.publish(m)
+    scan = node.create_publisher(LaserScan, "/scan", qos_profile_sensor_data)
+    odom = node.create_publisher(Odometry, "/odom", qos_profile_sensor_data)
+    pose = node.create_publisher(PoseStamped, "/robot_pose", 10)
+    port = free_port()
+    bridge = launch("subgoal_bringup", "subgoal-foxglove", args=["--port", str(port), "--rescan-s", "0.2"])
+    url = f"ws://127.0.0.1:{port}"
+    probe.wait_for(lambda: "serving ws://127.0.0.1" in bridge.log(), 30, "the bridge to listen")
+    time.sleep(1.0)  # a graph scan
+    # nobody watches: the bridge subscribes to nothing
+    assert not any(i.node_name == "foxglove_bridge" for i in node.get_subscriptions_info_by_topic("/scan"))
+
+    async def client() -> Any:
+        async def publish() -> None:
+            for i in range(1, 200):
+                s = LaserScan()
+                s.header.frame_id = "laser"
+                s.ranges = [1.0] * 10
+                scan.publish(s)
+                o = Odometry()
+                o.header.frame_id, o.child_frame_id = "odom", "base_link"
+                o.header.stamp.sec = i
+                o.pose.pose.orientation.w = 1.0
+                odom.publish(o)
+                await asyncio.sleep(0.01)
+                p = PoseStamped()
+                p.header.frame_id, p.header.stamp.sec = "map", i
+                p.pose.position.x = 1.0
+                p.pose.orientation.w = 1.0
+                pose.publish(p)
+                await asyncio.sleep(0.02)
+
+        task = asyncio.create_task(publish())
+        obs = await watch(url, 12.0, ["/map", "/scan", "/tf", "/tf_static"], connect_timeout_s=10,
+                          until_all=["/map", "/scan", "/tf", "/tf_static"])
+        task.cancel()
+        return obs
+
+    obs = asyncio.run(client())
+    assert obs.advertised["/scan"] == "sensor_msgs/msg/LaserScan"
+    assert obs.advertised["/tf"] == "tf2_msgs/msg/TFMessage"
+    assert {"/map", "/scan", "/tf", "/tf_static", "/odom", "/robot_pose"} <= set(obs.advertised)
+    for topic in ("/map", "/scan", "/tf", "/tf_static"):
+        assert obs.counts.get(topic, 0) >= 1, (topic, obs.counts, bridge.log())
+    # a second client, later: still gets the latched map and the static transforms
+    late = asyncio.run(watch(url, 5.0, ["/map", "/tf_static"], until_all=["/map", "/tf_static"]))
+    assert late.counts.get("/map") == 1 and late.counts.get("/tf_static") == 1, late.counts
+    assert bridge.stop() == 0, bridge.log()
+
+
+def test_bad_port_is_one_line_and_exit_2(capsys: pytest.CaptureFixture[str]) -> None:
+    assert bridge_main(["--port", "70000"]) == 2
+    assert capsys.readouterr().err.strip() == "subgoal-foxglove: error: --port 70000: not a TCP port"
+    assert bridge_main(["--exclude", "("]) == 2
