@@ -30,17 +30,18 @@ def test_every_executable_is_where_ros2_run_looks_and_in_the_venv() -> None:
 
 
 def test_launch_file_starts_installed_executables() -> None:
+    """What the launch file starts (subgoal_bringup.graph, tests/test_launch.py) is installed."""
+    from subgoal_bringup.graph import NODES
+
     launch = ROOT / "ros_ws" / "src" / "subgoal_bringup" / "launch" / "experiment.launch.py"
     assert (INSTALL / "subgoal_bringup" / "share" / "subgoal_bringup" / "launch" / launch.name).exists()
-    tree = ast.parse(launch.read_text())
-    nodes = []
-    for call in ast.walk(tree):
-        if isinstance(call, ast.Call) and getattr(call.func, "id", "") == "Node":
-            kw = {k.arg: k.value.value for k in call.keywords if isinstance(k.value, ast.Constant)}
-            nodes.append((kw["package"], kw["executable"]))
-    assert {e for _, e in nodes} == {"sim", "driver", "perception", "explorer", "executive"}
-    for pkg, exe in nodes:
+    text = launch.read_text()
+    for pkg, exe in [(n.pkg, n.exe) for n in NODES] + [("subgoal_bringup", "tf_broadcaster"),
+                                                       ("subgoal_bringup", "subgoal-foxglove"),
+                                                       ("subgoal_bag", "subgoal-bag")]:
         assert (INSTALL / pkg / "lib" / pkg / exe).is_file(), (pkg, exe)
+    for exe in ("tf_broadcaster", "subgoal-foxglove", "subgoal-bag"):
+        assert f'executable="{exe}"' in text, exe
 
 
 def test_dockerfile_copies_what_exists() -> None:

@@ -20,9 +20,28 @@ INITIAL_STATES = 2000
 SEED = 1
 
 
+def library_file(directory: Path, scen: Scenario) -> Path:
+    """The library of `scen` in `directory`: the name carries the scenario's content hash and the schema."""
+    return directory / f"{scen.name}-{scen.content_hash()[:12]}-s{LIBRARY_SCHEMA}.npz"
+
+
 def default_library_path(root: Path, scen: Scenario) -> Path:
     """Where the demo keeps the library of `scen` in the repository (gitignored)."""
-    return root / "libraries" / f"{scen.name}-{scen.content_hash()[:12]}-s{LIBRARY_SCHEMA}.npz"
+    return library_file(root / "libraries", scen)
+
+
+def resolve_library(scen: Scenario, library: str, directory: Path, progress: bool = True) -> str:
+    """The executive's `library` parameter as `subgoal-demo` chooses it: `library` if given (must
+    exist), else "" for a scenario without goal sets (one object goes straight), else the paper's
+    method: the library in `directory`, built on first use. Raises LibraryError."""
+    if library:
+        path = Path(library).expanduser().resolve()
+        if not path.is_file():
+            raise LibraryError(f"{library}: no such file")
+        return str(path)
+    if not needs_library(scen):
+        return ""
+    return str(ensure_library(library_file(directory, scen), scen, progress=progress))
 
 
 def needs_library(scen: Scenario) -> bool:
@@ -68,4 +87,4 @@ def _build(path: Path, scen: Scenario, progress: bool, say: Callable[[str], None
         say(f"[subgoal-demo] warning: {lib.header['failed']} trial-and-error runs hit the step cap")
 
 
-__all__ = ["LibraryError", "default_library_path", "ensure_library", "needs_library"]
+__all__ = ["LibraryError", "default_library_path", "ensure_library", "library_file", "needs_library", "resolve_library"]

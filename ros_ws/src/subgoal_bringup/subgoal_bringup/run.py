@@ -1,8 +1,8 @@
 """`subgoal-demo`: the paper's experiment on the whole node graph, each node its own process.
 
     subgoal-demo [--scenario field3|NAME|PATH] [--out runs/<UTC timestamp>] [--library FILE]
-                 [--timeout-s 300] [--real-time-factor R] [--seed S] [--no-bag]
-                 [--external NODE ...] [--no-progress]
+                 [--timeout-s 300] [--real-time-factor R] [--seed S] [--no-bag] [--params-file FILE]
+                 [--foxglove [PORT]] [--foxglove-host 127.0.0.1] [--external NODE ...] [--no-progress]
 
 Claims a free ROS_DOMAIN_ID (loopback-only DDS), builds the scenario's subgoal library on first
 use, starts the recorder (`subgoal-bag record --all --use-sim-time -o <out>/bag`), `sim`,
@@ -14,6 +14,12 @@ writes its threads' stacks to its log, then SIGKILL): the simulator first
 (the clock and the sensor streams stop, so nothing moves), then the recorder, which takes what
 it has fallen behind on while every other publisher is still there, then the rest. `<out>/`
 receives `summary.json`, `trajectory.png`, the bag and `logs/<node>.log`.
+
+Every node's parameters come from `graph.node_parameters` over `--params-file` (default the shipped
+`subgoal_bringup/config/params.yaml`, which the launch file reads too); `--scenario`, `--seed`,
+`--real-time-factor` and `--library` override its `graph:` values. `--foxglove [PORT]` also starts
+`subgoal-foxglove` (the run live in the Foxglove app, ws://127.0.0.1:PORT, default 8765; listening
+elsewhere only with `--foxglove-host`). Where tf2_msgs imports, `tf_broadcaster` publishes /tf live.
 
 Exit code 0 only when the rearrangement succeeded (ground truth: every object within 5 cm and
 5 deg of its goal, the robot back within 0.15 m of its start); 1 when it did not (one line says
@@ -39,10 +45,13 @@ from subgoal_common.scenario import Scenario, ScenarioError, load_scenario
 from subgoal_evaluation.summary import executive_finished
 from subgoal_planner.core.library import LibraryError
 
+from .graph import NODE_NAMES as GRAPH_NODES
+from .graph import NODES, GraphParams, ParamsFileError, load_params_file, node_parameters
 from .processes import ManagedProcess, NodeSpec, SetupError, repo_root, ros_domain_module, sourced_env, stop_processes
 
 PROG = "subgoal-demo"
-NODE_NAMES = ("sim", "driver", "perception", "explorer", "executive")
+NODE_NAMES = (*GRAPH_NODES, "tf", "foxglove")
+FOXGLOVE_PORT = 8765
 FINISH_HOLD_S = 2.0  # wall s the end condition must hold (the last messages arrive meanwhile)
 STOP_GRACE_S = 15.0  # wall s a node gets after SIGINT before SIGABRT (stack dump) and SIGKILL
 RECORDER_DRAIN_S = 60.0  # wall s the recorder may take to catch up after SIGINT (`subgoal-bag record --drain-s`)
@@ -80,16 +89,24 @@ def _non_negative(text: str) -> float:
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog=PROG, description="Run the whole node graph on one scenario and evaluate it.")
-    p.add_argument("--scenario", default="field3", help="built-in scenario name or YAML path (default field3)")
+    p.add_argument("--scenario", help="built-in scenario name or YAML path (default: the params file's, field3)")
     p.add_argument("--out", type=Path, help="output directory (default runs/<UTC timestamp> in the repository)")
     p.add_argument("--library", type=Path,
                    help="subgoal library file (default libraries/<scenario>-<hash>-s<schema>.npz, built on first use)")
     p.add_argument("--timeout-s", type=_positive, default=300.0, help="wall seconds before giving up (default 300)")
-    p.add_argument("--real-time-factor", type=_non_negative, default=0.0,
-                   help="sim speed / wall speed for the simulator; 0 = as fast as possible (default)")
-    p.add_argument("--seed", type=int, default=1,
+    p.add_argument("--real-time-factor", type=_non_negative,
+                   help="sim speed / wall speed for the simulator; 0 = as fast as possible (default: the params "
+                        "file's, 0)")
+    p.add_argument("--seed", type=int,
                    help="seed of the simulator (odometry drift, sensor noise) and the executive (random actions "
-                        "between intermediate goals), default 1")
+                        "between intermediate goals); default: the params file's, 1")
+    p.add_argument("--params-file", type=Path,
+                   help="the graph's parameters (default subgoal_bringup/config/params.yaml, as the launch file)")
+    p.add_argument("--foxglove", nargs="?", type=int, const=FOXGLOVE_PORT, default=None, metavar="PORT",
+                   help=f"serve the run to the Foxglove app over WebSocket (subgoal-foxglove), port default "
+                        f"{FOXGLOVE_PORT}")
+    p.add_argument("--foxglove-host", default="127.0.0.1",
+                   help="address the Foxglove bridge listens on (default 127.0.0.1: this machine only)")
     p.add_argument("--no-bag", action="store_true", help="do not record a bag")
     p.add_argument("--external", nargs="+", default=[], choices=NODE_NAMES, metavar="NODE",
                    help="do not start these nodes: you start them yourself on the printed ROS_DOMAIN_ID "
@@ -113,6 +130,10 @@ class RunOptions:
     external: tuple[str, ...] = ()
     progress: bool = True
     root: Path = field(default_factory=Path.cwd)
+    params: GraphParams = field(default_factory=lambda: GraphParams({}, {}, "defaults"))
+    foxglove_port: int | None = None
+    foxglove_host: str = "127.0.0.1"
+    live_tf: bool = False  # start tf_broadcaster (where tf2_msgs imports)
 
 
 def node_specs(opts: RunOptions) -> list[NodeSpec]:
@@ -123,18 +144,16 @@ def node_specs(opts: RunOptions) -> list[NodeSpec]:
         specs.append(NodeSpec("recorder", "subgoal_bag", "subgoal-bag", {},
                               ("record", "--all", "--use-sim-time", "--drain-s", f"{RECORDER_DRAIN_S:g}",
                                "-o", str(opts.out / "bag"))))
-    nodes = [
-        # the simulator is the clock source: use_sim_time must stay false there
-        NodeSpec("sim", "omni_robot_sim", "sim", {"scenario": opts.scenario_param, "seed": opts.seed,
-                                                  "real_time_factor": float(opts.real_time_factor)}),
-        NodeSpec("driver", "omni_robot_driver", "driver", {"use_sim_time": True, "scenario": opts.scenario_param}),
-        NodeSpec("perception", "qr_perception", "perception", {"use_sim_time": True}),
-        NodeSpec("explorer", "subgoal_planner", "explorer", {"use_sim_time": True,
-                                                             "robot_radius": float(scen.robot_radius)}),
-        NodeSpec("executive", "subgoal_planner", "executive", {
-            "use_sim_time": True, "scenario": opts.scenario_param, "seed": opts.seed,
-            "library": str(opts.library) if opts.library is not None else ""}),
-    ]
+    if opts.foxglove_port is not None and "foxglove" not in opts.external:
+        specs.append(NodeSpec("foxglove", "subgoal_bringup", "subgoal-foxglove", {},
+                              ("--port", str(opts.foxglove_port), "--host", opts.foxglove_host, "--use-sim-time")))
+    # the simulator is the clock source: use_sim_time stays false there (graph.SHARED_PARAMS)
+    params = node_parameters(opts.params, opts.scenario_param, float(scen.robot_radius),
+                             str(opts.library) if opts.library is not None else "", opts.seed,
+                             float(opts.real_time_factor))
+    nodes = [NodeSpec(n.name, n.pkg, n.exe, params[n.name]) for n in NODES]
+    if opts.live_tf:
+        nodes.insert(1, NodeSpec("tf", "subgoal_bringup", "tf_broadcaster", {"use_sim_time": True}))
     specs += [n for n in nodes if n.name not in opts.external]
     return specs
 
@@ -153,6 +172,8 @@ def run_info(opts: RunOptions, domain: int) -> dict[str, Any]:
         "domain_id": domain,
         "started": datetime.now(UTC).isoformat(timespec="seconds"),
         "external": list(opts.external),
+        "params_file": opts.params.source,
+        "foxglove": f"ws://{opts.foxglove_host}:{opts.foxglove_port}" if opts.foxglove_port is not None else None,
     }
 
 
@@ -266,6 +287,10 @@ def run_demo(opts: RunOptions) -> int:
         (opts.out / "run.json").write_text(json.dumps(info, indent=2) + "\n", encoding="utf-8")
         print(f"[{PROG}] ROS_DOMAIN_ID={domain} (loopback only), scenario {opts.scenario.name}, output {opts.out}",
               file=sys.stderr, flush=True)
+        if opts.foxglove_port is not None:
+            print(f"[{PROG}] Foxglove: open a Foxglove WebSocket connection to ws://{opts.foxglove_host}:"
+                  f"{opts.foxglove_port} (layout: subgoal_bringup/config/foxglove_layout.json)", file=sys.stderr,
+                  flush=True)
         if opts.external:
             print(f"[{PROG}] not starting {', '.join(opts.external)}: start them yourself with "
                   f"ROS_DOMAIN_ID={domain} ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST", file=sys.stderr, flush=True)
@@ -368,17 +393,29 @@ def _supervise(opts: RunOptions, specs: Sequence[NodeSpec], install: Path, env: 
 def resolve_options(ns: argparse.Namespace) -> RunOptions:
     """Validate the command line (UsageError, one line) and build the library if it is missing."""
     from .library import default_library_path, ensure_library, needs_library
+    from .tf_broadcaster import tf2_available
 
     try:
         root = repo_root()
     except SetupError as exc:
         raise UsageError(str(exc)) from None
     try:
-        scen = load_scenario(ns.scenario)
+        params = load_params_file(ns.params_file)
+    except ParamsFileError as exc:
+        raise UsageError(f"--params-file: {exc}") from None
+    scenario_arg = ns.scenario if ns.scenario is not None else str(params.shared["scenario"])
+    seed = ns.seed if ns.seed is not None else int(params.shared["seed"])
+    rtf = ns.real_time_factor if ns.real_time_factor is not None else float(params.shared["real_time_factor"])
+    if ns.library is None and params.shared["library"]:
+        ns.library = Path(str(params.shared["library"]))
+    if ns.foxglove is not None and not 0 <= ns.foxglove <= 65535:
+        raise UsageError(f"--foxglove {ns.foxglove}: not a TCP port")
+    try:
+        scen = load_scenario(scenario_arg)
     except ScenarioError as exc:
         raise UsageError(f"--scenario: {exc}") from None
     builtin = scen.source.startswith("builtin:")
-    scenario_param = ns.scenario if builtin else str(Path(ns.scenario).resolve())
+    scenario_param = scenario_arg if builtin else str(Path(scenario_arg).resolve())
     out = ns.out or root / "runs" / datetime.now(UTC).strftime("%Y%m%dT%H%M%SZ")
     if out.exists() and (not out.is_dir() or any(out.iterdir())):
         raise UsageError(f"--out {out}: exists and is not an empty directory")
@@ -396,8 +433,9 @@ def resolve_options(ns: argparse.Namespace) -> RunOptions:
         except LibraryError as exc:
             raise UsageError(f"--library: {exc}") from None
     return RunOptions(scenario=scen, scenario_param=scenario_param, out=out.resolve(), library=library,
-                      timeout_s=ns.timeout_s, real_time_factor=ns.real_time_factor, seed=ns.seed, bag=not ns.no_bag,
-                      external=tuple(ns.external), progress=not ns.no_progress, root=root)
+                      timeout_s=ns.timeout_s, real_time_factor=rtf, seed=seed, bag=not ns.no_bag,
+                      external=tuple(ns.external), progress=not ns.no_progress, root=root, params=params,
+                      foxglove_port=ns.foxglove, foxglove_host=ns.foxglove_host, live_tf=tf2_available())
 
 
 def main(args: Sequence[str] | None = None) -> int:
