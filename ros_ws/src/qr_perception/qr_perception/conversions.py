@@ -35,6 +35,7 @@ ENCODINGS = {"rgb8": 3, "bgr8": 3, "mono8": 1}
 MAX_IMAGE_SIDE = 8192
 OBJECTS_NS = "objects"
 OBJECTS_INFO_NS = "objects_info"
+OBJECTS_LABEL_NS = "objects_label"
 
 
 class InputError(ValueError):
@@ -186,8 +187,12 @@ def object_info(obj: TrackedObject) -> dict[str, Any]:
 
 
 def objects_to_markers(objects: Iterable[TrackedObject], frame_id: str, stamp: Time, height: float) -> MarkerArray:
-    """Per object a CUBE (ns "objects", pose, scale = size x height) and a TEXT_VIEW_FACING
-    (ns "objects_info", same id, text = JSON {"id","target","holding","size","faces","seen","stamp"})."""
+    """Per object (marker id = its index) a CUBE (ns "objects", pose, scale = size x height, text = id),
+    a TEXT_VIEW_FACING label above it (ns "objects_label", text = the id: what RViz and Foxglove draw)
+    and the payload (ns "objects_info", TEXT_VIEW_FACING, text = JSON {"id","target","holding","size",
+    "faces","seen","stamp"}: the contract the driver, explorer and executive read). The payload is
+    fully transparent (alpha 0), so no viewer draws JSON over the objects; the shipped RViz and
+    Foxglove views also leave its namespace out."""
     out = MarkerArray()
     for obj in sorted(objects, key=lambda o: o.index):
         cube = Marker()
@@ -201,6 +206,13 @@ def objects_to_markers(objects: Iterable[TrackedObject], frame_id: str, stamp: T
         )
         cube.color.r, cube.color.g, cube.color.b, cube.color.a = 0.2, 0.6, 1.0, 0.8
         cube.text = obj.payload.id
+        label = Marker()
+        label.header.frame_id, label.header.stamp = frame_id, stamp
+        label.ns, label.id, label.type, label.action = OBJECTS_LABEL_NS, obj.index, Marker.TEXT_VIEW_FACING, Marker.ADD
+        label.pose = _pose(obj.pose.x, obj.pose.y, height + 0.1, obj.pose.yaw)
+        label.scale.z = 0.15
+        label.color.r, label.color.g, label.color.b, label.color.a = 1.0, 1.0, 1.0, 1.0
+        label.text = obj.payload.id
         text = Marker()
         text.header.frame_id, text.header.stamp = frame_id, stamp
         text.ns, text.id, text.type, text.action = (
@@ -211,9 +223,9 @@ def objects_to_markers(objects: Iterable[TrackedObject], frame_id: str, stamp: T
         )
         text.pose = _pose(obj.pose.x, obj.pose.y, height + 0.1, obj.pose.yaw)
         text.scale.z = 0.08
-        text.color.r, text.color.g, text.color.b, text.color.a = 1.0, 1.0, 1.0, 1.0
+        text.color.r, text.color.g, text.color.b, text.color.a = 1.0, 1.0, 1.0, 0.0
         text.text = json.dumps(object_info(obj), separators=(",", ":"))
-        out.markers.extend([cube, text])
+        out.markers.extend([cube, label, text])
     return out
 
 

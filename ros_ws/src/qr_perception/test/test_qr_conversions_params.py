@@ -133,11 +133,15 @@ def test_markers_follow_the_contract() -> None:
     msg = conv.objects_to_markers(objs, "map", STAMP, 0.25)
     assert [(m.ns, m.id, m.type) for m in msg.markers] == [
         ("objects", 0, 1),
+        ("objects_label", 0, 9),
         ("objects_info", 0, 9),
         ("objects", 1, 1),
+        ("objects_label", 1, 9),
         ("objects_info", 1, 9),
     ]
-    cube, text = msg.markers[0], msg.markers[1]
+    cube, label, text = msg.markers[0], msg.markers[1], msg.markers[2]
+    assert cube.text == label.text == "A" and label.color.a == 1.0
+    assert text.color.a == 0.0  # the payload JSON is never drawn
     assert (cube.scale.x, cube.scale.y, cube.scale.z) == pytest.approx((0.4, 0.3, 0.25))
     assert cube.pose.position.z == pytest.approx(0.125) and cube.header.frame_id == "map"
     assert json.loads(text.text) == {
