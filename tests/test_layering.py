@@ -39,7 +39,7 @@ ROSDEP = {
     "rosbags": "python3-rosbags-pip", "mcap": "python3-mcap-pip", "mcap_ros2": "mcap-ros2-support",
     "zxingcpp": "python3-zxing-cpp", "segno": "python3-segno", "tqdm": "python3-tqdm",
     "zstandard": "python3-zstandard-pip", "lz4": "python3-lz4-pip", "dask": "python3-dask-distributed-pip",
-    "distributed": "python3-dask-distributed-pip", "foxglove": "python3-foxglove-sdk-pip",
+    "distributed": "python3-dask-distributed-pip", "foxglove": "python3-foxglove-sdk-pip", "websockets": "python3-websockets",
     "pytest": "python3-pytest", "hypothesis": "python3-hypothesis",
     "rclpy": "rclpy", "launch": "launch", "launch_ros": "launch_ros", "rosidl_runtime_py": "rosidl_runtime_py",
 }
@@ -99,17 +99,17 @@ def third_party(names: set[str], pkg: str) -> set[str]:
 
 def started_packages(pkg: str) -> set[str]:
     """Our packages whose executables `pkg` starts as processes (launch `Node(package=...)`, the demo
-    runner's node table): run-time dependencies that no import shows."""
+    runner's node table, `GraphNode(name, pkg, exe)`): run-time dependencies that no import shows."""
     out: set[str] = set()
     for path in code_files(pkg):
         for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
             if isinstance(node, ast.Call):
-                args = node.args[1:2] if getattr(node.func, "id", "") == "NodeSpec" else []
+                args = node.args[1:2] if getattr(node.func, "id", "") in ("NodeSpec", "GraphNode") else []
                 out |= {str(a.value) for a in args if isinstance(a, ast.Constant) and a.value in ALLOWED}
                 for kw in node.keywords:
                     if kw.arg == "package" and isinstance(kw.value, ast.Constant) and kw.value.value in ALLOWED:
                         out.add(str(kw.value.value))
-    return out
+    return out - {pkg}
 
 
 def support_modules(pkg: str) -> set[str]:

@@ -9,12 +9,15 @@
 
   <exec_depend>subgoal_common</exec_depend>
   <exec_depend>subgoal_evaluation</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-rosbags-pip</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
 
+  <test_depend>geometry_msgs</test_depend>
   <test_depend>mcap-ros2-support</test_depend>
+  <test_depend>nav_msgs</test_depend>
   <test_depend>python3-mcap-pip</test_depend>
   <test_depend>python3-pytest</test_depend>
   <test_depend>sensor_msgs</test_depend>
