@@ -44,13 +44,91 @@ def test_launch_file_starts_installed_executables() -> None:
         assert f'executable="{exe}"' in text, exe
 
 
-def test_dockerfile_copies_what_exists() -> None:
+# keys rosdistro's rosdep/python.yaml resolves (checked against rosdistro); ROS packages resolve from
+# rosdistro's jazzy/distribution.yaml; every other key must be in ros_ws/rosdep.yaml
+ROSDISTRO_PYTHON_KEYS = {
+    "python3-numpy", "python3-scipy", "python3-yaml", "python3-matplotlib", "python3-opencv", "python3-numba",
+    "python3-tqdm", "python3-segno", "python3-zxing-cpp", "python3-pytest", "python3-hypothesis",
+    "python3-websockets", "python3-pybullet-pip", "python3-rosbags-pip", "mcap-ros2-support",
+}
+ROS_PACKAGE_KEYS = {"rclpy", "launch", "launch_ros", "std_msgs", "geometry_msgs", "nav_msgs", "sensor_msgs",
+                    "visualization_msgs", "rosgraph_msgs", "std_srvs", "builtin_interfaces", "rcl_interfaces",
+                    "tf2_msgs"}
+# what ros:jazzy-ros-base has, and what an earlier step of the Dockerfile installs
+BASE_COMMANDS = {"apt-get", "rm", "rosdep", "colcon", "echo", "source", "cd", "bash"}
+
+
+def _dockerfile() -> list[str]:
+    """The Dockerfile's instructions, continuation lines joined, comments dropped."""
+    out: list[str] = []
+    pending = ""
+    for line in (ROOT / "docker" / "Dockerfile").read_text().splitlines():
+        if line.startswith("#") or not line.strip():
+            continue
+        pending += line.rstrip("\\").strip() + " "
+        if not line.endswith("\\"):
+            out.append(pending.strip())
+            pending = ""
+    return out
+
+
+def test_dockerfile_copies_what_exists_and_calls_what_it_installs() -> None:
+    instructions = _dockerfile()
+    assert instructions[0] == "FROM ros:jazzy-ros-base"
+    available = set(BASE_COMMANDS)
+    copied: list[str] = []
+    for ins in instructions:
+        word, _, rest = ins.partition(" ")
+        if word == "COPY":
+            *sources, _dest = rest.split()
+            for src in sources:
+                assert (ROOT / src).exists(), src
+                copied.append(src)
+        elif word == "RUN":
+            for part in rest.replace("&&", ";").split(";"):
+                cmd = part.strip().split()
+                if not cmd:
+                    continue
+                assert cmd[0] in available, f"the Dockerfile calls {cmd[0]!r}, which nothing installs before"
+                if cmd[:2] == ["apt-get", "install"] and "python3-pip" in cmd:
+                    available.add("pip3")
+                if cmd[0] == "pip3":
+                    assert "pybullet==3.2.7" in cmd  # the pin of requirements.txt, built from its sdist
+        elif word == "ENTRYPOINT":
+            assert rest == '["/entrypoint.sh"]'
+        elif word == "CMD":
+            cmd = ast.literal_eval(rest)
+            assert cmd[0] in console_scripts("subgoal_bringup"), cmd
     text = (ROOT / "docker" / "Dockerfile").read_text()
-    assert text.startswith("#") and "FROM ros:jazzy" in text and "colcon build" in text
+    assert "rosdep install --from-paths ros_ws/src" in text
+    # subgoal-demo in the image: its repository layout (processes.repo_root) and the loopback profile
+    for needed in ("ros_ws/src", "tools/ros_domain.py", "config", "docker/entrypoint.sh", "ros_ws/rosdep.yaml"):
+        assert needed in copied, needed
+    assert os.access(ROOT / "docker" / "entrypoint.sh", os.X_OK)
+    entry = (ROOT / "docker" / "entrypoint.sh").read_text()
+    for pkg in ("subgoal_bringup", "subgoal_bag"):
+        assert pkg in entry  # their executables on PATH
+    # the documented runs call what exists
     for line in text.splitlines():
-        if line.startswith("COPY "):
-            src = line.split()[1]
-            assert (ROOT / src).exists(), src
+        if line.startswith("#   docker run"):
+            words = line.split("(")[0].split()
+            args = words[words.index("subgoal") + 1:] if "subgoal" in words else []
+            if args[:2] == ["ros2", "launch"]:
+                assert (ROOT / "ros_ws" / "src" / args[2] / "launch" / args[3]).is_file(), line
+            elif args:
+                assert args[0] in console_scripts("subgoal_bringup"), line
+
+
+def test_every_rosdep_key_resolves() -> None:
+    import yaml
+
+    ours = set(yaml.safe_load((ROOT / "ros_ws" / "rosdep.yaml").read_text()))
+    for pkg in PACKAGES:
+        text = (ROOT / "ros_ws" / "src" / pkg / "package.xml").read_text()
+        import re
+
+        for key in re.findall(r"<(?:\w+_)?depend>([^<]+)</", text):
+            assert key in ROSDISTRO_PYTHON_KEYS | ROS_PACKAGE_KEYS | ours | set(PACKAGES), (pkg, key)
 
 
 def test_readme_lists_every_parameter_of_every_node() -> None:
