@@ -41,6 +41,8 @@ from pathlib import Path
 from types import FrameType
 from typing import Any
 
+from subgoal_common.cliargs import OneLineParser
+from subgoal_common.cliargs import seed as seed_arg
 from subgoal_common.scenario import Scenario, ScenarioError, load_scenario
 from subgoal_evaluation.summary import executive_finished
 from subgoal_planner.core.library import LibraryError
@@ -88,7 +90,7 @@ def _non_negative(text: str) -> float:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog=PROG, description="Run the whole node graph on one scenario and evaluate it.")
+    p = OneLineParser(prog=PROG, description="Run the whole node graph on one scenario and evaluate it.")
     p.add_argument("--scenario", help="built-in scenario name or YAML path (default: the params file's, field3)")
     p.add_argument("--out", type=Path, help="output directory (default runs/<UTC timestamp> in the repository)")
     p.add_argument("--library", type=Path,
@@ -97,7 +99,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--real-time-factor", type=_non_negative,
                    help="sim speed / wall speed for the simulator; 0 = as fast as possible (default: the params "
                         "file's, 0)")
-    p.add_argument("--seed", type=int,
+    p.add_argument("--seed", type=seed_arg,
                    help="seed of the simulator (odometry drift, sensor noise) and the executive (random actions "
                         "between intermediate goals); default: the params file's, 1")
     p.add_argument("--params-file", type=Path,
