@@ -15,3 +15,10 @@ python3-foxglove-sdk-pip:
   ubuntu:
     pip:
       packages: [foxglove-sdk]
+python3-dask-distributed-pip:
+  debian:
+    pip:
+      packages: [dask, distributed, bokeh]
+  ubuntu:
+    pip:
+      packages: [dask, distributed, bokeh]
