@@ -109,11 +109,12 @@ def load_nodes(monkeypatch: pytest.MonkeyPatch, launch_args: dict[str, str]) -> 
         actions = [a for e in description.entities if type(e).__name__ == "OpaqueFunction"
                    for a in (e.execute(context) or [])]
         for a in actions:
-            params = {k: v for d in a._Node__parameters for k, v in d.items()}  # noqa: SLF001
-            nodes[a._Node__node_name] = {"package": a.node_package, "executable": a.node_executable,  # noqa: SLF001
+            params = {k: v for d in a._Node__parameters for k, v in d.items()}
+            nodes[a._Node__node_name] = {"package": a.node_package, "executable": a.node_executable,
                                          "parameters": params}
         return nodes
-    declared = {a.args[0]: a.kwargs["default_value"] for a in description if type(a).__name__ == "DeclareLaunchArgument"}
+    declared = {a.args[0]: a.kwargs["default_value"] for a in description
+                if type(a).__name__ == "DeclareLaunchArgument"}
     assert set(launch_args) <= set(declared), sorted(set(launch_args) - set(declared))
     context.launch_configurations.update({**declared, **launch_args})
     (opaque,) = [a for a in description if type(a).__name__ == "OpaqueFunction"]

@@ -39,7 +39,8 @@ ROSDEP = {
     "rosbags": "python3-rosbags-pip", "mcap": "python3-mcap-pip", "mcap_ros2": "mcap-ros2-support",
     "zxingcpp": "python3-zxing-cpp", "segno": "python3-segno", "tqdm": "python3-tqdm",
     "zstandard": "python3-zstandard-pip", "lz4": "python3-lz4-pip", "dask": "python3-dask-distributed-pip",
-    "distributed": "python3-dask-distributed-pip", "foxglove": "python3-foxglove-sdk-pip", "websockets": "python3-websockets",
+    "distributed": "python3-dask-distributed-pip", "foxglove": "python3-foxglove-sdk-pip",
+    "websockets": "python3-websockets",
     "pytest": "python3-pytest", "hypothesis": "python3-hypothesis",
     "rclpy": "rclpy", "launch": "launch", "launch_ros": "launch_ros", "rosidl_runtime_py": "rosidl_runtime_py",
 }

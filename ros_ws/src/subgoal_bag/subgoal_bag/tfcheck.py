@@ -12,6 +12,7 @@ import json
 import math
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from subgoal_common.frames import BASE_FRAME, MAP_FRAME, ODOM_FRAME, Pose2D, StampedPoses, compose
@@ -58,7 +59,7 @@ def check_bag_tf(bag: Path) -> TfCheck:
         with AnyReader([Path(bag)]) as reader:
             conns = [c for c in reader.connections if c.topic in (TF_TOPIC, GROUND_TRUTH_TOPIC)]
             for conn, _t, raw in reader.messages(connections=conns):
-                msg = reader.deserialize(raw, conn.msgtype)
+                msg: Any = reader.deserialize(raw, conn.msgtype)
                 if conn.topic == GROUND_TRUTH_TOPIC:
                     p = msg.pose
                     truth.append((_stamp(msg.header), (p.position.x, p.position.y, _yaw(p.orientation))))

@@ -26,6 +26,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+from foxglove.websocket import ServerListener
+
 PROG = "subgoal-foxglove"
 DEFAULT_PORT = 8765
 DEFAULT_HOST = "127.0.0.1"
@@ -188,7 +190,7 @@ class Bridge:
         return int(self.node.get_clock().now().nanoseconds)
 
 
-class _Listener:
+class _Listener(ServerListener):
     """foxglove-sdk's ServerListener protocol: subscriptions go to the bridge's queue."""
 
     def __init__(self, bridge: Bridge) -> None:

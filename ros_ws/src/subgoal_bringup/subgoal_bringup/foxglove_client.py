@@ -48,7 +48,7 @@ async def watch(url: str, seconds: float, topics: Sequence[str] | None = None, c
             ws = await websockets.connect(url, subprotocols=list(SUBPROTOCOLS),  # type: ignore[arg-type]
                                           max_size=None, open_timeout=5)
             break
-        except (OSError, asyncio.TimeoutError, websockets.InvalidHandshake):
+        except (TimeoutError, OSError, websockets.InvalidHandshake):
             if time.monotonic() > deadline:
                 raise
             await asyncio.sleep(0.5)
@@ -62,7 +62,7 @@ async def watch(url: str, seconds: float, topics: Sequence[str] | None = None, c
                 break
             try:
                 frame = await asyncio.wait_for(ws.recv(), timeout=max(0.05, min(1.0, end - time.monotonic())))
-            except asyncio.TimeoutError:
+            except TimeoutError:
                 continue
             if isinstance(frame, str):
                 msg = json.loads(frame)
@@ -96,7 +96,7 @@ def main(args: Sequence[str] | None = None) -> int:
     ns = p.parse_args(args)
     try:
         obs = asyncio.run(watch(ns.url, ns.seconds, ns.topics, connect_timeout_s=5.0))
-    except (OSError, asyncio.TimeoutError) as exc:
+    except (TimeoutError, OSError) as exc:
         print(f"foxglove_client: error: cannot connect to {ns.url}: {exc}", file=sys.stderr)
         return 2
     for topic in sorted(obs.advertised):

@@ -32,11 +32,10 @@ class TfBroadcaster:
     """The node's wiring: raw /odom and /robot_pose in, raw TFMessage out."""
 
     def __init__(self, node: Any, tf_msg_type: Any) -> None:
-        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
-        from subgoal_bag.tf import LOCALISED_TOPIC, ODOM_TOPIC, TF_STATIC_TOPIC, TF_TOPIC, TfCodecError, TfFeed
-
         from geometry_msgs.msg import PoseStamped
         from nav_msgs.msg import Odometry
+        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+        from subgoal_bag.tf import LOCALISED_TOPIC, ODOM_TOPIC, TF_STATIC_TOPIC, TF_TOPIC, TfCodecError, TfFeed
 
         self.node = node
         self.feed = TfFeed.create()
