@@ -8,6 +8,7 @@ timeout, exit 1). Run it under the machine's heavy lock, as every whole-graph jo
 from __future__ import annotations
 
 import asyncio
+import json
 import socket
 import time
 from pathlib import Path
@@ -45,6 +46,8 @@ def test_foxglove_client_sees_the_run_and_the_bag_places_the_robot(tmp_path: Pat
     assert not late, (late, obs.first_message_s, obs.counts)
     assert obs.advertised["/tf"] == "tf2_msgs/msg/TFMessage" and obs.advertised["/map"] == "nav_msgs/msg/OccupancyGrid"
     print(f"first messages (s after start): {obs.first_message_s}")
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["stopped_by"].startswith("timeout"), (summary["stopped_by"], runner.err[-20:])
     result = check_bag_tf(out / "bag")
     print(f"bag /tf vs /sim/robot_pose: {result}")
     assert result.samples > 500 and result.p95_m <= 0.05, result
