@@ -1,0 +1,114 @@
+"""What watching a run live costs: `subgoal-demo` with and without `--foxglove`, same scenario and seed.
+
+With the bridge, a Foxglove WebSocket client (subgoal_bringup.foxglove_client, on 127.0.0.1)
+subscribes to every channel the bridge advertises for the whole run, camera included: the worst
+case of a user with every panel open. Runs alternate (without, with, without, ...) so that load
+from other jobs on the machine falls on both sides alike. Prints one line per run, the mean wall
+times and the overhead, and writes the runs as JSON.
+
+    flock /tmp/heavy.lock .venv/bin/python benchmarks/bench_foxglove.py --scenario field3 --seed 1 --pairs 1
+        [--real-time-factor 4] [--bag] [--json out.json]
+
+Every run claims its own ROS_DOMAIN_ID over loopback only; the bridge listens on 127.0.0.1.
+"""
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import socket
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parents[1]
+DEMO = ROOT / ".venv" / "bin" / "subgoal-demo"
+sys.path.insert(0, str(ROOT / "ros_ws" / "src" / "subgoal_bringup"))
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def run_once(args: argparse.Namespace, out: Path, bridge: bool) -> dict[str, Any]:
+    """One run; with `bridge`, a client watches every channel until the run ends."""
+    from subgoal_bringup.foxglove_client import Observed, watch
+
+    cmd = [str(DEMO), "--scenario", args.scenario, "--seed", str(args.seed), "--out", str(out), "--no-progress",
+           "--timeout-s", str(args.timeout_s), "--real-time-factor", str(args.real_time_factor)]
+    if not args.bag:
+        cmd.append("--no-bag")
+    port = free_port()
+    if bridge:
+        cmd += ["--foxglove", str(port)]
+    obs = Observed()
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    client: threading.Thread | None = None
+    if bridge:
+        def watch_all() -> None:
+            try:
+                asyncio.run(watch(f"ws://127.0.0.1:{port}", args.timeout_s + 60, None, connect_timeout_s=60,
+                                  observed=obs))
+            except Exception:  # the bridge went away with the run
+                pass
+        client = threading.Thread(target=watch_all, daemon=True)
+        client.start()
+    _stdout, stderr = proc.communicate(timeout=args.timeout_s + 400)
+    if client is not None:
+        client.join(5)
+    path = out / "summary.json"
+    if not path.is_file():
+        return {"bridge": bridge, "success": False, "reason": f"no summary (exit {proc.returncode}): {stderr[-300:]}"}
+    s = json.loads(path.read_text())
+    row = {"bridge": bridge, "success": bool(s["success"]), "wall_time_s": s.get("wall_time_s"),
+           "sim_time_s": s.get("sim_time_s"), "moving_distance_m": s.get("moving_distance_m"),
+           "reason": s.get("reason", "")}
+    if bridge:
+        row["client_messages"] = sum(obs.counts.values())
+        row["client_mb"] = round(sum(obs.bytes.values()) / 1e6, 1)
+        row["client_topics"] = len(obs.counts)
+    return row
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0] if __doc__ else None)
+    p.add_argument("--scenario", default="field3")
+    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--pairs", type=int, default=1, help="(without, with) pairs of runs")
+    p.add_argument("--real-time-factor", type=float, default=4.0)
+    p.add_argument("--timeout-s", type=float, default=900.0)
+    p.add_argument("--bag", action="store_true", help="record the bag as `make demo` does (default: no bag)")
+    p.add_argument("--json", type=Path)
+    args = p.parse_args(argv)
+    rows: list[dict[str, Any]] = []
+    with tempfile.TemporaryDirectory(prefix="bench_foxglove_") as tmp:
+        for i in range(args.pairs):
+            for bridge in (False, True):
+                t0 = time.monotonic()
+                row = run_once(args, Path(tmp) / f"run{i}-{'with' if bridge else 'without'}", bridge)
+                rows.append(row)
+                print(f"pair {i + 1} {'with   ' if bridge else 'without'} bridge: "
+                      f"{'SUCCESS' if row['success'] else 'FAILED'} wall {row.get('wall_time_s')} s "
+                      f"(runner {time.monotonic() - t0:.0f} s), sim {row.get('sim_time_s')} s, distance "
+                      f"{row.get('moving_distance_m')} m"
+                      + (f", client got {row.get('client_messages')} messages on {row.get('client_topics')} "
+                         f"topics, {row.get('client_mb')} MB" if bridge else "")
+                      + ("" if row["success"] else f" ({row.get('reason')})"), flush=True)
+    walls = {b: [r["wall_time_s"] for r in rows if r["bridge"] == b and r.get("wall_time_s")] for b in (False, True)}
+    if walls[False] and walls[True]:
+        without = sum(walls[False]) / len(walls[False])
+        with_ = sum(walls[True]) / len(walls[True])
+        print(f"mean wall: without {without:.1f} s, with {with_:.1f} s: overhead {100 * (with_ / without - 1):+.1f} %")
+    if args.json:
+        args.json.write_text(json.dumps(rows, indent=2) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
