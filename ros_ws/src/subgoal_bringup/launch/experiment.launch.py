@@ -59,7 +59,8 @@ def graph_actions(context: LaunchContext, *_: Any) -> list[Any]:
                         output="screen", parameters=[{"use_sim_time": True}]))
     if arg("record").lower() == "true":
         actions.append(Node(package="subgoal_bag", executable="subgoal-bag", name="recorder", output="screen",
-                            arguments=["record", "--all", "--use-sim-time", "-o", arg("bag")]))
+                            arguments=["record", "--all", "--use-sim-time", "--compress-images", "png",
+                                       "-o", arg("bag")]))
     if arg("foxglove").lower() == "true":
         actions.append(Node(package="subgoal_bringup", executable="subgoal-foxglove", name="foxglove_bridge",
                             output="screen", arguments=["--port", arg("foxglove_port"), "--host",
