@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import contextlib
 import json
 import socket
 import subprocess
@@ -52,11 +53,9 @@ def run_once(args: argparse.Namespace, out: Path, bridge: bool) -> dict[str, Any
     client: threading.Thread | None = None
     if bridge:
         def watch_all() -> None:
-            try:
+            with contextlib.suppress(Exception):  # the bridge goes away with the run
                 asyncio.run(watch(f"ws://127.0.0.1:{port}", args.timeout_s + 60, None, connect_timeout_s=60,
                                   observed=obs))
-            except Exception:  # the bridge went away with the run
-                pass
         client = threading.Thread(target=watch_all, daemon=True)
         client.start()
     _stdout, stderr = proc.communicate(timeout=args.timeout_s + 400)
