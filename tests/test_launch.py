@@ -156,7 +156,9 @@ def test_every_node_gets_what_subgoal_demo_gives_it(monkeypatch: pytest.MonkeyPa
     for n in graph.NODES:
         got = nodes[n.name]
         assert (got["package"], got["executable"]) == (n.pkg, n.exe)
-        assert got["parameters"] == dict(demo[n.name].params), n.name
+        # subgoal-demo adds a per-run state file (restart after a crash, docs/restart.md): its own, not shared
+        own = {k: v for k, v in demo[n.name].params.items() if k != "state_file"}
+        assert got["parameters"] == own, n.name
         unknown = set(got["parameters"]) - declared[n.name]
         assert not unknown, f"{n.name} does not declare {sorted(unknown)}"
     assert nodes["driver"]["parameters"]["scenario"] == scenario

@@ -2,7 +2,8 @@
 
     subgoal-demo [--scenario field3|NAME|PATH] [--out runs/<UTC timestamp>] [--library FILE]
                  [--timeout-s 300] [--real-time-factor R] [--seed S] [--no-bag] [--params-file FILE]
-                 [--foxglove [PORT]] [--foxglove-host 127.0.0.1] [--external NODE ...] [--no-progress]
+                 [--foxglove [PORT]] [--foxglove-host 127.0.0.1] [--external NODE ...]
+                 [--sim-param NAME=VALUE ...] [--no-progress]
 
 Claims a free ROS_DOMAIN_ID (loopback-only DDS), builds the scenario's subgoal library on first
 use, starts the recorder (`subgoal-bag record --all --use-sim-time --compress-images png -o <out>/bag`), `sim`,
@@ -13,7 +14,8 @@ on Ctrl-C / SIGTERM. Then the nodes get SIGINT (after a grace period SIGABRT, so
 writes its threads' stacks to its log, then SIGKILL): the simulator first
 (the clock and the sensor streams stop, so nothing moves), then the recorder, which takes what
 it has fallen behind on while every other publisher is still there, then the rest. `<out>/`
-receives `summary.json`, `trajectory.png`, the bag and `logs/<node>.log`.
+receives `summary.json`, `trajectory.png`, the bag, `logs/<node>.log` and `state/<node>.json`
+(what a node started again needs, docs/restart.md).
 
 Every node's parameters come from `graph.node_parameters` over `--params-file` (default the shipped
 `subgoal_bringup/config/params.yaml`, which the launch file reads too); `--scenario`, `--seed`,
@@ -54,6 +56,7 @@ from .processes import ManagedProcess, NodeSpec, SetupError, repo_root, ros_doma
 PROG = "subgoal-demo"
 NODE_NAMES = (*GRAPH_NODES, "tf", "foxglove")
 FOXGLOVE_PORT = 8765
+DEMO_STATE_FILES = ("driver", "perception", "explorer")  # the nodes subgoal-demo gives a state_file
 FINISH_HOLD_S = 2.0  # wall s the end condition must hold (the last messages arrive meanwhile)
 STOP_GRACE_S = 15.0  # wall s a node gets after SIGINT before SIGABRT (stack dump) and SIGKILL
 RECORDER_DRAIN_S = 60.0  # wall s the recorder may take to catch up after SIGINT (`subgoal-bag record --drain-s`)
@@ -113,8 +116,49 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--external", nargs="+", default=[], choices=NODE_NAMES, metavar="NODE",
                    help="do not start these nodes: you start them yourself on the printed ROS_DOMAIN_ID "
                         "(e.g. under a debugger)")
+    p.add_argument("--sim-param", action="append", default=[], type=_sim_param, metavar="NAME=VALUE",
+                   help="a parameter of the simulator (e.g. laser_noise=0.02), repeatable; checked by the "
+                        "simulator's own validation before anything starts")
     p.add_argument("--no-progress", action="store_true", help="no progress line")
     return p
+
+
+def _sim_param(text: str) -> tuple[str, Any]:
+    """NAME=VALUE of one simulator parameter: VALUE an integer, a number, true/false or else a string."""
+    name, sep, value = text.partition("=")
+    if not sep or not name.strip() or not value.strip():
+        raise argparse.ArgumentTypeError(f"not NAME=VALUE: {text!r}")
+    v = value.strip()
+    if v.lower() in ("true", "false"):
+        return name.strip(), v.lower() == "true"
+    for kind in (int, float):
+        try:
+            return name.strip(), kind(v)
+        except ValueError:
+            pass
+    return name.strip(), v
+
+
+def check_sim_params(params: Mapping[str, Any]) -> None:
+    """UsageError naming the first simulator parameter that is unknown, of the wrong type or invalid
+    (the simulator's own `SimConfig.validate`), so a typo fails before any process starts."""
+    from dataclasses import replace
+
+    from omni_robot_sim.config import SimConfig
+
+    base = SimConfig()
+    for name, value in params.items():
+        if name in ("scenario", "seed", "real_time_factor"):
+            raise UsageError(f"--sim-param {name}: set by --{name.replace('_', '-')}, not here")
+        if not hasattr(base, name):
+            raise UsageError(f"--sim-param {name}={value!r}: the simulator has no parameter {name}")
+        want = type(getattr(base, name))
+        got = _sim_values({name: value})[name]
+        if type(got) is not want:
+            raise UsageError(f"--sim-param {name}={value!r}: must be a {want.__name__}")
+    problems = replace(base, **_sim_values(params)).validate()
+    if problems:
+        raise UsageError(f"--sim-param: {problems[0]}")
 
 
 @dataclass
@@ -131,6 +175,7 @@ class RunOptions:
     bag: bool
     external: tuple[str, ...] = ()
     progress: bool = True
+    sim_params: Mapping[str, Any] = field(default_factory=dict)  # extra simulator parameters (--sim-param)
     root: Path = field(default_factory=Path.cwd)
     params: GraphParams = field(default_factory=lambda: GraphParams({}, {}, "defaults"))
     foxglove_port: int | None = None
@@ -154,11 +199,30 @@ def node_specs(opts: RunOptions) -> list[NodeSpec]:
     params = node_parameters(opts.params, opts.scenario_param, float(scen.robot_radius),
                              str(opts.library) if opts.library is not None else "", opts.seed,
                              float(opts.real_time_factor))
+    # subgoal-demo's own additions: --sim-param values, and per node a state file, so a node killed and
+    # started again (same parameters) goes on from its state (docs/restart.md)
+    params["sim"] = {**_sim_values(opts.sim_params), **params["sim"]}
+    for name in DEMO_STATE_FILES:
+        params[name]["state_file"] = state_file(opts.out, name)
     nodes = [NodeSpec(n.name, n.pkg, n.exe, params[n.name]) for n in NODES]
     if opts.live_tf:
         nodes.insert(1, NodeSpec("tf", "subgoal_bringup", "tf_broadcaster", {"use_sim_time": True}))
     specs += [n for n in nodes if n.name not in opts.external]
     return specs
+
+
+def state_file(out: Path, node: str) -> str:
+    """Where a node of the run at `out` keeps what it needs after a restart (`<out>/state/<node>.json`)."""
+    return str(out / "state" / f"{node}.json")
+
+
+def _sim_values(params: Mapping[str, Any]) -> dict[str, Any]:
+    """--sim-param values as the simulator declares them (an integer given for a float parameter is a float)."""
+    from omni_robot_sim.config import SimConfig
+
+    base = SimConfig()
+    return {k: float(v) if isinstance(getattr(base, k, None), float) and type(v) is int else v
+            for k, v in params.items()}
 
 
 def run_info(opts: RunOptions, domain: int) -> dict[str, Any]:
@@ -177,6 +241,7 @@ def run_info(opts: RunOptions, domain: int) -> dict[str, Any]:
         "external": list(opts.external),
         "params_file": opts.params.source,
         "foxglove": f"ws://{opts.foxglove_host}:{opts.foxglove_port}" if opts.foxglove_port is not None else None,
+        "sim_params": dict(opts.sim_params),
     }
 
 
@@ -422,6 +487,8 @@ def resolve_options(ns: argparse.Namespace) -> RunOptions:
     out = ns.out or root / "runs" / datetime.now(UTC).strftime("%Y%m%dT%H%M%SZ")
     if out.exists() and (not out.is_dir() or any(out.iterdir())):
         raise UsageError(f"--out {out}: exists and is not an empty directory")
+    sim_params = dict(ns.sim_param)
+    check_sim_params(sim_params)  # before the library: a typo fails at once
     library: Path | None = None
     starts_executive = "executive" not in ns.external  # the library is only the executive's
     if ns.library is not None:
@@ -438,7 +505,8 @@ def resolve_options(ns: argparse.Namespace) -> RunOptions:
     return RunOptions(scenario=scen, scenario_param=scenario_param, out=out.resolve(), library=library,
                       timeout_s=ns.timeout_s, real_time_factor=rtf, seed=seed, bag=not ns.no_bag,
                       external=tuple(ns.external), progress=not ns.no_progress, root=root, params=params,
-                      foxglove_port=ns.foxglove, foxglove_host=ns.foxglove_host, live_tf=tf2_available())
+                      foxglove_port=ns.foxglove, foxglove_host=ns.foxglove_host, live_tf=tf2_available(),
+                      sim_params=sim_params)
 
 
 def main(args: Sequence[str] | None = None) -> int:
