@@ -95,6 +95,8 @@ def _record_args(p: argparse.ArgumentParser) -> None:
                         "png (lossless), jpeg (smaller, lossy) or none (as received, the default)")
     p.add_argument("--jpeg-quality", type=int, default=90, metavar="Q",
                    help="JPEG quality 1-100 for --compress-images jpeg (default 90)")
+    p.add_argument("--no-tf", action="store_true",
+                   help="do not write /tf and /tf_static derived from /odom and /robot_pose (record live ones)")
 
 
 def _record_run(ns: argparse.Namespace, ros_args: list[str]) -> int:
@@ -128,6 +130,7 @@ def _record_run(ns: argparse.Namespace, ros_args: list[str]) -> int:
         executor=ns.executor,
         compress_images=ImageFormat(ns.compress_images),
         jpeg_quality=ns.jpeg_quality,
+        tf=not ns.no_tf,
     ))
 
 
@@ -283,6 +286,18 @@ def _analyse_run(ns: argparse.Namespace, ros_args: list[str]) -> int:
     return run(ns, ros_args)
 
 
+def _check_tf_args(p: argparse.ArgumentParser) -> None:
+    from .tfcheck import add_arguments
+
+    add_arguments(p)
+
+
+def _check_tf_run(ns: argparse.Namespace, ros_args: list[str]) -> int:
+    from .tfcheck import run
+
+    return run(ns)
+
+
 COMMANDS: tuple[Command, ...] = (
     Command("record", "record topics into a rosbag2 (MCAP) bag", _record_args, _record_run),
     Command("play", "publish a bag's messages with their original timing", _play_args, _play_run),
@@ -291,6 +306,8 @@ COMMANDS: tuple[Command, ...] = (
             _recover_run),
     Command("analyse", "recompute a run's summary.json, trajectory.png and --at snapshots from its bag",
             _analyse_args, _analyse_run),
+    Command("check-tf", "map->base_link from /tf against the ground truth /sim/robot_pose (p95 error)",
+            _check_tf_args, _check_tf_run),
 )
 
 
