@@ -1,7 +1,9 @@
 """Issue 6's integration bar: the whole node graph (sim, driver, perception, explorer, executive,
 each its own process, under `subgoal-demo`) rearranges every object: on field3, on the 2-object
-fixture tests/fixtures/scenarios/field2.yaml and on the 4-object fixture field4.yaml (goals in a
-bay forcing the order A, B, C, D), so nothing is tied to one layout. The simulator runs at most
+fixture tests/fixtures/scenarios/field2.yaml, and on two suite scenarios (ring4: 4 objects, each goal
+another's start; bay6: 6 objects in a dead-end bay) whose series come from the rearrangement planner
+(the full set before the run, the sets recognized on the way by the executive online), so nothing
+is tied to one layout or to the paper's library. The simulator runs at most
 4x real time here (REAL_TIME_FACTOR below; a field3 run with the bag: 221 s simulated in 67 s of
 wall time on the development machine); `benchmarks/bench_graph.py` measures the success rate over
 several seeds, unthrottled.
@@ -24,6 +26,7 @@ from pathlib import Path
 import pytest
 from demo_support import Runner, analyse, assert_same_timeline, pids_gone
 from rosnodes import ROOT, NodeProcess, TopicProbe
+from subgoal_bringup.library import plan_library
 from subgoal_common.scenario import load_scenario
 from subgoal_planner.core.library import build_library
 
@@ -31,8 +34,11 @@ pytestmark = [pytest.mark.topic, pytest.mark.slow]
 
 FIXTURES = ROOT / "tests" / "fixtures" / "scenarios"
 # scenario -> initial states per goal set of the test's library (None: the repository's library,
-# built by the runner on first use with 2000, as `make demo` does)
-CASES = {"field3": None, "field2": 500, "field4": 100}
+# made by the runner on first use as `make demo` does: 2000 random runs per goal set up to 4 objects,
+# the full set planned beyond; "planned": the full set's series planned from the start, the sets
+# recognized on the way planned by the executive at run time). ring4 and bay6 are suite scenarios:
+# 4 objects on a ring around a central block (each goal another's start), 6 parked in a dead-end bay
+CASES: dict[str, int | str | None] = {"field3": None, "field2": 500, "ring4": "planned", "bay6": None}
 # The run gives up at RUN_TIMEOUT_S wall seconds with a summary naming why; pytest's own limit
 # (TEST_TIMEOUT_S, above the default 900 s) leaves room for the library build and the shutdown, so a
 # slow machine fails with that summary rather than a bare pytest-timeout.
@@ -50,7 +56,7 @@ REAL_TIME_FACTOR = 4.0
 
 
 def _scenario(name: str) -> str:
-    return name if name == "field3" else str(FIXTURES / f"{name}.yaml")
+    return str(FIXTURES / f"{name}.yaml") if (FIXTURES / f"{name}.yaml").is_file() else name
 
 
 @pytest.mark.timeout(TEST_TIMEOUT_S)
@@ -65,7 +71,10 @@ def test_the_whole_graph_rearranges_every_object(tmp_path: Path, name: str) -> N
     states = CASES[name]
     if states is not None:
         lib = tmp_path / f"{name}.npz"
-        build_library(scen, initial_states=states, seed=1).save(lib)
+        if states == "planned":
+            plan_library(lib, scen, print)
+        else:
+            build_library(scen, initial_states=int(states), seed=1).save(lib)
         args += ["--library", str(lib)]
     runner = Runner(*args)
     rc = runner.wait(RUN_TIMEOUT_S + 120)

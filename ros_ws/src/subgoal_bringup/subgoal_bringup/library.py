@@ -1,9 +1,13 @@
 """The executive's subgoal library on first use: `libraries/<scenario>-<content hash[:12]>-s<library schema>.npz`.
 
 The file name carries the scenario's content hash, so a changed scenario gets a new library.
-A missing library is built (2000 initial states per goal set, seed 1, as
-`subgoal-library build`), with a progress bar, under an exclusive lock so two runs never build
-the same file at once; the write is atomic (`Library.save`).
+A missing library is made under an exclusive lock so two runs never build the same file at once;
+the write is atomic (`Library.save`):
+- up to RANDOM_MAX_OBJECTS objects, the paper's way: 2000 initial states per goal set, seed 1, as
+  `subgoal-library build`, with a progress bar and its time estimate;
+- beyond that (57 goal sets for 6 objects, each from random runs that cost kilometres), the full
+  set only, one series planned from the scenario's start (rearrangement planner, at most
+  PLAN_BUDGET_S); the executive plans the sets it recognizes on the way at run time and adds them.
 """
 from __future__ import annotations
 
@@ -18,6 +22,8 @@ from subgoal_planner.core.library import LIBRARY_SCHEMA, LibraryError, build_lib
 
 INITIAL_STATES = 2000
 SEED = 1
+RANDOM_MAX_OBJECTS = 4
+PLAN_BUDGET_S = 60.0
 
 
 def library_file(directory: Path, scen: Scenario) -> Path:
@@ -70,6 +76,9 @@ def ensure_library(path: Path, scen: Scenario, progress: bool = True,
 
 
 def _build(path: Path, scen: Scenario, progress: bool, say: Callable[[str], None]) -> None:
+    if len(scen.objects) > RANDOM_MAX_OBJECTS:
+        plan_library(path, scen, say)
+        return
     from tqdm import tqdm
 
     sets = goal_sets(scen)
@@ -87,4 +96,28 @@ def _build(path: Path, scen: Scenario, progress: bool, say: Callable[[str], None
         say(f"[subgoal-demo] warning: {lib.header['failed']} trial-and-error runs hit the step cap")
 
 
-__all__ = ["LibraryError", "default_library_path", "ensure_library", "library_file", "needs_library", "resolve_library"]
+__all__ = ["LibraryError", "default_library_path", "ensure_library", "library_file", "needs_library", "plan_library",
+           "resolve_library"]
+
+
+def plan_library(path: Path, scen: Scenario, say: Callable[[str], None]) -> None:
+    """The full set's series planned from the scenario's start, in a library of its own."""
+    import numpy as np
+    from subgoal_common.world import World
+    from subgoal_planner.core.library import empty_library
+    from subgoal_planner.executive.planning import plan_series
+
+    say(f"[subgoal-demo] {scen.name}: {len(scen.objects)} objects, planning the full set's series (first use, "
+        f"at most {PLAN_BUDGET_S:.0f} s) -> {path}")
+    t0 = time.monotonic()
+    world = World.from_scenario(scen)
+    start = np.array([o.start for o in scen.objects], dtype=np.float64)
+    goal = np.array([o.goal for o in scen.objects], dtype=np.float64)
+    online = plan_series(world, start, np.asarray(scen.robot_start, dtype=np.float64), goal, PLAN_BUDGET_S, SEED)
+    if online.record is None:
+        raise LibraryError(f"scenario {scen.name}: no plan for the full set ({online.plan.summary()})")
+    lib = empty_library(scen, note="full set planned from the start; sets recognized on the way planned at run time")
+    lib.add_series(tuple(scen.object_ids), online.record)
+    size = lib.save(path)
+    say(f"[subgoal-demo] library written: {online.plan.summary()}; {time.monotonic() - t0:.0f} s, "
+        f"{size / 1e3:.0f} kB")

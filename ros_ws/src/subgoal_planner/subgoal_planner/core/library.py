@@ -363,6 +363,17 @@ def load_library(path: Path | str, scen: Scenario | None = None) -> Library:
     return Library(header, sets)
 
 
+def empty_library(scen: Scenario, note: str = "") -> Library:
+    """A library for `scen` with no series yet: what planned series are added to (`add_series`)."""
+    header: dict[str, Any] = {
+        "format": "subgoal-library", "schema": LIBRARY_SCHEMA, "scenario": scen.name,
+        "scenario_hash": scen.content_hash(), "objects": list(scen.object_ids), "seed": None,
+        "initial_states": 0, "max_steps": 0, "rho": DEFAULT_RHO, "sets": [], "series": 0, "failed": 0,
+        "built_at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), "note": note,
+    }
+    return Library(header, {})
+
+
 def build_library(
     scen: Scenario,
     initial_states: int,
