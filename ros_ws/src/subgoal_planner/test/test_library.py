@@ -171,3 +171,39 @@ def test_query_cli(small: tuple[Library, Path]) -> None:
     bad = subprocess.run([str(CLI), "query", "--library", str(path), "--objects", "A=0.5,nan,0"],
                          capture_output=True, text=True, check=False)
     assert bad.returncode == 2 and "three finite numbers" in bad.stderr
+
+
+def test_libraries_from_planned_random_and_both_sources_count_their_series_and_failures(tmp_path: Path) -> None:
+    """Issue 16 item 4: `--series-source planned|random|both`; per goal set the series of each source
+    and the failed runs are counted, the source of every series is stored, same seed same library."""
+    from subgoal_planner.core.library import SOURCE_CODES
+
+    scen = load_scenario("swap2")
+    both = build_library(scen, 3, seed=5, workers=1, series_source="both")
+    info = both.header["sets"][0]
+    assert both.header["series_source"] == "both"
+    assert (info["series_random"], info["series_planned"], info["failed_planned"]) == (3, 3, 0)
+    gs = both.sets["A+B"]
+    assert gs.n_series == 6 and gs.source is not None
+    assert sorted(gs.source.tolist()) == [SOURCE_CODES["random"]] * 3 + [SOURCE_CODES["planned"]] * 3
+    for s in range(gs.n_series):
+        series = gs.series(s)
+        assert same_configs(series.states[-1], scen.goal_state()).all()
+    # a planned series pairs with a random one from the same initial state
+    assert np.array_equal(gs.initial[0], gs.initial[1])
+    # the random half is the random-only library's (the planner draws no random numbers)
+    rand = build_library(scen, 3, seed=5, workers=1)
+    assert np.array_equal(rand.sets["A+B"].states, np.concatenate([gs.series(s).states for s in (1, 3, 5)]))
+    planned = build_library(scen, 3, seed=5, workers=2, series_source="planned", chunk=1)
+    p = planned.sets["A+B"]
+    assert p.source is not None and (p.source == SOURCE_CODES["planned"]).all()
+    assert np.array_equal(p.initial, gs.initial[0::2])
+    assert np.array_equal(p.states, np.concatenate([gs.series(s).states for s in (0, 2, 4)]))
+    path = tmp_path / "lib.npz"
+    planned.save(path)
+    back = load_library(path, scen)
+    assert back.sets["A+B"].source is not None and np.array_equal(back.sets["A+B"].source, p.source)
+    # a planner that cannot finish: every planned run counted as failed, none selected
+    starved = build_library(scen, 2, seed=5, workers=1, series_source="planned", plan_evaluations=1)
+    s0 = starved.header["sets"][0]
+    assert (s0["series_planned"], s0["failed_planned"], starved.header["failed"]) == (0, 2, 2)

@@ -12,7 +12,15 @@ from subgoal_common.scenario import ScenarioError, load_scenario
 from subgoal_common.world import World
 
 from ..core.graph import GraphError, graphs_from_library, load_graphs, route, save_graphs
-from ..core.library import LibraryError, build_library, goal_sets, load_library, set_key
+from ..core.library import (
+    DEFAULT_PLAN_EVALUATIONS,
+    SERIES_SOURCES,
+    LibraryError,
+    build_library,
+    goal_sets,
+    load_library,
+    set_key,
+)
 from .common import CliError, OneLineParser, non_negative_int, output_file, positive_int, run_cli, seed, workers
 
 
@@ -26,6 +34,12 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--out", type=output_file, required=True, help="library file to write (.npz)")
     b.add_argument("--workers", type=workers, default=0, help="worker processes (default: one per core)")
     b.add_argument("--max-steps", type=positive_int, default=20_000, help="step cap per trial-and-error run")
+    b.add_argument("--series-source", choices=SERIES_SOURCES, default="random",
+                   help="random: one trial-and-error run per initial state (the paper); planned: the "
+                        "rearrangement planner's plan; both: one of each per initial state")
+    b.add_argument("--plan-evaluations", type=positive_int, default=DEFAULT_PLAN_EVALUATIONS,
+                   help=f"planner budget per initial state, in transfer evaluations (default "
+                        f"{DEFAULT_PLAN_EVALUATIONS}; no wall-clock budget: same seed, same library)")
     b.add_argument("--no-progress", action="store_true")
     i = sub.add_parser("info", help="print a library's header and per-goal-set counts")
     i.add_argument("library", type=Path)
@@ -105,10 +119,11 @@ def _build(ns: argparse.Namespace) -> int:
         raise CliError(f"scenario {scen.name} has fewer than two objects: nothing to build")
     total = len(sets) * ns.initial_states
     t0 = time.perf_counter()
-    with tqdm(total=total, desc=f"{scen.name}: {len(sets)} goal sets x {ns.initial_states}", unit="series",
-              disable=ns.no_progress, file=sys.stderr) as bar:
+    with tqdm(total=total, desc=f"{scen.name}: {len(sets)} goal sets x {ns.initial_states} ({ns.series_source})",
+              unit="state", disable=ns.no_progress, file=sys.stderr) as bar:
         lib = build_library(scen, ns.initial_states, ns.seed, workers=ns.workers, max_steps=ns.max_steps,
-                            progress=bar.update)
+                            progress=bar.update, series_source=ns.series_source,
+                            plan_evaluations=ns.plan_evaluations)
     try:
         size = lib.save(ns.out)
     except OSError as exc:
@@ -116,12 +131,18 @@ def _build(ns: argparse.Namespace) -> int:
     elapsed = time.perf_counter() - t0
     print(f"wrote {ns.out}: {lib.header['series']} series ({lib.header['failed']} failed runs) for "
           f"{len(sets)} goal sets in {elapsed:.1f} s, {size / 1e6:.2f} MB")
+    print(f"  {'goal set':<12} {'random':>7} {'failed':>7} {'planned':>8} {'failed':>7} {'goals':>9}")
     for info in lib.header["sets"]:
-        print(f"  {'+'.join(info['ids']):<12} series {info['series']:>6}  failed {info['failed']:>4}  "
-              f"intermediate goals {info['intermediate_goals']:>8}")
-    if lib.header["failed"]:
-        print(f"warning: {lib.header['failed']} trial-and-error runs hit the step cap ({ns.max_steps}); "
+        print(f"  {'+'.join(info['ids']):<12} {info['series_random']:>7} {info['failed_random']:>7} "
+              f"{info['series_planned']:>8} {info['failed_planned']:>7} {info['intermediate_goals']:>9}")
+    failed_random = sum(i["failed_random"] for i in lib.header["sets"])
+    failed_planned = sum(i["failed_planned"] for i in lib.header["sets"])
+    if failed_random:
+        print(f"warning: {failed_random} trial-and-error runs hit the step cap ({ns.max_steps}); "
               "their series are empty and never selected", file=sys.stderr)
+    if failed_planned:
+        print(f"warning: the planner found no plan for {failed_planned} initial states within "
+              f"{ns.plan_evaluations} transfer evaluations; their series are empty and never selected", file=sys.stderr)
     return 0
 
 
@@ -129,8 +150,8 @@ def _info(ns: argparse.Namespace) -> int:
     lib = load_library(ns.library)
     h = lib.header
     print(f"{ns.library}: subgoal library schema {h['schema']}")
-    for key in ("scenario", "scenario_hash", "objects", "seed", "initial_states", "max_steps", "rho", "series",
-                "failed", "build_time_s", "built_at", "data_sha256"):
+    for key in ("scenario", "scenario_hash", "objects", "seed", "initial_states", "series_source", "max_steps", "rho",
+                "series", "failed", "build_time_s", "built_at", "data_sha256"):
         print(f"  {key:<15} {h.get(key)}")
     print(f"  {'goal set':<12} {'series':>7} {'failed':>7} {'goals':>8} {'mean/series':>12} {'steps/run':>10}")
     for info in h["sets"]:

@@ -72,6 +72,22 @@ class SeriesRecord:
     task: IntArray  # (M,) target task per goal
     steps: int
     ok: bool
+    source: str = "random"  # "random": a trial-and-error run; "planned": the rearrangement planner's plan
+
+
+SERIES_SOURCES = ("random", "planned", "both")
+SOURCE_CODES = {"random": 0, "planned": 1}
+DEFAULT_PLAN_EVALUATIONS = 3000
+
+
+def plan_settings(evaluations: int = DEFAULT_PLAN_EVALUATIONS) -> Any:
+    """The planner's settings for library series: anytime, bounded by transfer evaluations only (no
+    wall-clock budget), so that the same seed gives the same library on any machine and worker count."""
+    import math
+
+    from .planner import Mode, PlannerSettings
+
+    return PlannerSettings(mode=Mode.ANYTIME, time_budget=math.inf, max_evaluations=evaluations)
 
 
 def random_initial_state(world: World, scen: Scenario, goal: FloatArray, rng: np.random.Generator,
@@ -105,7 +121,36 @@ def random_initial_state(world: World, scen: Scenario, goal: FloatArray, rng: np
 
 def build_one(world: World, scen: Scenario, goal: FloatArray, rng: np.random.Generator, max_steps: int) -> SeriesRecord:
     """One random initial state, one trial-and-error run, the series acquired from it."""
+    return build_records(world, scen, goal, rng, max_steps)[0]
+
+
+def build_records(world: World, scen: Scenario, goal: FloatArray, rng: np.random.Generator, max_steps: int,
+                  source: str = "random", plan_world: World | None = None,
+                  plan_evaluations: int = DEFAULT_PLAN_EVALUATIONS) -> list[SeriesRecord]:
+    """One random initial state and its series: from the rearrangement planner's plan ("planned",
+    on `plan_world`, which plans real path lengths), from one trial-and-error run ("random"), or
+    both (planned first). A source that does not reach the goal gives a failed (empty) record."""
     initial, robot = random_initial_state(world, scen, goal, rng)
+    n = world.n_objects
+    out: list[SeriesRecord] = []
+    if source in ("planned", "both"):
+        from .planner import plan_rearrangement
+
+        plan = plan_rearrangement(plan_world if plan_world is not None else world, initial, robot, goal,
+                                  plan_settings(plan_evaluations))
+        if plan.ok:
+            series = acquire(plan.states(), goal)
+            out.append(SeriesRecord(initial, series.states, series.allowed, series.task, len(plan), True, "planned"))
+        else:
+            out.append(SeriesRecord(initial, np.zeros((0, n, 3)), np.zeros((0, n), bool), np.zeros(0, np.int64),
+                                    0, False, "planned"))
+    if source in ("random", "both"):
+        out.append(_random_record(world, initial, robot, goal, rng, max_steps))
+    return out
+
+
+def _random_record(world: World, initial: FloatArray, robot: FloatArray, goal: FloatArray, rng: np.random.Generator,
+                   max_steps: int) -> SeriesRecord:
     res = random_search(world, initial, robot, goal, rng, max_steps=max_steps, record=True)
     n = world.n_objects
     if not res.reached or res.states is None:
@@ -121,15 +166,20 @@ def _worker_world(scenario_json: str, planner: PlannerConfig) -> tuple[Scenario,
     return scen, World.from_scenario(scen, planner)
 
 
-def _build_chunk(args: tuple[str, PlannerConfig, int, int, tuple[str, ...], Sequence[int], int]) -> list[SeriesRecord]:
-    scenario_json, planner, seed, set_index, ids, ks, max_steps = args
+def _build_chunk(args: tuple[Any, ...]) -> list[SeriesRecord]:
+    """(scenario_json, planner, seed, set_index, ids, ks, max_steps[, source, plan_evaluations])."""
+    scenario_json, planner, seed, set_index, ids, ks, max_steps = args[:7]
+    source, plan_evaluations = (args[7], args[8]) if len(args) > 7 else ("random", DEFAULT_PLAN_EVALUATIONS)
     scen, full = _worker_world(scenario_json, planner)
-    world = full.subset([scen.index(i) for i in ids])
+    index = [scen.index(i) for i in ids]
+    world = full.subset(index)
+    # the planner measures path lengths: a World with paths (the build's own plans feasibility only)
+    plan_world = _worker_world(scenario_json, PlannerConfig())[1].subset(index) if source != "random" else None
     goal = np.array([scen.objects[scen.index(i)].goal for i in ids])
     out = []
     for k in ks:
         rng = np.random.default_rng(np.random.SeedSequence([seed, set_index, k]))
-        out.append(build_one(world, scen, goal, rng, max_steps))
+        out.extend(build_records(world, scen, goal, rng, max_steps, source, plan_world, plan_evaluations))
     return out
 
 
@@ -146,6 +196,7 @@ class GoalSetSeries:
     steps: IntArray  # (S,)
     ok: NDArray[np.bool_]  # (S,)
     rho: float = DEFAULT_RHO
+    source: NDArray[np.int8] | None = None  # (S,) SOURCE_CODES per series; None: all random (older files)
     _tree: cKDTree | None = field(default=None, repr=False)
     _row_series: IntArray | None = field(default=None, repr=False)
 
@@ -244,6 +295,8 @@ class Library:
             arrays[p + "task"] = gs.task.astype(np.int8)
             arrays[p + "steps"] = gs.steps
             arrays[p + "ok"] = gs.ok
+            if gs.source is not None:
+                arrays[p + "source"] = gs.source
             self.header["sets"][k]["key"] = key
         return arrays
 
@@ -307,7 +360,8 @@ def load_library(path: Path | str, scen: Scenario | None = None) -> Library:
                 states=arrays[p + "states"].astype(np.float64), allowed=arrays[p + "allowed"].astype(bool),
                 task=arrays[p + "task"].astype(np.int64),
                 steps=arrays[p + "steps"].astype(np.int64), ok=arrays[p + "ok"].astype(bool),
-                rho=float(header.get("rho", DEFAULT_RHO)))
+                rho=float(header.get("rho", DEFAULT_RHO)),
+                source=arrays[p + "source"].astype(np.int8) if p + "source" in arrays else None)
     except (KeyError, TypeError, ValueError) as exc:
         raise LibraryError(f"{where}: inconsistent library file ({type(exc).__name__}: {exc})") from None
     return Library(header, sets)
@@ -322,8 +376,14 @@ def build_library(
     planner: PlannerConfig | None = None,
     progress: Callable[[int], None] | None = None,
     chunk: int = 25,
+    series_source: str = "random",
+    plan_evaluations: int = DEFAULT_PLAN_EVALUATIONS,
 ) -> Library:
     """Build every goal set's series; the result depends on seed only, not on `workers`.
+
+    `series_source`: "random" (the paper: one trial-and-error run per initial state), "planned" (the
+    rearrangement planner's plan, anytime within `plan_evaluations` transfer evaluations) or "both"
+    (two series per initial state). `progress` counts initial states.
 
     The series depend only on which transfers are feasible, not on their lengths, so the build
     plans feasibility only (`PlannerConfig(paths=False)`: the exact connectivity floods, no A*)."""
@@ -335,7 +395,7 @@ def build_library(
     for si, ids in enumerate(sets):
         for a in range(0, initial_states, chunk):
             tasks.append((scenario_json, planner, seed, si, ids, list(range(a, min(initial_states, a + chunk))),
-                          max_steps))
+                          max_steps, series_source, plan_evaluations))
     workers = workers or os.cpu_count() or 1
     records: dict[int, list[SeriesRecord]] = {si: [] for si in range(len(sets))}
     if workers == 1:
@@ -343,13 +403,13 @@ def build_library(
         for task, recs in zip(tasks, results, strict=True):
             records[task[3]].extend(recs)
             if progress:
-                progress(len(recs))
+                progress(len(task[5]))
     else:
         with ProcessPoolExecutor(max_workers=workers) as pool:
             for task, recs in zip(tasks, pool.map(_build_chunk, tasks), strict=True):
                 records[task[3]].extend(recs)
                 if progress:
-                    progress(len(recs))
+                    progress(len(task[5]))
     out: dict[str, GoalSetSeries] = {}
     set_info = []
     for si, ids in enumerate(sets):
@@ -365,10 +425,14 @@ def build_library(
             task=np.concatenate([r.task for r in recs]) if lengths.sum() else np.zeros(0, np.int64),
             steps=np.array([r.steps for r in recs], dtype=np.int64),
             ok=np.array([r.ok for r in recs], dtype=bool),
+            source=np.array([SOURCE_CODES[r.source] for r in recs], dtype=np.int8),
         )
         out[set_key(ids)] = gs
+        by_source = {name: [r for r in recs if r.source == name] for name in SOURCE_CODES}
         set_info.append({"ids": list(ids), "series": gs.n_series, "failed": int((~gs.ok).sum()),
-                         "intermediate_goals": int(lengths.sum())})
+                         "intermediate_goals": int(lengths.sum()),
+                         **{f"series_{name}": sum(r.ok for r in rs) for name, rs in by_source.items()},
+                         **{f"failed_{name}": sum(not r.ok for r in rs) for name, rs in by_source.items()}})
     header: dict[str, Any] = {
         "format": "subgoal-library",
         "schema": LIBRARY_SCHEMA,
@@ -378,6 +442,8 @@ def build_library(
         "seed": seed,
         "initial_states": initial_states,
         "max_steps": max_steps,
+        "series_source": series_source,
+        "plan_evaluations": plan_evaluations if series_source != "random" else None,
         "rho": DEFAULT_RHO,
         "sets": set_info,
         "series": sum(s["series"] for s in set_info),
