@@ -4,7 +4,16 @@ from __future__ import annotations
 import sys
 from collections.abc import Callable
 
-from subgoal_common.cliargs import OneLineParser, input_file, non_negative_int, output_file, positive_int, seed, workers
+from subgoal_common.cliargs import (
+    OneLineParser,
+    input_file,
+    non_negative_int,
+    output_dir,
+    output_file,
+    positive_int,
+    seed,
+    workers,
+)
 
 
 class CliError(Exception):
@@ -12,8 +21,8 @@ class CliError(Exception):
 
 
 __all__ = [
-    "CliError", "OneLineParser", "input_file", "non_negative_int", "output_file", "positive_int", "run_cli", "seed",
-    "workers",
+    "CliError", "OneLineParser", "input_file", "non_negative_int", "output_dir", "output_file", "positive_int",
+    "run_cli", "seed", "workers",
 ]
 
 

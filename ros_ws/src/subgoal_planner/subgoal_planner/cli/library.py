@@ -23,7 +23,7 @@ from ..core.library import (
     set_key,
 )
 from .cluster import add_cluster_args, cluster_from_args
-from .common import CliError, OneLineParser, non_negative_int, output_file, positive_int, run_cli, seed
+from .common import CliError, OneLineParser, non_negative_int, output_dir, output_file, positive_int, run_cli, seed
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -43,7 +43,7 @@ def build_parser() -> argparse.ArgumentParser:
                         f"{DEFAULT_PLAN_EVALUATIONS}; no wall-clock budget: same seed, same library)")
     b.add_argument("--no-progress", action="store_true")
     b.add_argument("--chunk", type=positive_int, default=25, help="series per task (and per shard)")
-    b.add_argument("--shards", type=Path, help="where finished chunks are written as they arrive "
+    b.add_argument("--shards", type=output_dir, help="where finished chunks are written as they arrive "
                    "(default: OUT.shards/, deleted once OUT is written)")
     b.add_argument("--resume", action="store_true", help="continue an interrupted build from its shards")
     b.add_argument("--keep-shards", action="store_true", help="keep the shards after OUT is written")
