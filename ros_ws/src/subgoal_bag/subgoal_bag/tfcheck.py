@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from subgoal_common.cliargs import positive_float
 from subgoal_common.frames import BASE_FRAME, MAP_FRAME, ODOM_FRAME, Pose2D, StampedPoses, compose
 
 from .errors import BagError
@@ -102,7 +103,8 @@ def check_bag_tf(bag: Path) -> TfCheck:
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("bag", type=Path, help="bag directory or .mcap file")
-    p.add_argument("--max-p95-m", type=float, default=0.05, help="fail (exit 1) above this p95 error (default 0.05)")
+    p.add_argument("--max-p95-m", type=positive_float, default=0.05,
+                   help="fail (exit 1) above this p95 error (default 0.05)")
     p.add_argument("--json", action="store_true", help="machine-readable output")
 
 

@@ -44,6 +44,7 @@ from types import FrameType
 from typing import Any
 
 from subgoal_common.cliargs import OneLineParser
+from subgoal_common.cliargs import host as host_arg
 from subgoal_common.cliargs import seed as seed_arg
 from subgoal_common.scenario import Scenario, ScenarioError, load_scenario
 from subgoal_evaluation.summary import executive_finished
@@ -110,7 +111,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--foxglove", nargs="?", type=int, const=FOXGLOVE_PORT, default=None, metavar="PORT",
                    help=f"serve the run to the Foxglove app over WebSocket (subgoal-foxglove), port default "
                         f"{FOXGLOVE_PORT}")
-    p.add_argument("--foxglove-host", default="127.0.0.1",
+    p.add_argument("--foxglove-host", type=host_arg, default="127.0.0.1",
                    help="address the Foxglove bridge listens on (default 127.0.0.1: this machine only)")
     p.add_argument("--no-bag", action="store_true", help="do not record a bag")
     p.add_argument("--external", nargs="+", default=[], choices=NODE_NAMES, metavar="NODE",

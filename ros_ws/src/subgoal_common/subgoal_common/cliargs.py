@@ -131,6 +131,23 @@ def output_dir(text: str) -> Path:
     return path
 
 
+def host(text: str) -> str:
+    """An address to listen on: an IPv4/IPv6 address or a host name (letters, digits, '-', '.')."""
+    import ipaddress
+    import re
+
+    body = text.strip()
+    try:
+        ipaddress.ip_address(body)
+        return body
+    except ValueError:
+        pass
+    if not re.fullmatch(r"(?=.{1,253}$)[A-Za-z0-9](?:[A-Za-z0-9-]{0,62}[A-Za-z0-9])?"
+                        r"(?:\.[A-Za-z0-9](?:[A-Za-z0-9-]{0,62}[A-Za-z0-9])?)*", body):
+        raise argparse.ArgumentTypeError(f"not an IP address or host name: {text!r}")
+    return body
+
+
 def input_file(text: str) -> Path:
     """An existing regular file to read."""
     path = Path(text)
