@@ -114,3 +114,21 @@ def test_subgoal_library_builds_and_queries_a_graph(tmp_path: Path) -> None:
                         "A=1.0,1.0,0;B=2.1,1.0,0"], capture_output=True, text=True, timeout=300)
     assert q.returncode == 0, q.stderr
     assert "route of" in q.stdout and q.stdout.strip().endswith("goal")
+
+
+def test_the_graph_condition_of_the_experiment_runs_only_when_asked_and_changes_no_other_draw() -> None:
+    from subgoal_planner.core.experiment import ExperimentConfig, run_experiment, summary
+
+    scen = load_scenario("swap2")
+    base = ExperimentConfig(trials=2, seed=3, workers=1, max_steps=5000, conditions=("no_ig", "ig_planned"))
+    with_graph = ExperimentConfig(trials=2, seed=3, workers=1, max_steps=5000,
+                                  conditions=("no_ig", "ig_planned", "graph"))
+    a = run_experiment(scen, base)
+    b = run_experiment(scen, with_graph)
+    assert all("graph" not in r.runs for r in a)
+    for ra, rb in zip(a, b, strict=True):
+        assert ra.runs["no_ig"] == rb.runs["no_ig"] and ra.runs["ig_planned"] == rb.runs["ig_planned"]
+        g = rb.runs["graph"]
+        assert g.success and 0 < g.distance < 100 and g.transfers >= 3
+    doc = summary(scen, with_graph, b)
+    assert "graph" in doc["conditions"] and doc["conditions"]["graph"]["success_rate"] == 1.0

@@ -35,6 +35,7 @@ DESCRIPTIONS = {
     "ig_planned": "series used, planned transitions (beyond)",
     "planned": "the planner's own plan from the start (beyond)",
     "optimal": "exact search on the candidate set (beyond)",
+    "graph": "subgoal graph of the trial's series + 2 runs (beyond)",
     "library_no_ig": "fresh initial states: trial and error",
     "library_reduced": "fresh states: library, reduced (paper)",
     "library": "fresh states: library, planned transitions",

@@ -32,7 +32,7 @@ from .planner import Mode, Plan, PlannerSettings, plan_rearrangement
 from .trial import random_search
 
 CONDITIONS = ("no_ig", "ig", "ig_reduced", "ig_planned")  # the default set (the paper's, and ig_planned)
-ALL_CONDITIONS = (*CONDITIONS, "planned", "optimal")
+ALL_CONDITIONS = (*CONDITIONS, "planned", "optimal", "graph")
 SERIES_SOURCES = ("random", "planned")
 SERIES_CONDITIONS = ("ig", "ig_reduced", "ig_planned")  # the conditions that use a series
 
@@ -195,6 +195,16 @@ def run_trial(scen: Scenario, world: World, seed: int, trial: int, max_steps: in
             ex = follow_series_planned(world, start, robot, series, rng_plan, max_steps=max_steps)
             ok = ex.status.value == "reached"
             runs["ig_planned"] = RunOutcome(ok, ex.distance, ex.steps, ex.transfers, "" if ok else "step_cap")
+    if "graph" in conditions:
+        from .graph import graph_condition
+
+        merged = [series.states] if series is not None else []
+        if source is not None and source.series_states is not None and series_source != "planned":
+            merged.append(acquire(np.array(source.series_states, dtype=np.float64), goal).states)
+        # a fifth child of the trial's SeedSequence: the other conditions' draws are unchanged
+        ex, _ = graph_condition(world, start, robot, goal, merged, trial_rngs(seed, trial, 5)[4], max_steps)
+        ok = ex.status.value == "reached"
+        runs["graph"] = RunOutcome(ok, ex.distance, ex.steps, ex.transfers, "" if ok else "step_cap")
     if source is not None:
         if source.planned is not None and "planned" in conditions:
             runs["planned"] = source.planned

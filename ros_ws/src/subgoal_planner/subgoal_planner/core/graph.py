@@ -422,3 +422,26 @@ def graphs_from_library(lib: Any, scen: Any, max_series: int = 200, world: World
         out[key] = build_graph(sub, goal, series, np.array(scen.robot_start, dtype=np.float64), gs.ids,
                                progress=progress, **kwargs)
     return out
+
+
+GRAPH_EXTRA_RUNS = 2  # trial-and-error runs whose series join the trial's own in the `graph` condition
+
+
+def graph_condition(world: World, start: FloatArray, robot: FloatArray, goal: FloatArray,
+                    series: Sequence[FloatArray], rng: np.random.Generator, max_steps: int = 20_000,
+                    extra_runs: int = GRAPH_EXTRA_RUNS) -> tuple[Execution, SubgoalGraph | None]:
+    """The experiment's `graph` condition: the trial's series (e.g. its random run's, the planner's)
+    and those of `extra_runs` more trial-and-error runs from the start, merged into one graph (the
+    runs' own travel is not counted: the graph is built beforehand, as a library is), then followed
+    from the start. No series at all: a failed execution and no graph."""
+    merged = [np.asarray(s, dtype=np.float64) for s in series if len(s)]
+    for _ in range(extra_runs):
+        run = random_search(world, start, robot, goal, rng, max_steps=max_steps, record=True)
+        if run.reached and run.states is not None:
+            from .acquire import acquire
+
+            merged.append(acquire(run.states, goal).states)
+    if not merged:
+        return Execution(SearchStatus.STEP_CAP, np.asarray(start), np.asarray(robot), 0.0, 0, 0, 0), None
+    g = build_graph(world, goal, merged, robot, lookahead=2, neighbours=2)
+    return follow_graph(world, g, start, robot, rng, max_steps=max_steps), g
