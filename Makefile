@@ -1,4 +1,6 @@
 # The README's two commands: `make demo` and `make test`. Both start with an idempotent `make setup`.
+# `make unit`: the unit level only (docs/testing.md), fast and without DDS (SUBGOAL_NO_DDS=1 fails any test that
+# initialises rclpy).
 SHELL := /bin/bash
 .DEFAULT_GOAL := demo
 ROOT := $(abspath .)
@@ -13,7 +15,7 @@ RTF ?= 4
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 export PATH := $(VENV)/bin:$(PATH)
 
-.PHONY: setup venv build demo test experiment clean
+.PHONY: setup venv build demo test unit experiment clean
 
 setup: venv build
 
@@ -38,6 +40,9 @@ experiment: setup
 
 test: setup
 	$(PY) tools/with_domain.py -- $(PY) -m pytest
+
+unit: setup
+	SUBGOAL_NO_DDS=1 $(PY) -m pytest -m unit -q
 
 clean:
 	rm -rf ros_ws/build ros_ws/install ros_ws/log

@@ -1,4 +1,5 @@
-"""Repository-wide pytest setup: loopback-only DDS, and the shared test support on sys.path."""
+"""Repository-wide pytest setup: loopback-only DDS, the shared test support on sys.path, and the test levels
+(tests/support/levels.py, docs/testing.md)."""
 from __future__ import annotations
 
 import os
@@ -16,4 +17,4 @@ for pkg_dir in sorted((ROOT / "ros_ws" / "src").iterdir()):
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", str(ROOT / "config" / "fastdds_localhost.xml"))
 
-pytest_plugins = ["rosfixtures"]
+pytest_plugins = ["rosfixtures", "levels"]

@@ -119,7 +119,8 @@ def bench_node(seconds: float, renderer: str, with_camera: bool) -> None:
 
         def sim_now() -> float:
             c = probe.latest("/clock").clock
-            return float(c.sec) + 1e-9 * c.nanosec
+            now: float = float(c.sec) + 1e-9 * c.nanosec
+            return now
 
         rng = np.random.default_rng(1)
         t0, s0, c0 = time.monotonic(), sim_now(), process_cpu_seconds(proc.proc.pid)

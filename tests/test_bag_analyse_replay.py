@@ -23,7 +23,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosnodes import node_env
 from visualization_msgs.msg import MarkerArray
 
-pytestmark = [pytest.mark.topic, pytest.mark.slow]
+pytestmark = [pytest.mark.subgraph, pytest.mark.topic, pytest.mark.slow]
 
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 # robot poses (map) looking at a face of A, C and B from ~0.5 m (field3), then the start

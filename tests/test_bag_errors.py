@@ -11,7 +11,7 @@ from rosnodes import executable, node_env
 from std_msgs.msg import String
 from subgoal_bag.writer import BagWriter
 
-pytestmark = pytest.mark.topic
+pytestmark = [pytest.mark.node, pytest.mark.topic]
 
 
 def cli(domain: int, *args: str) -> subprocess.CompletedProcess[str]:

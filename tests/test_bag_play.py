@@ -22,7 +22,7 @@ from std_msgs.msg import String
 from subgoal_bag.qos import qos_from_rclpy, qos_to_dicts
 from subgoal_bag.writer import BagWriter
 
-pytestmark = pytest.mark.topic
+pytestmark = [pytest.mark.node, pytest.mark.topic]
 
 T0 = 1_000 * 10**9  # bag start: 1000 s
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)

@@ -7,7 +7,7 @@ import subprocess
 import threading
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import pytest
 import yaml
@@ -18,7 +18,7 @@ from rosnodes import executable, node_env
 from sensor_msgs.msg import LaserScan
 from std_msgs.msg import String
 
-pytestmark = pytest.mark.topic
+pytestmark = [pytest.mark.node, pytest.mark.topic]
 
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
@@ -248,7 +248,7 @@ def test_resubscribes_when_an_incompatible_publisher_appears(launch: Any, probe:
     assert rec.stop() == 0, rec.log()
     assert "re-subscribed best_effort/volatile" in log_text, log_text
     with any_reader(bag) as reader:
-        got: list[Any] = [reader.deserialize(raw, c.msgtype).data for c, _, raw in reader.messages()]
+        got: list[Any] = [cast(Any, reader.deserialize(raw, c.msgtype)).data for c, _, raw in reader.messages()]
     assert got.count("first") == 1
     assert sorted(got) == sorted(["first", *[f"latched {i}" for i in range(5)],
                                   *[f"best effort {i}" for i in range(5)]])

@@ -23,7 +23,7 @@ import pytest
 from demo_support import Runner, analyse, assert_same_timeline, pids_gone, wait_for
 from subgoal_common.protocol import MilestoneTracker
 
-pytestmark = pytest.mark.topic
+pytestmark = [pytest.mark.subgraph, pytest.mark.topic]
 
 START = (0.4, 0.4)
 SQUARE = [(1.2, 0.4), (1.2, 1.0), (0.4, 1.0), START]  # 2.8 m, clear of the test scenario's object

@@ -34,7 +34,7 @@ from subgoal_common.payload import Payload
 from subgoal_common.scenario import load_scenario
 from visualization_msgs.msg import MarkerArray
 
-pytestmark = pytest.mark.topic
+pytestmark = [pytest.mark.subgraph, pytest.mark.topic]
 
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 LATCHED_ALL = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
@@ -81,7 +81,8 @@ class Rig:
         self.stamp = 100
 
     def alive(self) -> bool:
-        return self.sim.alive() and self.driver.alive()
+        alive: bool = self.sim.alive() and self.driver.alive()
+        return alive
 
     def goal(self, x: float, y: float, theta: float, frame: str = "map") -> str:
         """Publish a goal; returns its status key."""

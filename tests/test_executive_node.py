@@ -26,7 +26,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 AT_GOAL_ERROR = np.array([0.008, -0.006, math.radians(1.2)])  # 1.0 cm, 1.2 deg: within the executive's default
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-pytestmark = pytest.mark.topic
+pytestmark = [pytest.mark.node, pytest.mark.topic]
 
 
 class FakeRobot:

@@ -21,7 +21,7 @@ from std_msgs.msg import String
 from subgoal_common.geometry import point_rect_distance, rect_corners
 from visualization_msgs.msg import MarkerArray
 
-pytestmark = [pytest.mark.topic, pytest.mark.slow]
+pytestmark = [pytest.mark.subgraph, pytest.mark.topic, pytest.mark.slow]
 
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)

@@ -24,7 +24,7 @@ from subgoal_common.scenario import load_scenario
 from subgoal_common.world import World, occupancy_from_scenario
 from visualization_msgs.msg import Marker, MarkerArray
 
-pytestmark = pytest.mark.topic
+pytestmark = [pytest.mark.node, pytest.mark.topic]
 
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)

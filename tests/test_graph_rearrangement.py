@@ -27,7 +27,7 @@ from rosnodes import ROOT, NodeProcess, TopicProbe
 from subgoal_common.scenario import load_scenario
 from subgoal_planner.core.library import build_library
 
-pytestmark = [pytest.mark.topic, pytest.mark.slow]
+pytestmark = [pytest.mark.graph, pytest.mark.topic, pytest.mark.slow]
 
 FIXTURES = ROOT / "tests" / "fixtures" / "scenarios"
 # scenario -> initial states per goal set of the test's library (None: the repository's library,
@@ -140,7 +140,9 @@ def test_killing_the_executive_mid_run_and_starting_it_again_finishes_the_job(tm
     scen_path = _scenario("field2")
     scen = load_scenario(scen_path)
     lib = tmp_path / "field2.npz"
-    build_library(scen, initial_states=CASES["field2"], seed=1).save(lib)
+    initial_states = CASES["field2"]
+    assert initial_states is not None
+    build_library(scen, initial_states=initial_states, seed=1).save(lib)
     runner = Runner("--scenario", scen_path, "--out", str(tmp_path / "run"), "--library", str(lib), "--timeout-s",
                     str(RUN_TIMEOUT_S), "--no-progress", "--no-bag", "--external", "executive",
                     "--real-time-factor", str(REAL_TIME_FACTOR))

@@ -36,7 +36,7 @@ def test_launch_file_starts_installed_executables() -> None:
     nodes = []
     for call in ast.walk(tree):
         if isinstance(call, ast.Call) and getattr(call.func, "id", "") == "Node":
-            kw = {k.arg: k.value.value for k in call.keywords if isinstance(k.value, ast.Constant)}
+            kw = {k.arg: str(k.value.value) for k in call.keywords if isinstance(k.value, ast.Constant)}
             nodes.append((kw["package"], kw["executable"]))
     assert {e for _, e in nodes} == {"sim", "driver", "perception", "explorer", "executive"}
     for pkg, exe in nodes:

@@ -28,7 +28,7 @@ from std_msgs.msg import String
 from subgoal_common.payload import Payload
 from visualization_msgs.msg import MarkerArray
 
-pytestmark = pytest.mark.topic
+pytestmark = [pytest.mark.node, pytest.mark.topic]
 
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)

@@ -31,7 +31,7 @@ from std_msgs.msg import String
 from subgoal_common.scenario import load_scenario
 from visualization_msgs.msg import MarkerArray
 
-pytestmark = [pytest.mark.topic, pytest.mark.slow]
+pytestmark = [pytest.mark.subgraph, pytest.mark.topic, pytest.mark.slow]
 
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 LATCHED_ALL = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,

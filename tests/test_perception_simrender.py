@@ -21,6 +21,8 @@ from qr_perception.qr import QrReader, code_regions, estimate_face_pose, fuse_wi
 from qr_perception.reflectors import ReflectorParams, Scan, find_reflectors, scan_points
 from subgoal_common.payload import FieldBounds, PayloadError, parse_payload
 
+pytestmark = pytest.mark.unit
+
 world_mod = pytest.importorskip("omni_robot_sim.world")
 scenario_mod = pytest.importorskip("subgoal_common.scenario")
 

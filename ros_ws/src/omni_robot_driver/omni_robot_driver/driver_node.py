@@ -46,7 +46,7 @@ from visualization_msgs.msg import MarkerArray
 
 from . import conversions as conv
 from .core import CoreConfig, DriverCore, Output, WorldRequest
-from .goals import GoalState
+from .goals import GoalState, stamp_text
 from .localization import ScanOutcome, ScanUpdate
 from .params import DriverParams, ParamError, defaults, parse_params
 from .planning import build_world
@@ -197,7 +197,7 @@ class DriverNode(Node):
         parsed = conv.goal_from_msg(msg)
         if isinstance(parsed, conv.Rejected):
             self._warn(parsed.kind, parsed.reason)
-            stamp = conv.stamp_text(msg.header.stamp.sec, msg.header.stamp.nanosec)
+            stamp = stamp_text(msg.header.stamp.sec, msg.header.stamp.nanosec)
             self._emit(self.core.refuse(stamp, parsed.reason))
             return
         self._emit(self.core.on_goal(parsed, self._now_ns()))
@@ -290,7 +290,7 @@ class DriverNode(Node):
 
     def destroy_node(self) -> None:
         self._pool.shutdown(wait=False, cancel_futures=True)
-        super().destroy_node()
+        super().destroy_node()  # type: ignore[no-untyped-call]  # rclpy leaves Node.destroy_node unannotated
 
 
 def main(args: list[str] | None = None) -> int:

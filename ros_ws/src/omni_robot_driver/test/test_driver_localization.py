@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 import pytest
@@ -143,7 +144,7 @@ def test_correlative_search_finds_a_pose_10_cm_off() -> None:
     assert score > 0.8
 
 
-def _localizer(initial: tuple[float, float, float], **kw: float) -> Localizer:
+def _localizer(initial: tuple[float, float, float], **kw: Any) -> Localizer:
     return Localizer(ScanMatcher(SignedDistanceField(room())), np.array(initial),
                      LocalizerSettings(init_search_xy=0.0, init_search_yaw=0.0, **kw))
 

@@ -326,7 +326,7 @@ class SimNode(Node):
 
     def destroy_node(self) -> None:
         self.world.close()
-        super().destroy_node()
+        super().destroy_node()  # type: ignore[no-untyped-call]  # rclpy leaves Node.destroy_node unannotated
 
 
 def main(args: list[str] | None = None) -> int:

@@ -274,7 +274,8 @@ class SimWorld:
         # the robot never takes part in ray tests or broadphase pairs (its own laser is inside it)
         pb.setCollisionFilterGroupMask(body, -1, ROBOT_GROUP, 0, physicsClientId=c)
         _hide(body, c)
-        return body
+        body_id: int = body
+        return body_id
 
     def _ray_setup(self) -> None:
         n = self.cfg.n_rays

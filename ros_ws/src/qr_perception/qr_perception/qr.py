@@ -33,7 +33,8 @@ Box = tuple[float, float, float, float]  # x0, y0, x1, y1 pixels
 
 
 def _inside(p: FloatArray, box: Box) -> bool:
-    return box[0] <= p[0] <= box[2] and box[1] <= p[1] <= box[3]
+    inside: bool = box[0] <= p[0] <= box[2] and box[1] <= p[1] <= box[3]
+    return inside
 
 
 @dataclass(frozen=True)

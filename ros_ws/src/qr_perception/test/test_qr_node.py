@@ -61,7 +61,8 @@ def start(node: PerceptionNode, scene: Scene) -> None:
 
 
 def stats(node: PerceptionNode) -> dict[str, Any]:
-    return json.loads(node.stats.to_json())
+    counters: dict[str, Any] = json.loads(node.stats.to_json())
+    return counters
 
 
 def test_one_face_recognizes_the_object_once_with_the_right_pose(node: PerceptionNode) -> None:

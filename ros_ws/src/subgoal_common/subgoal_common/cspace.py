@@ -83,7 +83,8 @@ class Footprint:
 def _normals(corners: FloatArray) -> FloatArray:
     """The two unit edge normals (2, 2) of a rectangle."""
     e = np.stack([corners[1] - corners[0], corners[3] - corners[0]])
-    return e / np.linalg.norm(e, axis=-1, keepdims=True)
+    normals: FloatArray = e / np.linalg.norm(e, axis=-1, keepdims=True)
+    return normals
 
 
 def footprint_hits_rect(

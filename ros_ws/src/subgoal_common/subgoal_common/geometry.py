@@ -74,7 +74,8 @@ def _edge_normals(corners: FloatArray) -> FloatArray:
     e1 = corners[..., 3, :] - corners[..., 0, :]
     edges = np.stack([e0, e1], axis=-2)
     norm = np.linalg.norm(edges, axis=-1, keepdims=True)
-    return edges / np.maximum(norm, 1e-12)
+    normals: FloatArray = edges / np.maximum(norm, 1e-12)
+    return normals
 
 
 def rects_overlap(a: FloatArray, b: FloatArray) -> BoolArray:

@@ -28,7 +28,8 @@ def goal_of(states: np.ndarray, n: int = 3) -> np.ndarray:
     g = states[0].copy()
     for i in range(n):
         g[i, 0] = GOAL_X[i]
-    return g
+    goal: np.ndarray = g
+    return goal
 
 
 def test_several_groups_with_overlap() -> None:

@@ -6,7 +6,7 @@ import subprocess
 from pathlib import Path
 
 import numpy as np
-from subgoal_common.scenario import parse_scenario
+from subgoal_common.scenario import Scenario, parse_scenario
 from subgoal_common.world import World, same_configs
 from subgoal_planner.core.acquire import acquire
 from subgoal_planner.core.execute import follow_series, follow_series_planned
@@ -29,7 +29,7 @@ objects:
 """
 
 
-def scen_world() -> tuple:
+def scen_world() -> tuple[Scenario, World]:
     scen = parse_scenario(BAY2, "bay2.yaml")
     return scen, World.from_scenario(scen)
 

@@ -161,6 +161,7 @@ def test_empty_field_walks_the_tour_covers_everything_and_returns() -> None:
     assert st["state"] == "done" and st["returned"] is True
     assert st["coverage"] == 1.0
     assert st["next"] == st["of"] == len(ex.points)
+    assert ex.start is not None and ex.plan is not None
     assert np.hypot(*(sim.robot[:2] - np.array(ex.start[:2]))) < 1e-6
     assert all(p.status in (PointStatus.REACHED, PointStatus.COVERED) for p in ex.points)
     assert ex.approached == 0

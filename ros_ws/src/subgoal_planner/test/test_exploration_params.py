@@ -15,7 +15,7 @@ def test_parameters_defaults_and_errors() -> None:
     cfg = validate({"sensing_radius": 1, "cover_method": "greedy"}, [0, 1])
     assert cfg.mission.sensing_radius == 1.0 and cfg.start_pose == (0.0, 1.0, 0.0)
     assert cfg.mission.cover_method is CoverMethod.GREEDY
-    for values, start, msg in [
+    cases: list[tuple[dict[str, object], object, str]] = [
         ({"sensing_radius": 0.0}, None, "sensing_radius"),
         ({"dwell_s": "1"}, None, "dwell_s must be a number"),
         ({"approach_attempts": 1.5}, None, "approach_attempts must be an integer"),
@@ -25,7 +25,8 @@ def test_parameters_defaults_and_errors() -> None:
         ({"bogus": 1}, None, "unknown parameter"),
         ({}, [1.0, math.nan, 0.0], "start_pose"),
         ({}, "0,0,0", "start_pose"),
-    ]:
+    ]
+    for values, start, msg in cases:
         with pytest.raises(ParamError, match=msg):
             validate(values, start)
     assert parse_start_pose(None) is None

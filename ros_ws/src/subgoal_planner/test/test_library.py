@@ -79,7 +79,7 @@ def _rewrite(src: Path, dst: Path, header_edit: dict[str, object]) -> None:
     header.update(header_edit)
     arrays["header"] = np.frombuffer(json.dumps(header).encode(), dtype=np.uint8)
     buf = io.BytesIO()
-    np.savez(buf, **arrays)  # type: ignore[arg-type]
+    np.savez(buf, **arrays)
     dst.write_bytes(buf.getvalue())
 
 

@@ -6,7 +6,7 @@ import pytest
 from subgoal_common.scenario import load_scenario, parse_scenario
 from subgoal_common.world import TransferStatus, World, same_configs
 from subgoal_planner.core.library import Library, build_library, fresh_initial_states
-from subgoal_planner.core.rearrange import DecisionKind, Purpose, Rearranger
+from subgoal_planner.core.rearrange import Decision, DecisionKind, Purpose, Rearranger
 
 
 @pytest.fixture(scope="module")
@@ -14,7 +14,8 @@ def lib() -> Library:
     return build_library(load_scenario("field3"), initial_states=6, seed=2, workers=1)
 
 
-def run(rearranger: Rearranger, world: World, state: np.ndarray, robot: np.ndarray, limit: int = 40) -> tuple:
+def run(rearranger: Rearranger, world: World, state: np.ndarray, robot: np.ndarray,
+        limit: int = 40) -> tuple[list[Decision], np.ndarray]:
     decisions = []
     for _ in range(limit):
         d = rearranger.decide(state, robot)
@@ -94,11 +95,11 @@ def test_a_planned_detour_is_carried_out_not_replanned(lib: Library, monkeypatch
     that plan follows, towards the same goal, with no reselection. (Off the series after the
     temporary move, a fresh selection could head elsewhere and move the same object again and again.)"""
     import subgoal_planner.core.rearrange as rearrange
+    from subgoal_planner.core.execute import farthest_transition as real  # what rearrange calls
 
     scen = load_scenario("field3")
     world = World.from_scenario(scen)
     state, robot = fresh_initial_states(world, scen, lib, seed=4, count=1)[0]
-    real = rearrange.farthest_transition
     monkeypatch.setattr(rearrange, "farthest_transition", lambda *args, **kwargs: None)  # the way is blocked
     r = Rearranger(world, scen.goal_state(), lib, np.random.default_rng(1))
     first = r.decide(state, robot)

@@ -51,7 +51,8 @@ class Series:
 
     @property
     def goal(self) -> FloatArray:
-        return self.states[-1]
+        goal: FloatArray = self.states[-1]
+        return goal
 
     def allowed_tasks(self, m: int) -> IntArray:
         """Tasks that may be selected while aiming at intermediate goal m (eq. 7)."""

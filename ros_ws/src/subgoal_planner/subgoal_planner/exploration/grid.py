@@ -63,7 +63,8 @@ class MapGrid:
 
     def to_local(self, xy: Sequence[float] | FloatArray) -> FloatArray:
         """Map-frame (x, y) -> grid-frame (origin at the grid's lower-left corner)."""
-        return np.asarray(xy[:2], dtype=np.float64) - np.asarray(self.origin)
+        local: FloatArray = np.asarray(xy[:2], dtype=np.float64) - np.asarray(self.origin)
+        return local
 
     def cell_of(self, x: float, y: float) -> tuple[int, int] | None:
         """(row, col) of the cell containing the map point, None outside the grid."""
