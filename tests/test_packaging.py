@@ -52,15 +52,15 @@ def test_dockerfile_copies_what_exists() -> None:
             assert (ROOT / src).exists(), src
 
 
-def test_readme_lists_every_parameter_of_every_node() -> None:
-    """The README's parameter tables are what tools/param_docs.py generates from the nodes' defaults."""
+def test_parameters_doc_lists_every_parameter_of_every_node() -> None:
+    """docs/parameters.md's tables are what tools/param_docs.py generates from the nodes' defaults."""
     import sys
 
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tools"))
     import param_docs
 
-    readme = Path(__file__).resolve().parents[1] / "README.md"
-    text = readme.read_text(encoding="utf-8")
-    assert param_docs.main(["--check", "--readme", str(readme)]) == 0, "run: python tools/param_docs.py --write"
+    doc = Path(__file__).resolve().parents[1] / "docs" / "parameters.md"
+    text = doc.read_text(encoding="utf-8")
+    assert param_docs.main(["--check", "--doc", str(doc)]) == 0, "run: python tools/param_docs.py --write"
     for name in ("real_time_factor", "goal_tolerance_xy", "sensing_radius", "approach_distance", "library"):
         assert f"| `{name}` |" in text

@@ -1,11 +1,11 @@
-"""The README's parameter tables, generated from the nodes' own defaults and docs.
+"""The parameter tables of docs/parameters.md, generated from the nodes' own defaults and docs.
 
     python tools/param_docs.py            # print the tables
-    python tools/param_docs.py --write    # replace the block between the markers in README.md
-    python tools/param_docs.py --check    # exit 1 when README.md is out of date (a test runs this)
+    python tools/param_docs.py --write    # replace the block between the markers in docs/parameters.md
+    python tools/param_docs.py --check    # exit 1 when docs/parameters.md is out of date (a test runs this)
 
 Each node declares exactly the names and defaults of these tables (they are read from the same
-dicts the nodes declare from), so the README cannot drift from the code.
+dicts the nodes declare from), so the docs cannot drift from the code.
 """
 from __future__ import annotations
 
@@ -85,14 +85,14 @@ def generate() -> str:
     ]
     lines = [BEGIN, ""]
     for title, rows in sections:
-        lines += [f"#### `{title.split()[0]}` {title.split(maxsplit=1)[1]}", "", *_table(rows), ""]
+        lines += [f"## `{title.split()[0]}` {title.split(maxsplit=1)[1]}", "", *_table(rows), ""]
     lines.append(END)
     return "\n".join(lines)
 
 
 def _replace(text: str, block: str) -> str:
     if BEGIN not in text or END not in text:
-        raise SystemExit(f"param_docs: README.md has no block between {BEGIN!r} and {END!r}")
+        raise SystemExit(f"param_docs: the file has no block between {BEGIN!r} and {END!r}")
     head, rest = text.split(BEGIN, 1)
     _, tail = rest.split(END, 1)
     return head + block + tail
@@ -103,21 +103,22 @@ def main(argv: list[str] | None = None) -> int:
     mode = ap.add_mutually_exclusive_group()
     mode.add_argument("--write", action="store_true")
     mode.add_argument("--check", action="store_true")
-    ap.add_argument("--readme", type=Path, default=ROOT / "README.md")
+    ap.add_argument("--doc", "--readme", dest="doc", type=Path, default=ROOT / "docs" / "parameters.md",
+                    help="the Markdown file whose block between the markers is replaced (default: %(default)s)")
     a = ap.parse_args(argv)
     block = generate()
     if not (a.write or a.check):
         print(block)
         return 0
-    text = a.readme.read_text(encoding="utf-8")
+    text = a.doc.read_text(encoding="utf-8")
     new = _replace(text, block)
     if a.check:
         if new != text:
-            print(f"{a.readme}: the parameter tables are out of date: run python tools/param_docs.py --write",
+            print(f"{a.doc}: the parameter tables are out of date: run python tools/param_docs.py --write",
                   file=sys.stderr)
             return 1
         return 0
-    a.readme.write_text(new, encoding="utf-8")
+    a.doc.write_text(new, encoding="utf-8")
     return 0
 
 
