@@ -13,6 +13,8 @@ from subgoal_bag import cli as bag_cli
 from subgoal_bringup import run as demo
 from subgoal_planner.cli import experiment, library
 
+pytestmark = pytest.mark.unit
+
 CLIS: dict[str, tuple[Callable[[Sequence[str] | None], int], Callable[[], argparse.ArgumentParser]]] = {
     "subgoal-experiment": (experiment.main, experiment.build_parser),  # type: ignore[dict-item]
     "subgoal-library": (library.main, library.build_parser),  # type: ignore[dict-item]

@@ -1,5 +1,6 @@
 """The test levels of tests/support/levels.py: how a test gets its level, and that `make unit` (SUBGOAL_NO_DDS=1)
-fails a test that starts DDS."""
+fails a test that starts DDS, in its own process or in one it starts (no node of a probe test ever starts: the
+guard stops it first)."""
 from __future__ import annotations
 
 import os
@@ -16,6 +17,9 @@ SUPPORT = ROOT / "tests" / "support"
 pytestmark = pytest.mark.tools
 
 PROBE_TESTS = '''
+import subprocess
+import sys
+
 import pytest
 import rclpy
 
@@ -35,6 +39,13 @@ def test_starts_dds():
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
     rclpy.shutdown(context=ctx)
+
+
+@pytest.mark.unit
+def test_starts_a_node_process():
+    code = "import rclpy; rclpy.init(); rclpy.create_node('probe'); print('node started')"
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert "node started" in proc.stdout, proc.returncode
 
 
 @pytest.mark.unit
@@ -62,8 +73,9 @@ def test_no_dds_mode_fails_a_unit_test_that_initialises_rclpy(tmp_path: Path) ->
     proc = run_probe(tmp_path, True, "-m", "unit")
     out = proc.stdout + proc.stderr
     assert proc.returncode == 1, out
-    assert "2 failed, 1 passed" in out, out
+    assert "2 failed, 1 passed, 1 deselected, 1 error" in out, out
     assert "test_starts_dds" in out and "initialises rclpy (DDS)" in out, out
+    assert "FAILED test_probe.py::test_starts_a_node_process" in out, out
     assert "asks for a ROS domain; it is not a unit test" in out, out
 
 
@@ -75,7 +87,7 @@ def test_without_no_dds_mode_a_unit_test_may_ask_for_a_domain(tmp_path: Path) ->
 def test_an_unmarked_test_with_a_ros_domain_is_a_node_test(tmp_path: Path) -> None:
     proc = run_probe(tmp_path, False, "-m", "node")
     out = proc.stdout + proc.stderr
-    assert proc.returncode == 0 and "1 passed, 3 deselected" in out, out
+    assert proc.returncode == 0 and "1 passed, 4 deselected" in out, out
 
 
 def test_default_levels_from_path_and_fixtures() -> None:

@@ -6,7 +6,9 @@ test lives and what it uses: a test that asks for a ROS domain (the `ros_domain`
 under `tests/` is a tools test.
 
 With SUBGOAL_NO_DDS=1 (`make unit`) nothing may start DDS: initialising an rclpy Context, or asking for a
-ROS domain, fails the test with a line saying so. That is how `make unit` proves it needs no middleware.
+ROS domain, fails the test with a line saying so, and ROS_DOMAIN_ID is set out of DDS's range (0-232) so that
+a process a test starts dies at its first node instead of joining a domain. That is how `make unit` proves it
+needs no middleware.
 """
 from __future__ import annotations
 
@@ -26,6 +28,9 @@ LEVELS: dict[str, str] = {
 }
 NO_DDS_ENV = "SUBGOAL_NO_DDS"
 DDS_FIXTURES = frozenset({"ros_domain"})
+# Fast DDS refuses domain ids above 232 ("Calculated port number is too high"): a node started with this
+# one fails at once, before it sends anything
+NO_DDS_DOMAIN_ID = "999"
 
 
 def no_dds() -> bool:
@@ -45,6 +50,8 @@ def default_level(path: Path, fixturenames: list[str]) -> str:
 def pytest_configure(config: pytest.Config) -> None:
     for name, doc in LEVELS.items():
         config.addinivalue_line("markers", f"{name}: {doc}")
+    if no_dds():
+        os.environ["ROS_DOMAIN_ID"] = NO_DDS_DOMAIN_ID
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
