@@ -67,7 +67,7 @@ def test_start_up_lowers_the_lift_first_and_waits_for_the_answer(library: Path) 
     # no answer: the core goes on after STARTUP_S, without lowering twice
     later = fake.core.tick(5.0, DriverLinks()) + fake.core.tick(10.5, DriverLinks())
     assert not [c for c in later if isinstance(c, RequestLift)]
-    assert fake.core.phase is Phase.IDLE
+    assert fake.core.phase is Phase.IDLE  # type: ignore[comparison-overlap]  # tick() changed it
 
 
 def test_one_object_then_reselection_for_three(library: Path) -> None:

@@ -400,7 +400,7 @@ class Executive:
             return
         if self.pending_identify is not None:
             self._start_identify()
-            if self.phase is Phase.IDENTIFY:
+            if self.phase is Phase.IDENTIFY:  # type: ignore[comparison-overlap]  # _start_identify() sets it
                 return
             # nothing to read any more: decide in this tick (an idle tick would let the explorer drive)
         newest = max(self.discovered_at.values(), default=-math.inf)
