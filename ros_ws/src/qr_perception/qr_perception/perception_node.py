@@ -32,9 +32,10 @@ from rclpy.qos import (
     ReliabilityPolicy,
     qos_profile_sensor_data,
 )
-from sensor_msgs.msg import CameraInfo, Image, LaserScan
+from sensor_msgs.msg import CameraInfo, CompressedImage, Image, LaserScan
 from std_msgs.msg import String
 from subgoal_common.payload import FieldBounds, Payload, PayloadError, parse_payload
+from subgoal_common.statefile import StateError, read_state, write_state
 from visualization_msgs.msg import MarkerArray
 
 from . import conversions as conv
@@ -164,12 +165,17 @@ class PerceptionNode(Node):
         self.frame_ms: deque[float] = deque(maxlen=500)
         self._last_now = self._now()
         self._published = (-1, -1)
+        self._saved_version = self.objects.version
+        self._restore()
 
         self.pub_candidates = self.create_publisher(PoseArray, "/perception/candidates", RELIABLE)
         self.pub_objects = self.create_publisher(MarkerArray, "/objects", LATCHED)
         self.pub_stats = self.create_publisher(String, "/perception/stats", LATCHED)
         self.create_subscription(LaserScan, "/scan", self._guard("scan", self.on_scan), qos_profile_sensor_data)
         self.create_subscription(Image, "/camera/image_raw", self._guard("image", self.on_image), LATEST_IMAGE)
+        # the same frames as PNG/JPEG (image_transport's name; what a bag with --compress-images replays)
+        self.create_subscription(CompressedImage, "/camera/image_raw/compressed",
+                                 self._guard("image", self.on_compressed_image), LATEST_IMAGE)
         self.create_subscription(
             CameraInfo,
             "/camera/camera_info",
@@ -200,6 +206,27 @@ class PerceptionNode(Node):
         if unknown:
             self.get_logger().warning(f"ignoring unknown parameter(s): {', '.join(unknown)}")
         return validate(values)
+
+    def _restore(self) -> None:
+        """A restart: the recognized objects back from `state_file` (docs/restart.md)."""
+        if not self.cfg.state_file:
+            return
+        try:
+            state = read_state(self.cfg.state_file, "perception")
+            ids = [] if state is None else self.objects.restore(state)
+        except StateError as exc:
+            self.get_logger().warning(f"starting with no objects: {exc}")
+            return
+        self._saved_version = self.objects.version
+        if ids:
+            self.get_logger().info(f"restarted: {len(ids)} recognized object(s) back from {self.cfg.state_file}: "
+                                   f"{', '.join(ids)}")
+
+    def _save(self) -> None:
+        """Keep the recognized objects in `state_file` after a change (before it is published)."""
+        if self.cfg.state_file and self._saved_version != self.objects.version:
+            write_state(self.cfg.state_file, "perception", self.objects.to_state())
+            self._saved_version = self.objects.version
 
     def _guard(self, name: str, fn: Callable[..., None]) -> Callable[..., None]:
         """Wrap a callback so that nothing it raises reaches the executor."""
@@ -300,6 +327,13 @@ class PerceptionNode(Node):
         self._drain()
 
     def on_image(self, msg: Image) -> None:
+        self._on_frame(msg, lambda expected: conv.image_to_gray(msg, expected))
+
+    def on_compressed_image(self, msg: CompressedImage) -> None:
+        self._on_frame(msg, lambda expected: conv.compressed_to_gray(msg, expected))
+
+    def _on_frame(self, msg: Image | CompressedImage,
+                  to_gray: Callable[[tuple[int, int]], conv.UInt8Array]) -> None:
         t = conv.stamp_to_sec(msg.header.stamp)
         if not self._check_stamp("image", t):
             return
@@ -315,7 +349,7 @@ class PerceptionNode(Node):
             return
         t0 = time.perf_counter()
         try:
-            gray = conv.image_to_gray(msg, (self.camera.width, self.camera.height))
+            gray = to_gray((self.camera.width, self.camera.height))
         except conv.InputError as exc:
             self._warn("bad_images", exc.reason, str(exc))
             return
@@ -451,6 +485,7 @@ class PerceptionNode(Node):
         frame = self.cfg.map_frame
         self.pub_candidates.publish(conv.candidates_to_pose_array(self.candidates.published(), frame, stamp))
         if force or self._published[0] != self.objects.version:
+            self._save()
             self.pub_objects.publish(
                 conv.objects_to_markers(self.objects.objects.values(), frame, stamp, self.cfg.object_height)
             )
