@@ -54,7 +54,8 @@ HEADED_FILES = [README, *sorted((ROOT / "docs").rglob("*.md"))]
 LINK = re.compile(r"(?<!!)\[[^\]]*\]\(\s*<?([^)\s>]+)>?(?:\s+\"[^\"]*\")?\s*\)"
                   r"|!\[[^\]]*\]\(\s*<?([^)\s>]+)>?")
 URL = re.compile(r"\b(?:https?|ftp|wss?)://[^\s)>\]`'\"]+", re.I)
-LOOPBACK_URL = re.compile(r"^(?:https?|wss?)://(?:127\.0\.0\.1|localhost|\[::1\])(?::\d+)?(?:/|$)", re.I)
+# a service on loopback (a port may be a placeholder: http://127.0.0.1:PORT/status)
+LOOPBACK_URL = re.compile(r"^(?:https?|wss?)://(?:127\.0\.0\.1|localhost|\[::1\])(?::[^/\s]*)?(?:/|$)", re.I)
 ISSUE_HEADING = re.compile(r"^#{1,6}\s.*\bissues?\s*#?\d+", re.I | re.M)
 FENCE = re.compile(r"^```.*?^```", re.M | re.S)
 
@@ -121,7 +122,8 @@ def test_the_doc_rules_catch_what_they_are_for(tmp_path: Path) -> None:
     """The checks above would fail on the faults they exist for."""
     doc = tmp_path / "doc.md"
     doc.write_text("# Bags (issue 7)\n[a](../../outside.md) [b](missing.md) see https://example.org/x\n"
-                   "```\n# issue 3 in a shell comment\n```\n[dash](http://127.0.0.1:8787/status)\n", encoding="utf-8")
+                   "```\n# issue 3 in a shell comment\n```\n[dash](http://127.0.0.1:8787/status) ws://localhost:PORT\n",
+                   encoding="utf-8")
     assert ISSUE_HEADING.findall(_prose(doc)) == ["# Bags (issue 7"]
     assert _links(doc) == ["../../outside.md", "missing.md", "http://127.0.0.1:8787/status"]
     urls = URL.findall(doc.read_text(encoding="utf-8"))

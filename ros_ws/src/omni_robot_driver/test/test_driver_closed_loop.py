@@ -346,7 +346,7 @@ def _ring_transfers() -> list[tuple[str, tuple[float, float, float]]]:
     """A plan of the core for ring4 (each goal is another object's start): A out of the way (a target
     the core's World.transfer accepts, found once), then D, C, B to their goals, then A."""
     scen = load_scenario(RING4)
-    goal = {o.id: tuple(o.goal) for o in scen.objects}
+    goal = {o.id: o.goal for o in scen.objects}
     return [("A", (2.625, 2.325, -math.pi / 2)), ("D", goal["D"]), ("C", goal["C"]), ("B", goal["B"]),
             ("A", goal["A"])]
 

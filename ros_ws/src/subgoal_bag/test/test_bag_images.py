@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -108,7 +109,7 @@ def test_recorded_frames_are_compressed_images_in_zstd_chunks(tmp_path: Path) ->
     with AnyReader([tmp_path / "bag"], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as r:
         conns = [c for c in r.connections if c.topic == "/camera/image_raw/compressed"]
         assert conns[0].msgtype == "sensor_msgs/msg/CompressedImage"
-        got = [r.deserialize(raw, c.msgtype) for c, _, raw in r.messages(conns)]
+        got: list[Any] = [r.deserialize(raw, c.msgtype) for c, _, raw in r.messages(conns)]
     assert len(got) == 6
     assert all(np.array_equal(decode_compressed(m.format, m.data), p) for m, p in zip(got, sent, strict=True))
     with (tmp_path / "bag" / "bag.mcap").open("rb") as f:
