@@ -19,6 +19,9 @@ from typing import Any
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
+for _pkg in sorted((ROOT / "ros_ws" / "src").iterdir()):  # the packages' sources, as the tests see them
+    if (_pkg / _pkg.name).is_dir():
+        sys.path.insert(0, str(_pkg))
 
 from subgoal_common.scenario import load_scenario  # noqa: E402
 from subgoal_common.world import World  # noqa: E402

@@ -464,7 +464,12 @@ class _Search:
             cur_k = idx[i]
             holds = self.cands.holds[i]
             pick = float(math.hypot(*(holds[cur_k] - r)))
-            lb_edge = pick + np.hypot(*(holds - holds[cur_k][None]).T)
+            # loaded leg: at least the straight line, and (triangle inequality on the loaded path lengths
+            # with no other object, which no other object shortens) the difference of the distances to the goal
+            tg = self.to_goal[i]
+            gap = np.abs(tg - tg[cur_k]) if math.isfinite(float(tg[cur_k])) else np.zeros(len(tg))
+            gap[~np.isfinite(gap)] = 0.0
+            lb_edge = pick + np.maximum(np.hypot(*(holds - holds[cur_k][None]).T), gap)
             base = loaded_rest - (float(self.to_goal[i][cur_k]) if cur_k != gi_all[i] else 0.0)
             others = [j for j in range(self.n) if j != i]
             if others:
