@@ -199,7 +199,8 @@ class CandidateSet:
 
 
 def lattice_temporaries(world: World, i: int, spacing: float, avoid: FloatArray | None = None,
-                        avoid_sizes: FloatArray | None = None) -> FloatArray:
+                        avoid_sizes: FloatArray | None = None,
+                        memo: dict[tuple[float, ...], bool] | None = None) -> FloatArray:
     """Temporary configurations (K, 3) of object i: lattice points `spacing` apart (snapped to cell
     centres) x 4 headings where the object lies clear of static obstacles and can be lifted; none
     overlapping the rectangles `avoid` (poses (E, 3), sizes (E, 2))."""
@@ -221,9 +222,20 @@ def lattice_temporaries(world: World, i: int, spacing: float, avoid: FloatArray 
                 if avoid is not None and avoid_sizes is not None and len(avoid) and _overlaps_any(
                         pose, world.sizes[i], avoid, avoid_sizes):
                     continue
-                if world.liftable(i, pose):
+                key = (*_shape_key(world, i), float(x), float(y), float(k))
+                ok = memo.get(key) if memo is not None else None
+                if ok is None:
+                    ok = world.liftable(i, pose)
+                    if memo is not None:
+                        memo[key] = ok
+                if ok:
                     out.append(pose)
     return np.array(out, dtype=np.float64).reshape(-1, 3)
+
+
+def _shape_key(world: World, i: int) -> tuple[float, ...]:
+    """Objects of the same size and holding offset share their liftable temporaries."""
+    return tuple(round(float(v), 9) for v in (*world.sizes[i], *world.holdings[i]))
 
 
 def _overlaps_any(pose: FloatArray, size: FloatArray, poses: FloatArray, sizes: FloatArray) -> bool:
@@ -254,10 +266,11 @@ def candidate_set(world: World, start: FloatArray, goal: FloatArray, spacing: fl
     holds: list[FloatArray] = []
     gidx: list[int] = []
     n = len(start)
+    memo: dict[tuple[float, ...], bool] = {}
     for i in range(n):
         others = [j for j in range(n) if j != i]
         temps = lattice_temporaries(world, i, spacing, goal[others] if avoid_goals else None,
-                                    world.sizes[others] if avoid_goals else None)
+                                    world.sizes[others] if avoid_goals else None, memo)
         keep = [t for t in temps if not same_config(t, start[i]) and not same_config(t, goal[i])]
         same = same_config(start[i], goal[i])
         rows = [start[i]] + ([] if same else [goal[i]]) + keep
@@ -300,18 +313,20 @@ def parking_subsets(world: World, cands: CandidateSet, start: FloatArray, goal: 
     return out
 
 
-def static_to_goal(world: World, cands: CandidateSet) -> list[FloatArray]:
+def static_to_goal(world: World, cands: CandidateSet,
+                   out_of_time: Callable[[], bool] | None = None) -> list[FloatArray]:
     """Per object and candidate the loaded path length to its goal with no other object in the
     field (inf where even that is impossible: such a candidate is useless). More obstacles only
     lengthen shortest paths, so this is a lower bound of the loaded travel (up to the grid
-    planner's own 0.1 % tie-break tolerance)."""
+    planner's own 0.1 % tie-break tolerance). Past `out_of_time` the rest is 0 (the straight line
+    then stands alone in the heuristic)."""
     out: list[FloatArray] = []
     for i in range(len(cands.poses)):
         solo = world.subset([i])
         goal_hold = world.holding_pose(i, cands.poses[i][cands.goal_index[i]])
         d = np.zeros(len(cands.poses[i]))
         for k, pose in enumerate(cands.poses[i]):
-            if k == cands.goal_index[i]:
+            if k == cands.goal_index[i] or (out_of_time is not None and out_of_time()):
                 continue
             plan = solo.plan_carry(0, world.holding_pose(i, pose), goal_hold, pose[None])
             d[k] = plan.length / (1.0 + world.config.tie_break) if plan.ok else math.inf
@@ -425,8 +440,8 @@ class _Search:
         # straight-line loaded distance from every candidate of object i to its goal
         self.to_goal = [np.hypot(*(h - gh[None]).T) for h, gh in zip(self.cands.holds, goal_holds, strict=True)]
         if settings.static_heuristic:
-            self.to_goal = [np.maximum(d, s) for d, s in zip(self.to_goal, static_to_goal(cache.world, self.cands),
-                                                              strict=True)]
+            static = static_to_goal(cache.world, self.cands, out_of_budget)
+            self.to_goal = [np.maximum(d, s) for d, s in zip(self.to_goal, static, strict=True)]
         rng = np.random.default_rng(settings.seed)
         # a fixed random tie-break per (object, candidate): deterministic for a seed
         self.jitter = [rng.random(len(p)) for p in self.cands.poses]
