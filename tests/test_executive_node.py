@@ -22,7 +22,8 @@ from subgoal_common.geometry import compose, inverse
 from subgoal_common.scenario import load_scenario
 from subgoal_common.world import occupancy_from_scenario
 from subgoal_planner.core.library import build_library
-from subgoal_planner.nodes.conversions import pose_msg, pose_stamped, stamp_key
+from subgoal_planner.executive import goal_key
+from subgoal_ros.conversions import planar_pose, pose_msg, pose_stamped, stamp_ns
 from visualization_msgs.msg import Marker, MarkerArray
 
 AT_GOAL_ERROR = np.array([0.008, -0.006, math.radians(1.2)])  # 1.0 cm, 1.2 deg: within the executive's default
@@ -122,7 +123,8 @@ class FakeRobot:
         if late is not None:
             self.publish_objects()
         with self.lock:
-            self.pub_pose.publish(pose_stamped(self.robot, self.node.get_clock().now().to_msg()))
+            self.pub_pose.publish(pose_stamped(float(self.robot[0]), float(self.robot[1]), float(self.robot[2]),
+                                              self.node.get_clock().now().nanoseconds))
             cands = PoseArray()
             cands.header.frame_id = "map"
             cands.poses = [pose_msg(x, y, n) for x, y, n, _ in self.candidates]
@@ -144,10 +146,8 @@ class FakeRobot:
             self.recognize(oid)
 
     def on_goal(self, msg: PoseStamped) -> None:
-        from subgoal_planner.nodes.conversions import pose_from_msg
-
         with self.lock:
-            goal = pose_from_msg(msg.pose)
+            goal = np.array(planar_pose(msg.pose))
             drives_off = math.hypot(*(goal[:2] - self.robot[:2])) > 0.01 or abs(
                 math.remainder(float(goal[2] - self.robot[2]), 2 * math.pi)) > 0.01
             self.robot = goal
@@ -179,7 +179,7 @@ class FakeRobot:
         self.read_codes()
         with self.lock:
             # carrying takes a while (so a test can kill the executive mid-carry); driving empty is instant
-            self.pending = (stamp_key(msg.header.stamp), time.monotonic() + (2.0 if self.carrying else 0.0))
+            self.pending = (goal_key(stamp_ns(msg.header.stamp)), time.monotonic() + (2.0 if self.carrying else 0.0))
 
     def report(self) -> None:
         with self.lock:
