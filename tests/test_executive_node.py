@@ -307,3 +307,24 @@ def test_an_integer_for_a_float_parameter_is_taken_and_a_negative_one_refused(la
     assert lines[-1].startswith("executive: error:") and "goal_timeout_s" in lines[-1]
     assert "Traceback" not in bad.log()
 
+
+
+def test_the_node_turns_every_command_into_its_message_or_call(ros_domain: int) -> None:
+    """In-process: every command kind the core returns is applied (log lines of both severities from
+    the same place: rclpy refuses to change a call site's severity, which once killed the node)."""
+    import rclpy
+    from subgoal_planner.executive import Event, Log, LogLevel, Markers, Outline, PublishState, SendGoal
+    from subgoal_planner.nodes.executive import ExecutiveNode
+
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=ros_domain)
+    try:
+        node = ExecutiveNode(context=ctx)
+        outline = Outline("intermediate_goal", 0, np.array([1.0, 1.0, 0.0]), (0.3, 0.3), True)
+        for _ in range(2):
+            node._apply([Log(LogLevel.INFO, "a"), Log(LogLevel.WARNING, "b"), Log(LogLevel.INFO, "c"),
+                         Event("finished", {"t": 1.0, "type": "finished"}), PublishState({"state": "idle"}),
+                         Markers([outline], "text", (0.1, 0.1)), SendGoal(np.array([1.0, 2.0, 0.5]), 3_000_000_001)])
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=ctx)

@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 from geometry_msgs.msg import Point, PoseArray, PoseStamped
 from nav_msgs.msg import OccupancyGrid
+from rclpy.context import Context
 from rclpy.node import Node
 from std_msgs.msg import String
 from std_srvs.srv import SetBool, Trigger
@@ -82,8 +83,8 @@ def _jsonable(x: object) -> object:
 class ExecutiveNode(Node):
     """Turns recognized objects into driver commands, following the subgoal library."""
 
-    def __init__(self) -> None:
-        super().__init__("executive")
+    def __init__(self, context: Context | None = None) -> None:
+        super().__init__("executive", context=context)
         if not self.has_parameter("use_sim_time"):
             self.declare_parameter("use_sim_time", False)
         params = params_from(declare_params(self, SPECS))
@@ -189,8 +190,10 @@ class ExecutiveNode(Node):
                 future.add_done_callback(lambda _f, rid=c.request_id: self._cancel_answered(rid))
             elif isinstance(c, Event):
                 self.pub_events.publish(_json(c.data))
+            elif isinstance(c, Log) and c.level is LogLevel.INFO:  # one call site per severity (rclpy)
+                self.get_logger().info(c.text)
             elif isinstance(c, Log):
-                (self.get_logger().info if c.level is LogLevel.INFO else self.get_logger().warning)(c.text)
+                self.get_logger().warning(c.text)
             elif isinstance(c, Markers):
                 self._publish_markers(c)
             elif isinstance(c, PublishState):
