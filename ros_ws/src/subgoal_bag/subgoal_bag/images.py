@@ -99,6 +99,12 @@ class ImageCompressor:
             raise ValueError(f"png level {self.png_level} not in 0..9")
 
     def __call__(self, data: bytes) -> bytes:
+        try:
+            return self._compress(data)
+        except cv2.error as exc:  # OpenCV's own exception type: a frame it cannot convert
+            raise ValueError(f"OpenCV: {' '.join(str(exc).split())[:200]}") from None
+
+    def _compress(self, data: bytes) -> bytes:
         store = _store()
         try:
             msg = store.deserialize_cdr(data, IMAGE_TYPE)
