@@ -10,7 +10,7 @@ metadata carries ``offered_qos_profiles`` and ``topic_type_hash`` as rosbag2 wri
 
 What a SIGKILL loses: messages still in the pending chunk (in memory), and the summary, footer
 and ``metadata.yaml``, which only ``close()`` writes; ``reader.py`` recovers such a file.
-``BagWriter`` closes a chunk itself (``mcap.writer.Writer.flush()``, public API since mcap 1.2)
+``BagWriter`` closes a chunk itself (``mcap.writer.Writer.flush()``, public API; checked with mcap 1.6.0)
 once it holds ``chunk_bytes``, and ``flush()`` closes it early, so ``ThreadedBagWriter`` bounds the
 loss by time: it flushes the pending chunk ``max_cache_s`` after it took its first message (plus
 whatever waits in its queue when the writer runs behind). Each topic may also have a
