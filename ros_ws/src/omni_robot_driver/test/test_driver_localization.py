@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 import pytest
@@ -18,9 +19,9 @@ from omni_robot_driver.localization import (
     scan_points,
     transform,
 )
-from omni_robot_driver.maps import MapGrid
 from omni_robot_sim.world import SimWorld
 from subgoal_common.geometry import rect_corners
+from subgoal_common.occupancy import MapGrid
 
 # a 3 m x 2 m field of 0.5 m cells with one occupied block [1.0, 2.0] x [0.5, 1.5] (the distance
 # field's lattice is cell / 5 = 10 cm: coarse, to check exactness along walls by hand)
@@ -143,7 +144,7 @@ def test_correlative_search_finds_a_pose_10_cm_off() -> None:
     assert score > 0.8
 
 
-def _localizer(initial: tuple[float, float, float], **kw: float) -> Localizer:
+def _localizer(initial: tuple[float, float, float], **kw: Any) -> Localizer:
     return Localizer(ScanMatcher(SignedDistanceField(room())), np.array(initial),
                      LocalizerSettings(init_search_xy=0.0, init_search_yaw=0.0, **kw))
 
