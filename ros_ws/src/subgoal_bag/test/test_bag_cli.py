@@ -35,7 +35,7 @@ def make_bag(path: Path, n: int = 12, close: bool = True) -> Path:
 
 
 def test_commands_and_usage(capsys: pytest.CaptureFixture[str]) -> None:
-    assert [c.name for c in COMMANDS] == ["record", "play", "info", "recover", "analyse"]
+    assert [c.name for c in COMMANDS] == ["record", "play", "info", "recover", "analyse", "check-tf"]
     assert main(["--help"]) == 0
     assert "record" in capsys.readouterr().out
     assert main([]) == 2
