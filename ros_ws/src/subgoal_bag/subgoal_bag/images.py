@@ -86,7 +86,7 @@ class ImageCompressor:
     jpeg_quality: int = 90
     png_level: int = 1
     """zlib level 1 and the 'sub' filter on every row: OpenCV's default (level 1 with adaptive
-    filter choice per row) took 2.5x as long for 5 % smaller frames (a 640x480 rendered frame:
+    filter choice per row) took 2.5x as long for 5 % smaller frames (a 640x480 test frame:
     42 ms against 17 ms on the loaded 2-core machine), and the recorder shares the cores with
     the simulator."""
 
