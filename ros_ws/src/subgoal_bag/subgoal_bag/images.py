@@ -85,10 +85,10 @@ class ImageCompressor:
     fmt: ImageFormat = ImageFormat.PNG
     jpeg_quality: int = 90
     png_level: int = 1
-    """zlib level 1 and the 'sub' filter on every row: OpenCV's default (level 1 with adaptive
-    filter choice per row) took 2.5x as long for 5 % smaller frames (a 640x480 test frame:
-    42 ms against 17 ms on the loaded 2-core machine), and the recorder shares the cores with
-    the simulator."""
+    """zlib level 1 and the 'sub' filter on every row: OpenCV's default (adaptive filter choice
+    per row) took 2.5x as long and was not smaller (a 640x480 test frame: 42 ms and 28.2 KB
+    against 17 ms and 26.1 KB on the loaded 2-core machine), and the recorder shares the cores
+    with the simulator."""
 
     def __post_init__(self) -> None:
         if self.fmt is ImageFormat.NONE:
