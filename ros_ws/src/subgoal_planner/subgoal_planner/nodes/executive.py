@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 from geometry_msgs.msg import Point, PoseArray, PoseStamped
 from nav_msgs.msg import OccupancyGrid
+from rclpy.context import Context
 from rclpy.node import Node
 from std_msgs.msg import String
 from std_srvs.srv import SetBool, Trigger
@@ -55,6 +56,7 @@ from ..executive import (
     PublishState,
     RequestCancel,
     RequestLift,
+    SaveLibrary,
     SendGoal,
     goal_key,
     params_from,
@@ -81,8 +83,8 @@ def _jsonable(x: object) -> object:
 class ExecutiveNode(Node):
     """Turns recognized objects into driver commands, following the subgoal library."""
 
-    def __init__(self) -> None:
-        super().__init__("executive")
+    def __init__(self, context: Context | None = None) -> None:
+        super().__init__("executive", context=context)
         if not self.has_parameter("use_sim_time"):
             self.declare_parameter("use_sim_time", False)
         params = params_from(declare_params(self, SPECS))
@@ -92,6 +94,7 @@ class ExecutiveNode(Node):
         except (ScenarioError, LibraryError) as exc:
             raise InputError(str(exc), "parameter") from None
         self.core = Executive(params, scen, library)
+        self.library_path = params.library
         self._warned: dict[str, float] = {}
         self.pub_goal = self.create_publisher(PoseStamped, "/goal_pose", 10)
         self.pub_state = self.create_publisher(String, "/executive/state", LATCHED)
@@ -187,12 +190,27 @@ class ExecutiveNode(Node):
                 future.add_done_callback(lambda _f, rid=c.request_id: self._cancel_answered(rid))
             elif isinstance(c, Event):
                 self.pub_events.publish(_json(c.data))
+            elif isinstance(c, Log) and c.level is LogLevel.INFO:  # one call site per severity (rclpy)
+                self.get_logger().info(c.text)
             elif isinstance(c, Log):
-                (self.get_logger().info if c.level is LogLevel.INFO else self.get_logger().warning)(c.text)
+                self.get_logger().warning(c.text)
             elif isinstance(c, Markers):
                 self._publish_markers(c)
             elif isinstance(c, PublishState):
                 self.pub_state.publish(_json(c.doc))
+            elif isinstance(c, SaveLibrary):
+                self._save_library(c.series)
+
+    def _save_library(self, series: int) -> None:
+        """Write the grown library to its file (atomically: a reader sees the old or the new file)."""
+        if self.core.library is None or not self.library_path:
+            return
+        try:
+            size = self.core.library.save(Path(self.library_path))
+        except OSError as exc:
+            self.get_logger().warning(f"library {self.library_path}: not written ({exc})")
+            return
+        self.get_logger().info(f"library {self.library_path}: {series} series, {size / 1e6:.1f} MB")
 
     def _lift_answered(self, request_id: int, future: Any) -> None:
         if not self.context.ok():
