@@ -4,8 +4,8 @@ description: >-
   Dead-end bay of four: the goals lie one behind the other in a bay along the top wall, open to
   the left, so the objects must be placed deepest first (A, B, C, ...). At the start they stand in
   a row, each on the holding pose of the next, so all but A go aside first. paper3 with 4 objects:
-  the scale series of benchmarks/bench_scale.py (N = 2 .. 12); random trial and error needs
-  kilometres from six objects on and fails from ten.
+  the scale series of benchmarks/bench_scale.py (N = 2 .. 12), where the cost of trial and error
+  grows fastest with N.
 field: {width: 3.5, height: 2}
 cell: 0.05
 robot: {radius: 0.2, start: [0.3, 0.9, 0]}
