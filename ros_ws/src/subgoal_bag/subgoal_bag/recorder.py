@@ -14,6 +14,11 @@
 - Camera frames: with ``compress_images`` png or jpeg, each ``sensor_msgs/msg/Image`` topic ``T``
   is stored as ``T/compressed`` (``sensor_msgs/msg/CompressedImage``, ``images.py``), encoded in
   the writer thread; a frame that is not a valid image is counted as rejected, not stored.
+- /tf and /tf_static (``tf2_msgs/msg/TFMessage``, which the PyPI wheels cannot publish) are written
+  from what is recorded (``tf.TfFeed``): ``odom -> base_link`` per /odom message, ``map -> odom`` per
+  /robot_pose message, and once the static sensor mounts on /tf_static, stored with the latched
+  (transient local) QoS a static broadcaster offers. Live /tf and /tf_static topics (a real install's
+  broadcaster) are then not recorded a second time. ``--no-tf`` records them as any other topic.
 """
 from __future__ import annotations
 
@@ -30,9 +35,11 @@ from .images import COMPRESSED_TYPE, IMAGE_TYPE, ImageCompressor, ImageFormat, c
 from .msgtypes import UnknownMessageTypeError, import_message_type, normalize_type_name
 from .qos import describe, is_weaker_request, qos_from_rclpy, subscription_qos
 from .runtime import ros_node, stop_on_signals
+from .tf import TF_QOS, TF_STATIC_QOS, TF_STATIC_TOPIC, TF_TOPIC, TF_TYPE, TfCodecError, TfFeed
 from .writer import BagWriter, ThreadedBagWriter
 
 DRAIN_QUIET_S = 0.3  # after SIGINT: no message for this long means the delivered backlog is taken
+TF_KEY, TF_STATIC_KEY = -1, -2  # sink keys of the derived topics (subscribed topics count from 1)
 
 
 @dataclass(frozen=True)
@@ -90,6 +97,20 @@ class Recorder:
     _bag_topics: set[str] = field(default_factory=set)
     _skipped: set[str] = field(default_factory=set)
     received: int = 0  # messages handed to the sink so far
+    tf: TfFeed | None = None  # derive /tf and /tf_static from the recorded /odom and /robot_pose
+    tf_errors: int = 0
+
+    _tf_started: bool = False
+
+    def _start_tf(self) -> None:
+        """Register /tf and /tf_static (with the first recorded source topic) and write the mounts."""
+        if self.tf is None or self._tf_started:
+            return
+        self._tf_started = True
+        self.sink.add_topic(TF_KEY, TF_TOPIC, TF_TYPE, [TF_QOS])
+        self.sink.add_topic(TF_STATIC_KEY, TF_STATIC_TOPIC, TF_TYPE, [TF_STATIC_QOS])
+        self.sink.put(TF_STATIC_KEY, self.node.get_clock().now().nanoseconds, TfFeed.static_message())
+        self.log(f"writing {TF_TOPIC} (from {', '.join(self.tf.sources)}) and {TF_STATIC_TOPIC} (sensor mounts)")
 
     @property
     def topics(self) -> list[str]:
@@ -100,6 +121,10 @@ class Recorder:
         """Subscribe to newly seen wanted topics; weaken subscriptions new publishers cannot serve."""
         for topic, types in self.node.get_topic_names_and_types():
             if not self.selection.wants(topic) or topic in self._skipped:
+                continue
+            if self.tf is not None and topic in (TF_TOPIC, TF_STATIC_TOPIC):
+                self._skipped.add(topic)
+                self.log(f"not recording the live {topic}: it is written from {', '.join(self.tf.sources)}")
                 continue
             if topic in self._subscribed:
                 self._check_compatible(topic)
@@ -136,6 +161,8 @@ class Recorder:
             self.warn(f"not recording {topic}: the bag already has {bag_topic}")
             return
         key = len(self._subscribed) + len(self._skipped) + 1
+        if self.tf is not None and topic in self.tf.sources:
+            self._start_tf()
         self.sink.add_topic(key, bag_topic, bag_type, offers, bag_hash, transform)
         self._bag_topics.add(bag_topic)
         request = subscription_qos(offers, self.depth)
@@ -150,10 +177,22 @@ class Recorder:
 
         clock = self.node.get_clock()
         put = self.sink.put
+        feed = self.tf if self.tf is not None and topic in self.tf.sources else None
 
         def on_message(data: bytes) -> None:
             self.received += 1
-            put(key, clock.now().nanoseconds, data)
+            now = clock.now().nanoseconds
+            put(key, now, data)
+            if feed is not None:
+                try:
+                    tf = feed.feed(topic, data)
+                except TfCodecError as exc:
+                    self.tf_errors += 1
+                    if self.tf_errors in (1, 10, 100, 1000):
+                        self.warn(f"{topic}: message {self.tf_errors} not usable for {TF_TOPIC}: {exc}")
+                    return
+                if tf is not None:
+                    put(TF_KEY, now, tf)
 
         def on_incompatible(event: Any) -> None:
             self.warn(f"{topic}: a publisher offers a QoS incompatible with the recorder "
@@ -208,6 +247,7 @@ class RecordOptions:
     executor: str = "events"
     compress_images: ImageFormat = ImageFormat.NONE
     jpeg_quality: int = 90
+    tf: bool = True  # write /tf and /tf_static derived from /odom and /robot_pose
 
 
 def _executor(kind: str, context: Any) -> Any:
@@ -260,7 +300,8 @@ def record(opts: RecordOptions) -> int:
         images = (None if opts.compress_images is ImageFormat.NONE
                   else ImageCompressor(opts.compress_images, opts.jpeg_quality))
         rec = Recorder(node, sink, opts.selection, opts.qos_depth,
-                       log=logger.info, warn=logger.warning, images=images)
+                       log=logger.info, warn=logger.warning, images=images,
+                       tf=TfFeed.create() if opts.tf else None)
         executor = _executor(opts.executor, node.context)
         executor.add_node(node)
         started = time.monotonic()
