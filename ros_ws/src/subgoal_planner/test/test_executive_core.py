@@ -8,12 +8,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 from executive_fake import CARRY_S, FakeRobot
+from subgoal_common.objects import RecognizedObject
 from subgoal_common.scenario import load_scenario
 from subgoal_planner.core.library import LibraryError, SeriesRecord, build_library, load_library
 from subgoal_planner.executive import (
     DEFAULTS,
     PARAM_DOCS,
     DriverLinks,
+    Executive,
     InputError,
     LiftKind,
     Log,
@@ -307,3 +309,23 @@ def test_a_series_added_to_a_library_survives_save_and_load(library: Path, tmp_p
     assert again.header["sets"][list(again.sets).index("A+B")]["planned"] == 1
     with pytest.raises(LibraryError, match="not in the library's order"):
         lib.add_series(("B", "A"), rec)
+
+
+def test_a_code_target_that_is_the_goal_rounded_is_the_scenario_goal() -> None:
+    """A QR code stores its target with 4-5 decimals: -pi/2 comes back 3.7e-6 rad off. The executive
+    takes the scenario's goal for it (a library series ends exactly there; a ring4 graph run followed
+    a series whose end differed by that rounding for ever), but follows a code that really differs."""
+    scen = load_scenario("ring4")
+    core = Executive(params_from({"scenario": "ring4"}), scen, None)
+    objs = []
+    for k, o in enumerate(scen.objects):
+        g = o.goal
+        target = np.array([round(g[0], 4), round(g[1], 4), round(g[2], 5)]) + (np.array([0.02, 0.0, 0.0]) if k == 0 else 0.0)
+        objs.append(RecognizedObject(o.id, np.array(o.start, dtype=np.float64), (o.size[0], o.size[1]), target,
+                                     np.array(o.holding, dtype=np.float64)))
+    assert any(not np.array_equal(objs[k].target, scen.objects[k].goal) for k in range(1, len(objs)))
+    core.on_objects(objs, 0.0)
+    first = scen.objects[0]
+    assert np.allclose(core.known[first.id].target, np.array(first.goal) + np.array([0.02, 0.0, 0.0]))
+    for o in scen.objects[1:]:
+        assert np.array_equal(core.known[o.id].target, np.array(o.goal))

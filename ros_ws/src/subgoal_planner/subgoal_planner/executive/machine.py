@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from enum import Enum
 from typing import Any
 
@@ -67,6 +67,7 @@ CHECK_WAIT_S = 1.0  # s at the holding pose waiting for a fresh estimate of the 
 REFINE_M, REFINE_RAD = 0.015, 0.026  # a close look this far off the estimate used: approach again
 MAX_REFINEMENTS = 2
 FAILED_STATES = ("blocked", "refused", "aborted")
+TARGET_ROUNDING = 1e-4  # m and rad: a code's target this close to the scenario's goal is that goal
 
 
 def counted_age(age: float, last_tick: float, now: float) -> float:
@@ -275,6 +276,7 @@ class Executive:
     def on_objects(self, objects: list[RecognizedObject], now: float) -> list[Command]:
         self._now = now
         b = self.beliefs
+        objects = [self._scenario_goal(o) for o in objects]
         new = [o for o in objects if o.id not in b.known]
         self.object_updates += 1
         for obj in objects:
@@ -303,6 +305,17 @@ class Executive:
             self.pending_interrupt = self.task is not None
             self._rebuild_world()
         return self._drain()
+
+    def _scenario_goal(self, obj: RecognizedObject) -> RecognizedObject:
+        """The object with its scenario goal as target when its code's target is that goal rounded (the
+        code stores 4-5 decimals; the library's series end exactly at the scenario's goals, and a series
+        whose end differs from the targets by a rounding error is followed for ever)."""
+        if obj.id not in self.scenario.object_ids:
+            return obj
+        goal = np.array(self.scenario.objects[self.scenario.index(obj.id)].goal, dtype=np.float64)
+        if same_configs(goal, obj.target, tol=TARGET_ROUNDING) and not np.array_equal(goal, obj.target):
+            return replace(obj, target=goal)
+        return obj
 
     def _check_target(self, obj: RecognizedObject) -> None:
         if obj.id not in self.scenario.object_ids:
