@@ -1,6 +1,6 @@
 # The README's two commands: `make demo` and `make test`. Both start with an idempotent `make setup`.
-# `make unit`: the unit level only (docs/testing.md), fast and without DDS (SUBGOAL_NO_DDS=1 fails any test that
-# initialises rclpy).
+# `make unit`: the unit level without its slow tests (docs/testing.md), fast and without DDS (SUBGOAL_NO_DDS=1 fails
+# any test that initialises rclpy).
 SHELL := /bin/bash
 .DEFAULT_GOAL := demo
 ROOT := $(abspath .)
@@ -53,7 +53,7 @@ test: setup
 	$(PY) tools/with_domain.py -- $(PY) -m pytest
 
 unit: setup
-	SUBGOAL_NO_DDS=1 $(PY) -m pytest -m unit -q
+	SUBGOAL_NO_DDS=1 $(PY) -m pytest -m "unit and not slow" -q
 
 clean:
 	rm -rf ros_ws/build ros_ws/install ros_ws/log

@@ -182,6 +182,7 @@ def clean(reader: QrReader) -> Iterator[list[Result]]:
     yield rs
 
 
+@pytest.mark.slow
 def test_clean_views_decode_at_working_distances(clean: list[Result]) -> None:
     near = [r for r in clean if r.d <= 0.9 and r.angle <= 45]
     assert rate(near) >= 0.95
@@ -190,6 +191,7 @@ def test_clean_views_decode_at_working_distances(clean: list[Result]) -> None:
     assert not any(r.wrong for r in clean)
 
 
+@pytest.mark.slow
 def test_camera_only_pose_error(clean: list[Result]) -> None:
     near = [r for r in clean if r.d <= 0.9]
     assert pct([r.cam_pos for r in near], 95) <= 0.03
@@ -197,6 +199,7 @@ def test_camera_only_pose_error(clean: list[Result]) -> None:
     assert pct([r.cam_pos for r in clean], 95) <= 0.05
 
 
+@pytest.mark.slow
 def test_fused_pose_error_meets_the_issue_bar(clean: list[Result]) -> None:
     near = [r for r in clean if r.decoded]
     assert sum(r.fused for r in near) >= 0.9 * len(near)
@@ -218,6 +221,7 @@ def aliased(reader: QrReader) -> Iterator[list[Result]]:
     yield rs
 
 
+@pytest.mark.slow
 def test_aliased_views_like_the_simulator(aliased: list[Result]) -> None:
     near = [r for r in aliased if r.d <= 0.7 and r.angle <= 45]
     assert rate(near) >= 0.9
@@ -229,6 +233,7 @@ def test_aliased_views_like_the_simulator(aliased: list[Result]) -> None:
     assert pct([r.cam_pos for r in aliased if r.d <= 0.9], 95) <= 0.04
 
 
+@pytest.mark.slow
 def test_blur(reader: QrReader) -> None:
     rs = run_grid(reader, 2, (1.0, 2.0), (0.0,), distances=(0.3, 0.5, 0.7, 0.9), angles=(0, 30, 45), reps=3)
     print("\n" + table("blurred views (Gaussian sigma px), d <= 0.9 m, angle <= 45 deg", rs, "blur", (1.0, 2.0)))
@@ -240,6 +245,7 @@ def test_blur(reader: QrReader) -> None:
     assert pct([r.cam_pos for r in mild], 95) <= 0.04
 
 
+@pytest.mark.slow
 def test_partial_occlusion(reader: QrReader) -> None:
     occl = (0.02, 0.05, 0.1, 0.25)
     rs = run_grid(reader, 3, (0.0,), occl, distances=(0.3, 0.5, 0.7), angles=(0, 30), reps=4)

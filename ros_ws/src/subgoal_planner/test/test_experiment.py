@@ -6,6 +6,7 @@ import subprocess
 from pathlib import Path
 
 import numpy as np
+import pytest
 from subgoal_common.scenario import Scenario, parse_scenario
 from subgoal_common.world import World, same_configs
 from subgoal_planner.core.acquire import acquire
@@ -85,6 +86,7 @@ def test_same_seed_same_results_whatever_the_number_of_workers() -> None:
     assert other != one
 
 
+@pytest.mark.slow
 def test_cli_json_and_plot(tmp_path: Path) -> None:
     scen_file = tmp_path / "bay2.yaml"
     scen_file.write_text(BAY2, encoding="utf-8")

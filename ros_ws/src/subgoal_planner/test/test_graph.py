@@ -101,6 +101,7 @@ def test_graph_files_round_trip_and_reject_tampering(tmp_path: Path) -> None:
         load_graphs(tmp_path / "evil.npz")
 
 
+@pytest.mark.slow
 def test_subgoal_library_builds_and_queries_a_graph(tmp_path: Path) -> None:
     exe = Path(sys.executable).parent
     lib, graph = tmp_path / "l.npz", tmp_path / "g.npz"

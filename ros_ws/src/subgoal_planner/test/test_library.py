@@ -83,6 +83,7 @@ def _rewrite(src: Path, dst: Path, header_edit: dict[str, object]) -> None:
     dst.write_bytes(buf.getvalue())
 
 
+@pytest.mark.slow
 def test_bad_files_are_rejected_with_a_clear_message(small: tuple[Library, Path], tmp_path: Path) -> None:
     _, path = small
     raw = path.read_bytes()
