@@ -150,7 +150,7 @@ def test_killing_the_executive_mid_run_and_starting_it_again_finishes_the_job(tm
     scen = load_scenario(scen_path)
     lib = tmp_path / "field2.npz"
     initial_states = CASES["field2"]
-    assert initial_states is not None
+    assert isinstance(initial_states, int)
     build_library(scen, initial_states=initial_states, seed=1).save(lib)
     runner = Runner("--scenario", scen_path, "--out", str(tmp_path / "run"), "--library", str(lib), "--timeout-s",
                     str(RUN_TIMEOUT_S), "--no-progress", "--no-bag", "--external", "executive",

@@ -29,9 +29,12 @@ def mypy_groups() -> list[list[Path]]:
 
 def test_mypy() -> None:
     """mypy --strict (pyproject.toml) over the packages, their tests, tests/, tools/ and benchmarks/."""
-    env = {**os.environ, "MYPYPATH": os.pathsep.join(str(p) for p in PACKAGES)}
+    # a conftest.py checked alone finds the packages it imports on MYPYPATH; the main run has them as targets
+    # (on MYPYPATH there, subgoal_bringup's launch/ folder would shadow the launch package)
+    alone = {**os.environ, "MYPYPATH": os.pathsep.join(str(p) for p in PACKAGES)}
     failures: list[str] = []
     for i, group in enumerate(mypy_groups()):
+        env = alone if len(group) == 1 else dict(os.environ)
         # a cache per group: mypy's incremental cache mixes up a package's submodules between runs that see
         # different sets of files ("Module has no attribute" on a fresh module)
         cache = ROOT / ".mypy_cache" / f"group{i}"

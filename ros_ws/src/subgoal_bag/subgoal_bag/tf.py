@@ -52,6 +52,7 @@ def _align(offset: int, n: int) -> int:
 
 def _string_end(data: bytes, offset: int) -> int:
     offset = _align(offset, 4)
+    length: int
     (length,) = struct.unpack_from("<I", data, offset)
     return offset + 4 + length
 

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -55,7 +56,7 @@ def pose_stamped(ns: int, pose: tuple[float, float, float], frame: str = "map") 
 @pytest.mark.parametrize("frame", ["", "o", "odom", "odom_frame_12"])  # every string padding
 def test_reads_stamp_and_pose_like_rosbags(frame: str) -> None:
     data = odom(12_000_000_005, (1.5, -2.25, 0.6), frame)
-    ref = STORE.deserialize_cdr(data, "nav_msgs/msg/Odometry")
+    ref: Any = STORE.deserialize_cdr(data, "nav_msgs/msg/Odometry")
     stamp, (x, y, th) = read_pose(data, odometry=True)
     assert stamp == ref.header.stamp.sec * 10**9 + ref.header.stamp.nanosec
     assert (x, y, th) == pytest.approx((1.5, -2.25, 0.6))
@@ -68,7 +69,7 @@ def test_reads_stamp_and_pose_like_rosbags(frame: str) -> None:
 def test_tf_message_is_what_rosbags_reads() -> None:
     tfs = [Transform.planar("map", "odom", 3_000_000_001, (1.0, -2.0, 0.3)),
            Transform("base_link", "camera_optical", 0, (0.0, 0.0, 0.17), (-0.5, 0.5, -0.5, 0.5))]
-    msg = STORE.deserialize_cdr(tf_message(tfs), TF_TYPE)
+    msg: Any = STORE.deserialize_cdr(tf_message(tfs), TF_TYPE)
     assert [(t.header.frame_id, t.child_frame_id) for t in msg.transforms] == [("map", "odom"),
                                                                              ("base_link", "camera_optical")]
     assert (msg.transforms[0].header.stamp.sec, msg.transforms[0].header.stamp.nanosec) == (3, 1)
@@ -120,7 +121,8 @@ def test_check_tf_passes_an_accurate_localisation_and_fails_a_biased_one(tmp_pat
     assert good.samples > 1400 and good.p95_m < 0.015 and good.map_odom > 1400
     with AnyReader([tmp_path / "good"]) as reader:
         static = [c for c in reader.connections if c.topic == TF_STATIC_TOPIC]
-        assert static[0].ext.offered_qos_profiles[0].durability.name == "TRANSIENT_LOCAL"
+        ext: Any = static[0].ext  # rosbag2's connection extension (rosbag1's has no QoS)
+        assert ext.offered_qos_profiles[0].durability.name == "TRANSIENT_LOCAL"
     write_run(tmp_path / "biased", 0.08)
     bad = check_bag_tf(tmp_path / "biased")
     assert 0.07 < bad.p95_m < 0.1

@@ -64,7 +64,7 @@ def test_stamped_poses_interpolate_yaw_the_short_way() -> None:
     buf.add(0, (0.0, 0.0, math.pi - 0.1))
     buf.add(10, (1.0, 0.0, -math.pi + 0.1))
     x, _, th = buf.at(5) or (None, None, None)
-    assert x == pytest.approx(0.5)
+    assert x == pytest.approx(0.5) and th is not None
     assert abs(abs(th) - math.pi) < 1e-9
     assert buf.at(11) is None and buf.at(-1) is None
 

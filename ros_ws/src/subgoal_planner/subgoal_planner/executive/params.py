@@ -83,7 +83,7 @@ SPECS: tuple[ParamSpec, ...] = tuple(ParamSpec(name, default, PARAM_DOCS[name], 
 def params_from(values: dict[str, Any]) -> ExecutiveParams:
     """Validated parameters from raw values (missing ones take their default); InputError names the
     first bad one. An integer is accepted for a float."""
-    v = validate(SPECS, values, strict=True)
+    v: dict[str, Any] = validate(SPECS, values, strict=True)
     if v["library"] and not Path(str(v["library"])).is_file():
         raise InputError(f"parameter library = {v['library']!r}: no such file", "parameter")
     return ExecutiveParams(**v)
