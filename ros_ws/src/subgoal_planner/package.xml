@@ -10,7 +10,6 @@
   <exec_depend>subgoal_common</exec_depend>
   <exec_depend>subgoal_evaluation</exec_depend>
   <exec_depend>subgoal_ros</exec_depend>
-  <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>nav_msgs</exec_depend>
   <exec_depend>python3-dask-distributed-pip</exec_depend>
