@@ -90,3 +90,31 @@ def test_bad_port_is_one_line_and_exit_2(capsys: pytest.CaptureFixture[str]) -> 
     assert bridge_main(["--port", "70000"]) == 2
     assert capsys.readouterr().err.strip() == "subgoal-foxglove: error: --port 70000: not a TCP port"
     assert bridge_main(["--exclude", "("]) == 2
+
+
+def test_tf_broadcaster_publishes_where_tf2_msgs_imports(launch: Any, probe: Any) -> None:
+    """On a ROS 2 install (the image): live /tf from /odom and /robot_pose, latched /tf_static.
+    Skipped in the PyPI-wheel venv, where tf2_msgs does not exist (the node then exits 0: test_run.py)."""
+    tf2 = pytest.importorskip("tf2_msgs.msg")
+    probe.subscribe("/tf", tf2.TFMessage, 100)
+    probe.subscribe("/tf_static", tf2.TFMessage, LATCHED)
+    odom = probe.node.create_publisher(Odometry, "/odom", qos_profile_sensor_data)
+    pose = probe.node.create_publisher(PoseStamped, "/robot_pose", 10)
+    launch("subgoal_bringup", "tf_broadcaster")
+    probe.wait_for(lambda: odom.get_subscription_count() > 0 and pose.get_subscription_count() > 0, 20,
+                   "the broadcaster to subscribe")
+    time.sleep(0.5)
+    for i in range(1, 11):
+        o = Odometry()
+        o.header.frame_id, o.child_frame_id, o.header.stamp.sec = "odom", "base_link", i
+        o.pose.pose.orientation.w = 1.0
+        odom.publish(o)
+        time.sleep(0.02)
+        p = PoseStamped()
+        p.header.frame_id, p.header.stamp.sec = "map", i
+        p.pose.position.x, p.pose.orientation.w = 0.5, 1.0
+        pose.publish(p)
+        time.sleep(0.02)
+    probe.wait_for(lambda: probe.count("/tf") >= 15 and probe.count("/tf_static") == 1, 10, "/tf and /tf_static")
+    children = {t.child_frame_id for m in probe.messages["/tf"] for t in m.transforms}
+    assert children == {"base_link", "odom"}

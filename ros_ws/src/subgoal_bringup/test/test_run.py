@@ -155,3 +155,20 @@ def test_ensure_library_builds_once_and_checks_the_scenario(tmp_path: Path, monk
     assert "building" not in capsys.readouterr().err
     with pytest.raises(LibraryError, match="built for scenario"):
         library.ensure_library(path, load_scenario("field3"), progress=False)
+
+
+def test_foxglove_bridge_and_live_tf_in_the_node_table(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    specs = {s.name: s for s in run.node_specs(options(tmp_path, foxglove_port=9001, live_tf=True))}
+    assert list(specs)[:3] == ["recorder", "foxglove", "sim"] and list(specs)[3] == "tf"
+    assert specs["foxglove"].args == ("--port", "9001", "--host", "127.0.0.1", "--use-sim-time")
+    assert specs["tf"].params == {"use_sim_time": True} and specs["tf"].exe == "tf_broadcaster"
+    # where tf2_msgs does not import (this venv), subgoal-demo does not start the broadcaster
+    from subgoal_bringup.tf_broadcaster import main as tf_main
+    from subgoal_bringup.tf_broadcaster import tf2_available
+
+    if not tf2_available():
+        assert "tf" not in {s.name for s in run.node_specs(options(tmp_path))}
+        assert tf_main([]) == 0
+        assert "tf2_msgs is not installed here" in capsys.readouterr().err
+    assert run.main(["--foxglove", "70000"]) == 2
+    assert capsys.readouterr().err.strip() == "subgoal-demo: error: --foxglove 70000: not a TCP port"
