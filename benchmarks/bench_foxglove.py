@@ -68,6 +68,11 @@ def run_once(args: argparse.Namespace, out: Path, bridge: bool) -> dict[str, Any
     row = {"bridge": bridge, "success": bool(s["success"]), "wall_time_s": s.get("wall_time_s"),
            "sim_time_s": s.get("sim_time_s"), "moving_distance_m": s.get("moving_distance_m"),
            "reason": s.get("reason", "")}
+    if (out / "bag").is_dir():  # the run's /tf against the ground truth (subgoal-bag check-tf)
+        check = subprocess.run([str(ROOT / ".venv" / "bin" / "subgoal-bag"), "check-tf", str(out / "bag"), "--json"],
+                               capture_output=True, text=True, check=False)
+        row["tf_check"] = json.loads(check.stdout) if check.stdout.strip().startswith("{") else check.stderr.strip()
+        row["bag_mb"] = round(sum(f.stat().st_size for f in (out / "bag").rglob("*") if f.is_file()) / 1e6, 1)
     if bridge:
         row["client_messages"] = sum(obs.counts.values())
         row["client_mb"] = round(sum(obs.bytes.values()) / 1e6, 1)
@@ -98,6 +103,7 @@ def main(argv: list[str] | None = None) -> int:
                       f"{row.get('moving_distance_m')} m"
                       + (f", client got {row.get('client_messages')} messages on {row.get('client_topics')} "
                          f"topics, {row.get('client_mb')} MB" if bridge else "")
+                      + (f", bag {row['bag_mb']} MB, /tf p95 {row['tf_check']}" if "tf_check" in row else "")
                       + ("" if row["success"] else f" ({row.get('reason')})"), flush=True)
     walls = {b: [r["wall_time_s"] for r in rows if r["bridge"] == b and r.get("wall_time_s")] for b in (False, True)}
     if walls[False] and walls[True]:
