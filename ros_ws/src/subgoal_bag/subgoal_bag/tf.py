@@ -6,11 +6,12 @@ Foxglove) decodes it. `TfFeed` takes the raw bytes the recorder (or the Foxglove
 receives on /odom and /robot_pose and returns the TFMessage bytes for the transforms
 `subgoal_common.frames.TfBuilder` makes of them.
 
-Why a hand-written codec for these three fixed layouts: rosbags' generic (de)serializer takes
-0.2 ms to read one Odometry and 0.7 ms to write one TFMessage, rclpy's 0.27 ms to read one
-Odometry (its 2 x 36 covariances become numpy arrays); the recorder's callback thread gets ~200
-odometry and ~200 pose messages per wall second at 4x real time. Reading the header and pose prefix
-and writing a TFMessage with `struct` takes a few microseconds; the tests check both against rosbags.
+Why a hand-written codec for these three fixed layouts: the recorder's callback thread is its
+bottleneck (under load it runs many seconds behind), and it gets ~200 odometry and ~200 pose
+messages per wall second at 4x real time. Reading the header and pose prefix and writing a
+TFMessage with `struct` takes about 4 and 6 microseconds; rosbags' generic (de)serializer about
+40 and 35, rclpy's deserializer about 220 for an Odometry (its 2 x 36 covariances become numpy
+arrays) (`benchmarks/bench_tf.py`). The tests check both directions against rosbags.
 """
 from __future__ import annotations
 
