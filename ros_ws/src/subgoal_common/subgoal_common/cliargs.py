@@ -113,6 +113,41 @@ def output_file(text: str) -> Path:
     return path
 
 
+def output_dir(text: str) -> Path:
+    """A directory to write into: not an existing non-directory, its nearest existing parent a
+    writable directory."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("empty path")
+    path = Path(text)
+    if path.exists() and not path.is_dir():
+        raise argparse.ArgumentTypeError(f"{text} exists and is not a directory")
+    for parent in [path.absolute(), *path.absolute().parents]:
+        if parent.exists():
+            if not parent.is_dir():
+                raise argparse.ArgumentTypeError(f"{text}: {parent} is not a directory")
+            if not os.access(parent, os.W_OK | os.X_OK):
+                raise argparse.ArgumentTypeError(f"{text}: directory {parent} is not writable")
+            break
+    return path
+
+
+def host(text: str) -> str:
+    """An address to listen on: an IPv4/IPv6 address or a host name (letters, digits, '-', '.')."""
+    import ipaddress
+    import re
+
+    body = text.strip()
+    try:
+        ipaddress.ip_address(body)
+        return body
+    except ValueError:
+        pass
+    if not re.fullmatch(r"(?=.{1,253}$)[A-Za-z0-9](?:[A-Za-z0-9-]{0,62}[A-Za-z0-9])?"
+                        r"(?:\.[A-Za-z0-9](?:[A-Za-z0-9-]{0,62}[A-Za-z0-9])?)*", body):
+        raise argparse.ArgumentTypeError(f"not an IP address or host name: {text!r}")
+    return body
+
+
 def input_file(text: str) -> Path:
     """An existing regular file to read."""
     path = Path(text)
