@@ -16,7 +16,7 @@ from sensor_msgs.msg import LaserScan
 from subgoal_bringup.foxglove_bridge import main as bridge_main
 from subgoal_bringup.foxglove_client import watch
 
-pytestmark = pytest.mark.topic
+pytestmark = [pytest.mark.node, pytest.mark.topic]
 
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 STORE = get_typestore(Stores.ROS2_JAZZY)

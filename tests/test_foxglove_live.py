@@ -18,7 +18,7 @@ from demo_support import Runner
 from subgoal_bag.tfcheck import check_bag_tf
 from subgoal_bringup.foxglove_client import Observed, watch
 
-pytestmark = [pytest.mark.topic, pytest.mark.slow]
+pytestmark = [pytest.mark.graph, pytest.mark.topic, pytest.mark.slow]
 
 TOPICS = ["/scan", "/map", "/tf", "/objects"]
 

@@ -30,7 +30,7 @@ def declared_parameters() -> dict[str, set[str]]:
     out: dict[str, set[str]] = {}
     node = None
     for line in param_docs.generate().splitlines():
-        if line.startswith("#### `"):
+        if line.startswith("#") and line.lstrip("#").strip().startswith("`"):
             node = line.split("`")[1]
             out[node] = {"use_sim_time"}
         elif node and line.startswith("| `"):
