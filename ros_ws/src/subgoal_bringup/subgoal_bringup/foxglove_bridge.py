@@ -90,9 +90,11 @@ class Bridge:
             last=TfFeed.static_message())
 
     def scan_graph(self) -> None:
-        """Advertise every new topic that has a publisher (not hidden, not excluded, not /tf*)."""
+        """Advertise every new topic of the graph (not hidden, not excluded, not /tf*) as soon as its type
+        is known, from a publisher or a subscriber: a channel that exists before a client connects avoids
+        foxglove-sdk 0.30.3's race where a channel advertised while the server is busy answers an
+        immediate subscribe with "Unknown channel ID"."""
         from subgoal_bag.msgtypes import UnknownMessageTypeError, import_message_type, normalize_type_name
-        from subgoal_bag.qos import is_latched, qos_from_rclpy
 
         for topic, types in self.node.get_topic_names_and_types():
             if topic in self.topics or (self.exclude and self.exclude.search(topic)):
@@ -104,11 +106,8 @@ class Bridge:
                 import_message_type(msgtype)
             except (ValueError, UnknownMessageTypeError):
                 continue
-            infos = self.node.get_publishers_info_by_topic(topic)
-            if not infos:
-                continue
-            latched = is_latched([qos_from_rclpy(i.qos_profile) for i in infos])
-            self.topics[topic] = _Topic(topic, msgtype, self._channel(topic, msgtype), latched=latched)
+            self.topics[topic] = _Topic(topic, msgtype, self._channel(topic, msgtype))
+        self._reconcile()  # topics a client wants whose first publisher has appeared
 
     # -- client subscriptions (server thread: queue only) ----------------------------------------
 
@@ -153,15 +152,16 @@ class Bridge:
             if entry.subscription is not None and topic not in wanted:
                 self.node.destroy_subscription(entry.subscription)
                 entry.subscription = None
-            elif entry.subscription is None and topic in wanted:
-                entry.subscription = self._subscribe(entry)
+            elif entry.subscription is None and topic in wanted and self.node.get_publishers_info_by_topic(topic):
+                entry.subscription = self._subscribe(entry)  # with the QoS its publishers offer
 
     def _subscribe(self, entry: _Topic) -> Any:
         from subgoal_bag.msgtypes import import_message_type
-        from subgoal_bag.qos import qos_from_rclpy, subscription_qos
+        from subgoal_bag.qos import is_latched, qos_from_rclpy, subscription_qos
 
         offers = [qos_from_rclpy(i.qos_profile) for i in self.node.get_publishers_info_by_topic(entry.topic)]
         qos = subscription_qos(offers, 10)
+        entry.latched = is_latched(offers)
         tf_source = entry.topic in self.feed.sources
         channel = entry.channel
         tf_channel = self._tf.channel if self._tf is not None else None

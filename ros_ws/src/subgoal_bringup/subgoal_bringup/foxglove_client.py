@@ -5,7 +5,9 @@
 Used by the live test and the bridge benchmark, and handy to see whether a bridge serves what the
 Foxglove app would show. Speaks the protocol's JSON control messages (`serverInfo`, `advertise`,
 `subscribe`) and reads binary `messageData` frames (opcode 1: subscription id u32, log time u64,
-payload), with the `websockets` library.
+payload), with the `websockets` library. A subscription the server answers with "Unknown channel ID"
+is sent again 0.2 s later (foxglove-sdk 0.30.3 can advertise a channel a moment before it accepts
+subscriptions to it when it is busy).
 """
 from __future__ import annotations
 
@@ -54,24 +56,39 @@ async def watch(url: str, seconds: float, topics: Sequence[str] | None = None, c
             await asyncio.sleep(0.5)
     obs.connected_s = time.monotonic() - obs.started
     by_sub: dict[int, str] = {}
+    sub_of_channel: dict[int, int] = {}
+    retry: dict[int, float] = {}  # channel id -> when to subscribe again
     next_id = 1
     end = time.monotonic() + seconds
     async with ws:
         while time.monotonic() < end:
             if until_all and all(t in obs.first_message_s for t in until_all):
                 break
+            due = [c for c, t in retry.items() if t <= time.monotonic()]
+            if due:
+                for c in due:
+                    del retry[c]
+                await ws.send(json.dumps({"op": "subscribe", "subscriptions": [
+                    {"id": sub_of_channel[c], "channelId": c} for c in due]}))
             try:
-                frame = await asyncio.wait_for(ws.recv(), timeout=max(0.05, min(1.0, end - time.monotonic())))
+                frame = await asyncio.wait_for(ws.recv(), timeout=max(0.05, min(0.2, end - time.monotonic())))
             except TimeoutError:
                 continue
             if isinstance(frame, str):
                 msg = json.loads(frame)
+                text = str(msg.get("message", ""))
+                if msg.get("op") == "status" and text.startswith("Unknown channel ID:"):
+                    channel = int(text.rsplit(":", 1)[1])
+                    if channel in sub_of_channel:
+                        retry[channel] = time.monotonic() + 0.2
+                    continue
                 if msg.get("op") == "advertise":
                     subs = []
                     for ch in msg.get("channels", []):
                         obs.advertised[ch["topic"]] = ch.get("schemaName", "")
                         if topics is None or ch["topic"] in topics:
                             by_sub[next_id] = ch["topic"]
+                            sub_of_channel[int(ch["id"])] = next_id
                             subs.append({"id": next_id, "channelId": ch["id"]})
                             next_id += 1
                     if subs:
