@@ -22,7 +22,8 @@ from subgoal_common.geometry import compose, inverse
 from subgoal_common.scenario import load_scenario
 from subgoal_common.world import occupancy_from_scenario
 from subgoal_planner.core.library import build_library
-from subgoal_planner.nodes.conversions import pose_msg, pose_stamped, stamp_key
+from subgoal_planner.executive import goal_key
+from subgoal_ros.conversions import planar_pose, pose_msg, pose_stamped, stamp_ns
 from visualization_msgs.msg import Marker, MarkerArray
 
 AT_GOAL_ERROR = np.array([0.008, -0.006, math.radians(1.2)])  # 1.0 cm, 1.2 deg: within the executive's default
@@ -122,7 +123,8 @@ class FakeRobot:
         if late is not None:
             self.publish_objects()
         with self.lock:
-            self.pub_pose.publish(pose_stamped(self.robot, self.node.get_clock().now().to_msg()))
+            self.pub_pose.publish(pose_stamped(float(self.robot[0]), float(self.robot[1]), float(self.robot[2]),
+                                              self.node.get_clock().now().nanoseconds))
             cands = PoseArray()
             cands.header.frame_id = "map"
             cands.poses = [pose_msg(x, y, n) for x, y, n, _ in self.candidates]
@@ -144,10 +146,8 @@ class FakeRobot:
             self.recognize(oid)
 
     def on_goal(self, msg: PoseStamped) -> None:
-        from subgoal_planner.nodes.conversions import pose_from_msg
-
         with self.lock:
-            goal = pose_from_msg(msg.pose)
+            goal = np.array(planar_pose(msg.pose))
             drives_off = math.hypot(*(goal[:2] - self.robot[:2])) > 0.01 or abs(
                 math.remainder(float(goal[2] - self.robot[2]), 2 * math.pi)) > 0.01
             self.robot = goal
@@ -179,7 +179,7 @@ class FakeRobot:
         self.read_codes()
         with self.lock:
             # carrying takes a while (so a test can kill the executive mid-carry); driving empty is instant
-            self.pending = (stamp_key(msg.header.stamp), time.monotonic() + (2.0 if self.carrying else 0.0))
+            self.pending = (goal_key(stamp_ns(msg.header.stamp)), time.monotonic() + (2.0 if self.carrying else 0.0))
 
     def report(self) -> None:
         with self.lock:
@@ -307,3 +307,24 @@ def test_an_integer_for_a_float_parameter_is_taken_and_a_negative_one_refused(la
     assert lines[-1].startswith("executive: error:") and "goal_timeout_s" in lines[-1]
     assert "Traceback" not in bad.log()
 
+
+
+def test_the_node_turns_every_command_into_its_message_or_call(ros_domain: int) -> None:
+    """In-process: every command kind the core returns is applied (log lines of both severities from
+    the same place: rclpy refuses to change a call site's severity, which once killed the node)."""
+    import rclpy
+    from subgoal_planner.executive import Event, Log, LogLevel, Markers, Outline, PublishState, SendGoal
+    from subgoal_planner.nodes.executive import ExecutiveNode
+
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=ros_domain)
+    try:
+        node = ExecutiveNode(context=ctx)
+        outline = Outline("intermediate_goal", 0, np.array([1.0, 1.0, 0.0]), (0.3, 0.3), True)
+        for _ in range(2):
+            node._apply([Log(LogLevel.INFO, "a"), Log(LogLevel.WARNING, "b"), Log(LogLevel.INFO, "c"),
+                         Event("finished", {"t": 1.0, "type": "finished"}), PublishState({"state": "idle"}),
+                         Markers([outline], "text", (0.1, 0.1)), SendGoal(np.array([1.0, 2.0, 0.5]), 3_000_000_001)])
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=ctx)
