@@ -234,7 +234,7 @@ def test_use_sim_time_stamps_outputs_with_the_clock(launch: Any, probe: Any) -> 
         time.sleep(0.05)
     msg = probe.latest("/perception/candidates")
     assert msg is not None, "no candidates published on simulated time"
-    stamp = conv.stamp_to_sec(msg.header.stamp)
+    stamp = conv.stamp_sec(msg.header.stamp)
     assert 500.0 < stamp <= sim[0] + 1e-6
 
 

@@ -12,7 +12,7 @@ from __future__ import annotations
 import argparse
 import math
 import sys
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
@@ -37,14 +37,14 @@ def _fmt(value: Any) -> str:
 
 
 def _range(spec: Any) -> str:
-    lo, hi = getattr(spec, "lo", None), getattr(spec, "hi", None)
-    choices = getattr(spec, "choices", ())
-    if choices:
-        return " \\| ".join(choices)
-    if lo is None and hi is None:
+    if spec.choices:
+        return " \\| ".join(spec.choices)
+    r = spec.range
+    if r is None or (r.lo is None and r.hi is None):
         return ""
-    left = "(" if getattr(spec, "lo_open", False) else "["
-    return f"{left}{_fmt(lo)}, {_fmt(hi)}]"
+    left = "(" if r.lo_open else "["
+    right = ")" if r.hi_open else "]"
+    return f"{left}{_fmt(r.lo)}, {_fmt(r.hi)}{right}"
 
 
 def _table(rows: Iterable[tuple[str, Any, str, str]]) -> list[str]:
@@ -54,14 +54,16 @@ def _table(rows: Iterable[tuple[str, Any, str, str]]) -> list[str]:
     return out
 
 
-def _spec_rows(specs: Mapping[str, Any]) -> list[tuple[str, Any, str, str]]:
-    return [(name, spec.default, _range(spec), spec.doc) for name, spec in specs.items()]
+def _spec_rows(specs: Iterable[Any]) -> list[tuple[str, Any, str, str]]:
+    """Rows of a `subgoal_common.params.ParamSpec` table."""
+    return [(spec.name, spec.default, _range(spec), spec.description) for spec in specs]
 
 
 def generate() -> str:
     """Markdown: one table per node, in the order of the graph."""
     from omni_robot_driver.params import SPECS as DRIVER_SPECS
     from omni_robot_sim.config import PARAM_DOCS as SIM_DOCS
+    from omni_robot_sim.config import SPECS as SIM_SPECS
     from omni_robot_sim.config import config_defaults
     from qr_perception.params import SPECS as PERCEPTION_SPECS
     from subgoal_planner.exploration.params import SPECS as EXPLORER_SPECS
@@ -76,11 +78,10 @@ def generate() -> str:
         if isinstance(value, float) and not math.isfinite(value):
             raise SystemExit(f"param_docs: sim default {name} = {value!r} is not finite")
     sections: list[tuple[str, list[tuple[str, Any, str, str]]]] = [
-        ("sim (omni_robot_sim)", [(n, v, "", SIM_DOCS[n]) for n, v in sim_defaults.items()]),
+        ("sim (omni_robot_sim)", _spec_rows(SIM_SPECS)),
         ("driver (omni_robot_driver)", _spec_rows(DRIVER_SPECS)),
         ("perception (qr_perception)", _spec_rows(PERCEPTION_SPECS)),
-        ("explorer (subgoal_planner)",
-         [*_spec_rows(EXPLORER_SPECS), ("start_pose", None, "", "[x, y, theta] in map; unset: the first /robot_pose")]),
+        ("explorer (subgoal_planner)", _spec_rows(EXPLORER_SPECS)),
         ("executive (subgoal_planner)", [(n, v, "", EXECUTIVE_DOCS[n]) for n, v in EXECUTIVE_DEFAULTS.items()]),
     ]
     lines = [BEGIN, ""]

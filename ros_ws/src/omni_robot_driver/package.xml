@@ -8,18 +8,18 @@
   <license>Apache-2.0</license>
 
   <exec_depend>subgoal_common</exec_depend>
-  <exec_depend>builtin_interfaces</exec_depend>
+  <exec_depend>subgoal_ros</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>nav_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
-  <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>visualization_msgs</exec_depend>
 
+  <test_depend>builtin_interfaces</test_depend>
   <test_depend>omni_robot_sim</test_depend>
   <test_depend>python3-pytest</test_depend>
   <test_depend>qr_perception</test_depend>

@@ -8,7 +8,7 @@
   <license>Apache-2.0</license>
 
   <exec_depend>subgoal_common</exec_depend>
-  <exec_depend>builtin_interfaces</exec_depend>
+  <exec_depend>subgoal_ros</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>nav_msgs</exec_depend>
   <exec_depend>python3-numba</exec_depend>
@@ -16,7 +16,6 @@
   <exec_depend>python3-opencv</exec_depend>
   <exec_depend>python3-pybullet-pip</exec_depend>
   <exec_depend>python3-segno</exec_depend>
-  <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>

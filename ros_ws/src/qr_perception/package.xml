@@ -8,6 +8,7 @@
   <license>Apache-2.0</license>
 
   <exec_depend>subgoal_common</exec_depend>
+  <exec_depend>subgoal_ros</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>nav_msgs</exec_depend>
@@ -15,7 +16,6 @@
   <exec_depend>python3-opencv</exec_depend>
   <exec_depend>python3-segno</exec_depend>
   <exec_depend>python3-zxing-cpp</exec_depend>
-  <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>

@@ -14,6 +14,7 @@
   <exec_depend>subgoal_common</exec_depend>
   <exec_depend>subgoal_evaluation</exec_depend>
   <exec_depend>subgoal_planner</exec_depend>
+  <exec_depend>subgoal_ros</exec_depend>
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>

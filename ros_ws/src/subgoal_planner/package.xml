@@ -8,6 +8,7 @@
   <license>Apache-2.0</license>
 
   <exec_depend>subgoal_common</exec_depend>
+  <exec_depend>subgoal_ros</exec_depend>
   <exec_depend>subgoal_evaluation</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
@@ -16,7 +17,6 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
-  <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>

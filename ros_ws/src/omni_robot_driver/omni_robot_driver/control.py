@@ -37,15 +37,11 @@ from enum import Enum
 
 import numpy as np
 from numpy.typing import NDArray
+from subgoal_common.geometry import wrap_angle
 
 FloatArray = NDArray[np.float64]
 ROTATION_EQUIVALENT_M = 0.2  # m of progress per radian turned (stall detection)
 MAX_DT = 0.25  # s; a longer gap between commands is limited as if it were this long
-
-
-def wrap(a: float) -> float:
-    """Angle wrapped to [-pi, pi)."""
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
 class HeadingMode(Enum):
@@ -125,7 +121,7 @@ def make_legs(poses: FloatArray, mode: HeadingMode, st: ControlSettings) -> list
     for a, b in itertools.pairwise(poses):
         d = b[:2] - a[:2]
         length = float(math.hypot(d[0], d[1]))
-        turn = wrap(float(b[2] - a[2])) if mode is HeadingMode.PATH else 0.0
+        turn = wrap_angle(float(b[2] - a[2])) if mode is HeadingMode.PATH else 0.0
         if length < 1e-4 and abs(turn) < 1e-6:
             continue
         u = d / length if length >= 1e-4 else np.zeros(2)
@@ -189,16 +185,16 @@ class PathFollower:
     def _remaining(self, pose: FloatArray) -> tuple[float, float]:
         """(metres, radians) of path left from the current leg on."""
         if not self.legs or self.leg >= len(self.legs):
-            return math.hypot(self.goal[0] - pose[0], self.goal[1] - pose[1]), abs(wrap(self.goal[2] - pose[2]))
+            return math.hypot(self.goal[0] - pose[0], self.goal[1] - pose[1]), abs(wrap_angle(self.goal[2] - pose[2]))
         leg = self.legs[self.leg]
         s = float(np.dot(pose[:2] - leg.a[:2], leg.u)) if not leg.is_turn else 0.0
         dist = max(0.0, leg.length - s) + sum(lg.length for lg in self.legs[self.leg + 1:])
         if self.mode is HeadingMode.PATH:
             frac = 0.0 if leg.is_turn else min(1.0, max(0.0, s / leg.length))
-            turn = abs(wrap(leg.b[2] - pose[2])) if leg.is_turn else abs(leg.turn) * (1.0 - frac)
+            turn = abs(wrap_angle(leg.b[2] - pose[2])) if leg.is_turn else abs(leg.turn) * (1.0 - frac)
             turn += sum(abs(lg.turn) for lg in self.legs[self.leg + 1:])
         else:
-            turn = abs(wrap(self.goal[2] - pose[2]))
+            turn = abs(wrap_angle(self.goal[2] - pose[2]))
         return dist, turn
 
     def step(self, pose: FloatArray, t: float, measured: tuple[float, float, float] | None = None) -> Command:
@@ -214,7 +210,7 @@ class PathFollower:
         while self.leg < len(self.legs):
             leg = self.legs[self.leg]
             if leg.is_turn:
-                if abs(wrap(leg.b[2] - pose[2])) > st.turn_tolerance:
+                if abs(wrap_angle(leg.b[2] - pose[2])) > st.turn_tolerance:
                     break
             elif float(np.dot(pose[:2] - leg.a[:2], leg.u)) < leg.length - 0.002 - self._lead(leg):
                 break
@@ -224,7 +220,7 @@ class PathFollower:
         last = self.leg >= len(self.legs) - 1
         final = self.leg >= len(self.legs) or (last and not self.legs[-1].is_turn and dist_goal < st.final_radius)
         if final:
-            yaw_err = wrap(self.goal[2] - pose[2])
+            yaw_err = wrap_angle(self.goal[2] - pose[2])
             settled = measured is None or (math.hypot(measured[0], measured[1]) < st.settle_speed
                                            and abs(measured[2]) < st.settle_rate)
             if dist_goal < st.goal_tolerance_xy and abs(yaw_err) < st.goal_tolerance_yaw and settled:
@@ -246,7 +242,7 @@ class PathFollower:
             self.phase = Phase.TURN
             hold = leg.a[:2] - pose[:2]
             v = np.clip(st.position_gain * hold, -0.1, 0.1)
-            err = wrap(leg.b[2] - pose[2])
+            err = wrap_angle(leg.b[2] - pose[2])
             w = math.copysign(_profile(abs(err), st.max_angular_speed, st.max_angular_accel, st.heading_gain), err)
             return self._out(v, w, pose, dt)
         self.phase = Phase.FOLLOW
@@ -264,13 +260,13 @@ class PathFollower:
         if self.mode is HeadingMode.PATH:
             frac = min(1.0, max(0.0, s / leg.length))
             ref = leg.a[2] + leg.turn * frac
-            err = wrap(ref - pose[2])
+            err = wrap_angle(ref - pose[2])
             lo, hi = st.heading_slowdown
             slow = min(1.0, max(0.0, 1.0 - (abs(err) - lo) / (hi - lo)))
             v_along *= slow
             w = leg.turn / leg.length * v_along + st.heading_gain * err
         else:
-            err = wrap(self.goal[2] - pose[2])
+            err = wrap_angle(self.goal[2] - pose[2])
             w = math.copysign(_profile(abs(err), st.max_angular_speed, st.max_angular_accel, st.heading_gain), err)
         return self._out(v_along * leg.u + v_cross, w, pose, dt, along=leg.u)
 

@@ -30,13 +30,13 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from numpy.typing import NDArray
 from subgoal_common.geometry import compose, point_rect_distance, rect_corners
+from subgoal_common.occupancy import MapGrid
 from subgoal_common.world import World
 
 from .control import Command, ControlSettings, HeadingMode, PathFollower, Phase
 from .goals import Goal, GoalState, ProgressMonitor, Status
 from .localization import Localizer, LocalizerSettings, MatchSettings, ScanMatcher, ScanOutcome, ScanUpdate, transform
 from .localization import SignedDistanceField as Sdf
-from .maps import MapGrid
 from .params import DriverParams
 from .planning import DriverPlan, DriverPlanner, KnownObject, ObjectBook, PlanOutcome, moved_objects, world_key
 

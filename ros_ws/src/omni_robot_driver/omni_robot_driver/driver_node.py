@@ -20,47 +20,38 @@ error line and exit code 2.
 
 from __future__ import annotations
 
-import sys
 import time
 from concurrent.futures import Future as ThreadFuture
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
-import rclpy
 from geometry_msgs.msg import PoseStamped, TwistStamped
 from nav_msgs.msg import OccupancyGrid, Odometry, Path
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rclpy.task import Future
 from sensor_msgs.msg import LaserScan
 from std_msgs.msg import String
 from std_srvs.srv import SetBool, Trigger
 from subgoal_common.scenario import ScenarioError, load_scenario
 from subgoal_common.world import World
+from subgoal_ros.errors import InputError
+from subgoal_ros.node import run_node
+from subgoal_ros.params import declare_params
+from subgoal_ros.qos import LATCHED, RELIABLE, SENSOR
 from visualization_msgs.msg import MarkerArray
 
 from . import conversions as conv
 from .core import CoreConfig, DriverCore, Output, WorldRequest
-from .goals import GoalState
+from .goals import GoalState, stamp_text
 from .localization import ScanOutcome, ScanUpdate
-from .params import DriverParams, ParamError, defaults, parse_params
+from .params import SPECS, DriverParams, parse_params
 from .planning import build_world
 
-LATCHED = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
-RELIABLE = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.VOLATILE)
 HOUSEKEEPING_PERIOD = 0.05  # s wall
 REPORT_PERIOD_WALL = 10.0  # s between localisation summary lines
-
-
-class ConfigError(Exception):
-    """A parameter or the scenario is invalid; str() is the one-line reason."""
 
 
 class DriverNode(Node):
@@ -75,7 +66,7 @@ class DriverNode(Node):
         try:
             scenario = load_scenario(self.params.scenario)
         except ScenarioError as exc:
-            raise ConfigError(f"parameter scenario: {exc}") from None
+            raise InputError(f"parameter scenario: {exc}", "parameter") from None
         radius = self.params.robot_radius or scenario.robot_radius
         start = self.params.initial_pose or scenario.robot_start
         self.core = DriverCore(CoreConfig.from_params(self.params, radius, start))
@@ -91,8 +82,8 @@ class DriverNode(Node):
         self._pub_status = self.create_publisher(String, "/driver/status", LATCHED)
         self._pub_path = self.create_publisher(Path, "/driver/path", LATCHED)
         self._pub_pose = self.create_publisher(PoseStamped, "/robot_pose", RELIABLE)
-        self.create_subscription(Odometry, "/odom", self._on_odom, qos_profile_sensor_data)
-        self.create_subscription(LaserScan, "/scan", self._on_scan, qos_profile_sensor_data)
+        self.create_subscription(Odometry, "/odom", self._on_odom, SENSOR)
+        self.create_subscription(LaserScan, "/scan", self._on_scan, SENSOR)
         self.create_subscription(OccupancyGrid, "/map", self._on_map, LATCHED)
         self.create_subscription(MarkerArray, "/objects", self._on_objects, LATCHED)
         self.create_subscription(PoseStamped, "/goal_pose", self._on_goal, RELIABLE)
@@ -111,17 +102,9 @@ class DriverNode(Node):
 
     # ------------------------------------------------------------------ set-up
     def _read_params(self) -> DriverParams:
-        dynamic = ParameterDescriptor(dynamic_typing=True)
-        values = {name: self.declare_parameter(name, default, dynamic).value for name, default in defaults().items()}
-        unknown = sorted(set(self._parameter_overrides) - set(values) - {"use_sim_time"})
-        if unknown:
-            self.get_logger().warning(f"unknown parameters ignored: {', '.join(unknown)}")
         if not isinstance(self.get_parameter("use_sim_time").value, bool):
-            raise ConfigError("parameter use_sim_time: must be a boolean")
-        try:
-            return parse_params(values)
-        except ParamError as exc:
-            raise ConfigError(str(exc)) from None
+            raise InputError("parameter use_sim_time: must be a boolean", "parameter")
+        return parse_params(declare_params(self, SPECS))
 
     def _now_ns(self) -> int:
         return int(self.get_clock().now().nanoseconds)
@@ -154,11 +137,11 @@ class DriverNode(Node):
 
     # ------------------------------------------------------------------ inputs
     def _on_odom(self, msg: Odometry) -> None:
-        parsed = conv.odom_from_msg(msg)
-        if isinstance(parsed, conv.Rejected):
-            self._warn(parsed.kind, parsed.reason)
+        try:
+            stamp, odom, twist = conv.odom_from_msg(msg)
+        except InputError as exc:
+            self._warn(exc.kind, str(exc))
             return
-        stamp, odom, twist = parsed
         pose, update = self.core.on_odom(stamp, odom, twist)
         if pose is not None:
             self._pub_pose.publish(conv.pose_msg(pose, stamp))
@@ -166,9 +149,10 @@ class DriverNode(Node):
             self._check_scan(update)
 
     def _on_scan(self, msg: LaserScan) -> None:
-        parsed = conv.scan_from_msg(msg)
-        if isinstance(parsed, conv.Rejected):
-            self._warn(parsed.kind, parsed.reason)
+        try:
+            parsed = conv.scan_from_msg(msg)
+        except InputError as exc:
+            self._warn(exc.kind, str(exc))
             return
         self._check_scan(self.core.on_scan(*parsed))
 
@@ -180,12 +164,13 @@ class DriverNode(Node):
             self._warn("scan_stale", "scan without odometry at its stamp dropped")
 
     def _on_map(self, msg: OccupancyGrid) -> None:
-        parsed = conv.map_from_msg(msg)
-        if isinstance(parsed, conv.Rejected):
-            self._warn(parsed.kind, parsed.reason)
+        try:
+            grid = conv.map_from_msg(msg)
+        except InputError as exc:
+            self._warn(exc.kind, str(exc))
             return
-        self.core.set_map(parsed)
-        self.get_logger().info(f"map {parsed.nx}x{parsed.ny} cells of {parsed.cell:g} m at {parsed.origin}")
+        self.core.set_map(grid)
+        self.get_logger().info(f"map {grid.nx}x{grid.ny} cells of {grid.cell:g} m at {grid.origin}")
 
     def _on_objects(self, msg: MarkerArray) -> None:
         objects, problems = conv.objects_from_msg(msg)
@@ -194,13 +179,14 @@ class DriverNode(Node):
         self.core.on_objects(objects, self._now_ns())
 
     def _on_goal(self, msg: PoseStamped) -> None:
-        parsed = conv.goal_from_msg(msg)
-        if isinstance(parsed, conv.Rejected):
-            self._warn(parsed.kind, parsed.reason)
-            stamp = conv.stamp_text(msg.header.stamp.sec, msg.header.stamp.nanosec)
-            self._emit(self.core.refuse(stamp, parsed.reason))
+        try:
+            goal = conv.goal_from_msg(msg)
+        except InputError as exc:
+            self._warn(exc.kind, str(exc))
+            stamp = stamp_text(msg.header.stamp.sec, msg.header.stamp.nanosec)
+            self._emit(self.core.refuse(stamp, str(exc)))
             return
-        self._emit(self.core.on_goal(parsed, self._now_ns()))
+        self._emit(self.core.on_goal(goal, self._now_ns()))
 
     def _on_cancel(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         ok, text, out = self.core.cancel(self._now_ns())
@@ -295,26 +281,4 @@ class DriverNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Start the driver; exit code 2 (one error line) on a bad parameter or scenario."""
-    rclpy.init(args=args)
-    node: DriverNode | None = None
-    try:
-        node = DriverNode()
-        rclpy.spin(node)
-    except ConfigError as exc:
-        print(f"[driver] error: {exc}", file=sys.stderr)
-        return 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except Exception:
-        if rclpy.ok():
-            raise
-        # a signal shut the context down under the executor
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())
+    return run_node(DriverNode, args, "driver")

@@ -7,13 +7,13 @@ state one of `GoalState`. No rclpy here.
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass
 from enum import Enum
 
 import numpy as np
 from numpy.typing import NDArray
+from subgoal_common.protocol import driver_status_json
 
 FloatArray = NDArray[np.float64]
 
@@ -55,9 +55,7 @@ class Status:
     message: str
 
     def to_json(self) -> str:
-        remaining = float(self.remaining_m) if math.isfinite(self.remaining_m) else -1.0
-        return json.dumps({"goal": self.goal, "state": self.state.value, "remaining_m": round(remaining, 4),
-                           "message": self.message}, separators=(",", ":"))
+        return driver_status_json(self.goal, self.state.value, self.remaining_m, self.message)
 
 
 class ProgressMonitor:

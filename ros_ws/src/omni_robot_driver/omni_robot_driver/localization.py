@@ -41,9 +41,8 @@ from enum import Enum
 import numpy as np
 from numpy.typing import NDArray
 from scipy.ndimage import distance_transform_edt
-from subgoal_common.geometry import compose, inverse, point_rect_distance
-
-from .maps import MapGrid
+from subgoal_common.geometry import compose, inverse, point_rect_distance, wrap_angle
+from subgoal_common.occupancy import MapGrid
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -52,11 +51,6 @@ FINE_FACTOR = 5  # lattice points per map cell (per axis)
 MAX_LATTICE = 4_000_000  # lattice points at most (coarser for huge maps)
 PAD_M = 0.5  # m of wall around the grid in the field
 SEARCH_SIGMA = 0.03  # m, width of the correlative search's score kernel
-
-
-def wrap(a: float) -> float:
-    """Angle wrapped to [-pi, pi)."""
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
 class SignedDistanceField:
@@ -194,17 +188,17 @@ class ScanMatcher:
             H = scale * (J.T * w) @ J
             b = scale * (J.T * w) @ r
             e = pose - prior
-            e[2] = wrap(float(e[2]))
+            e[2] = wrap_angle(float(e[2]))
             delta = -np.linalg.solve(H + info_prior, b + info_prior @ e)
             pose = pose + delta
-            pose[2] = wrap(float(pose[2]))
+            pose[2] = wrap_angle(float(pose[2]))
             rms = float(np.sqrt(np.mean(r * r)))
             if it >= 3 and abs(delta[0]) < 1e-5 and abs(delta[1]) < 1e-5 and abs(delta[2]) < 1e-5:
                 break
         cov = np.linalg.inv(H + info_prior)
         cov = 0.5 * (cov + cov.T)
         moved = math.hypot(pose[0] - prior[0], pose[1] - prior[1])
-        if moved > st.max_correction or abs(wrap(float(pose[2] - prior[2]))) > st.max_correction:
+        if moved > st.max_correction or abs(wrap_angle(float(pose[2] - prior[2]))) > st.max_correction:
             return MatchResult(MatchStatus.TOO_LARGE, prior, prior_cov, n_in, rms)
         return MatchResult(MatchStatus.OK, pose, cov, n_in, rms)
 
@@ -221,7 +215,7 @@ class ScanMatcher:
         best = (np.asarray(center, dtype=np.float64).copy(), -1.0)
         n = max(1, len(points))
         for dt in np.arange(-nt, nt + 1) * step_yaw:
-            pose = np.array([center[0], center[1], wrap(float(center[2] + dt))])
+            pose = np.array([center[0], center[1], wrap_angle(float(center[2] + dt))])
             base = transform(points, pose)  # (N, 2)
             allpts = (base[None, :, :] + shifts[:, None, :]).reshape(-1, 2)
             d, _, valid = self.sdf.lookup(allpts)
@@ -319,7 +313,8 @@ class Localizer:
         t0, t1 = h.stamps[k - 1], h.stamps[k]
         a, b = h.poses[k - 1], h.poses[k]
         f = (stamp_ns - t0) / (t1 - t0)
-        return np.array([a[0] + f * (b[0] - a[0]), a[1] + f * (b[1] - a[1]), wrap(float(a[2] + f * wrap(b[2] - a[2])))])
+        th = wrap_angle(float(a[2] + f * wrap_angle(b[2] - a[2])))
+        return np.array([a[0] + f * (b[0] - a[0]), a[1] + f * (b[1] - a[1]), th])
 
     @property
     def latest(self) -> tuple[int, FloatArray] | None:

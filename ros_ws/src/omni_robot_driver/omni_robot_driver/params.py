@@ -1,8 +1,8 @@
 """The driver node's parameters: one table of defaults and ranges, and its validator (no ROS).
 
-The node declares one ROS parameter per entry of `SPECS` (same name, same default) and builds
-a `DriverParams` with `parse_params`; the first bad value raises `ParamError` whose text is the
-one-line reason the node prints before exiting with code 2. Floats accept integers, never
+The node declares one ROS parameter per entry of `SPECS` (`subgoal_ros.params.declare_params`)
+and builds a `DriverParams` with `parse_params`; the first bad value raises `InputError` whose
+text is the one-line reason the node prints before exiting with code 2. Floats accept integers, never
 booleans. `use_sim_time` is not in this table: it is rclpy's own parameter (the node defaults
 it to true).
 """
@@ -12,72 +12,62 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, fields
-from types import MappingProxyType
 from typing import Any
 
+from subgoal_common.errors import InputError
+from subgoal_common.params import Kind, ParamSpec, Range
+from subgoal_common.params import validate as check_all
 
-class ParamError(ValueError):
-    """A parameter value is of the wrong type or out of range; str() is the one-line reason."""
-
-
-@dataclass(frozen=True)
-class Spec:
-    """Default and allowed range of one parameter (bounds inclusive unless `lo_open`)."""
-
-    default: float | int | str | tuple[float, ...]
-    lo: float | None = None
-    hi: float | None = None
-    lo_open: bool = False
-    doc: str = ""
-
-
-SPECS: Mapping[str, Spec] = MappingProxyType({
-    # the robot and where it starts
-    "scenario": Spec("field3", doc="scenario name or YAML path: robot radius and start pose (nothing else is read)"),
-    "initial_pose": Spec((), doc="[x, y, theta] of the robot in map at odom (0, 0, 0); empty: the scenario's start"),
-    "robot_radius": Spec(0.0, 0.0, 5.0, doc="m; 0: the scenario's robot radius"),
-    # control
-    "control_rate": Spec(20.0, 1.0, 200.0, doc="Hz (sim time) of the controller and /cmd_vel"),
-    "max_speed": Spec(0.4, 0.0, 2.0, True, doc="m/s, empty robot"),
-    "carry_max_speed": Spec(0.25, 0.0, 2.0, True, doc="m/s, robot carrying an object"),
-    "max_angular_speed": Spec(1.0, 0.0, 5.0, True, doc="rad/s"),
-    "max_accel": Spec(0.5, 0.0, 10.0, True, doc="m/s^2"),
-    "max_angular_accel": Spec(2.0, 0.0, 50.0, True, doc="rad/s^2"),
-    "goal_tolerance_xy": Spec(0.005, 0.001, 0.5, doc="m, the goal is reached within this distance"),
-    "goal_tolerance_yaw": Spec(math.radians(1.0), 0.001, 0.5, doc="rad, and within this heading error"),
-    "position_gain": Spec(2.0, 0.0, 20.0, True, doc="1/s, P gain on position near stops and the goal"),
-    "heading_gain": Spec(2.5, 0.0, 20.0, True, doc="1/s, P gain on heading"),
-    "cross_track_gain": Spec(3.0, 0.0, 20.0, True, doc="1/s, P gain on the distance from the path"),
-    "corner_deviation": Spec(0.015, 0.001, 0.2, doc="m, overshoot allowed past a corner: sets the corner speeds"),
-    "min_speed": Spec(0.02, 0.0, 0.2, doc="m/s, floor of the along-path speed before a stop (no creeping)"),
-    "pose_timeout": Spec(0.5, 0.05, 10.0, doc="s (sim), the base is stopped when the pose is older than this"),
-    # planning and supervision
-    "stall_timeout": Spec(6.0, 0.5, 120.0, doc="s (sim) without progress before replanning, then 'blocked'"),
-    "stall_distance": Spec(0.02, 0.001, 1.0, doc="m of remaining path that count as progress"),
-    "replan_interval": Spec(0.5, 0.0, 60.0, doc="s (sim), least time between two replans on object updates"),
-    "object_move_threshold": Spec(0.02, 0.0, 1.0, doc="m (and 0.05 rad): an object update this large replans"),
-    "rescue_radius": Spec(0.06, 0.0, 0.5, doc="m, how far a start/goal may be moved to reach the cell grid"),
-    "unknown_obstacle_range": Spec(1.0, 0.0, 10.0, doc="m; at a stall, laser returns this close to the robot that no "
-                                   "wall or known object explains are obstacles for the replan (0: off)"),
-    "unknown_obstacle_margin": Spec(0.03, 0.005, 0.5, doc="m; a laser return farther than this from every wall "
-                                    "and known object is unexplained"),
-    "unknown_obstacle_keep": Spec(30.0, 0.0, 3600.0, doc="s (sim) the unknown obstacles seen at a stall are planned "
-                                  "around (later goals too), unless a known object comes to explain them"),
-    "status_rate": Spec(2.0, 0.1, 100.0, doc="Hz (sim), progress updates of an active goal on /driver/status"),
-    "lift_timeout": Spec(5.0, 0.1, 120.0, doc="s (wall), how long /driver/lift waits for the simulator's /lift"),
-    # localisation
-    "scan_sigma": Spec(0.01, 0.0, 1.0, True, doc="m, range noise of a scan point against the map"),
-    "scan_gate": Spec(0.1, 0.01, 1.0, doc="m, points further from the map than this are outliers (first pass)"),
-    "scan_min_points": Spec(30, 3, 100000, doc="inliers a scan needs to correct the pose"),
-    "scan_effective_points": Spec(50, 1, 100000, doc="information of a scan capped at this many independent points"),
-    "scan_object_margin": Spec(0.05, 0.0, 1.0, doc="m, points this close to a known object are not matched"),
-    "scan_max_correction": Spec(0.25, 0.001, 5.0, doc="m (and rad), larger corrections of one scan are refused"),
-    "odom_noise_per_m": Spec(0.03, 0.0, 1.0, doc="odometry position sigma per metre travelled"),
-    "odom_noise_per_rad": Spec(0.03, 0.0, 1.0, doc="odometry heading sigma per radian turned (and per metre)"),
-    "init_search_xy": Spec(0.15, 0.0, 2.0, doc="m, half-width of the start-up correlative search (0: off)"),
-    "init_search_yaw": Spec(0.15, 0.0, math.pi, doc="rad, half-width of the start-up search in heading"),
-    "warn_throttle": Spec(2.0, 0.0, 3600.0, doc="s (wall), one warning per kind of bad input per this period"),
-})
+SPECS: tuple[ParamSpec, ...] = (
+    ParamSpec('scenario', 'field3', 'scenario name or YAML path: robot radius and start pose (nothing else is read)'),
+    ParamSpec("initial_pose", (), "[x, y, theta] of the robot in map at odom (0, 0, 0); empty: the scenario's start",
+              kind=Kind.FLOATS, length=(0, 3)),
+    ParamSpec('robot_radius', 0.0, "m; 0: the scenario's robot radius", Range(0.0, 5.0)),
+    ParamSpec('control_rate', 20.0, 'Hz (sim time) of the controller and /cmd_vel', Range(1.0, 200.0)),
+    ParamSpec('max_speed', 0.4, 'm/s, empty robot', Range(0.0, 2.0, lo_open=True)),
+    ParamSpec('carry_max_speed', 0.25, 'm/s, robot carrying an object', Range(0.0, 2.0, lo_open=True)),
+    ParamSpec('max_angular_speed', 1.0, 'rad/s', Range(0.0, 5.0, lo_open=True)),
+    ParamSpec('max_accel', 0.5, 'm/s^2', Range(0.0, 10.0, lo_open=True)),
+    ParamSpec('max_angular_accel', 2.0, 'rad/s^2', Range(0.0, 50.0, lo_open=True)),
+    ParamSpec('goal_tolerance_xy', 0.005, 'm, the goal is reached within this distance', Range(0.001, 0.5)),
+    ParamSpec('goal_tolerance_yaw', math.radians(1.0), 'rad, and within this heading error', Range(0.001, 0.5)),
+    ParamSpec('position_gain', 2.0, '1/s, P gain on position near stops and the goal', Range(0.0, 20.0, lo_open=True)),
+    ParamSpec('heading_gain', 2.5, '1/s, P gain on heading', Range(0.0, 20.0, lo_open=True)),
+    ParamSpec('cross_track_gain', 3.0, '1/s, P gain on the distance from the path', Range(0.0, 20.0, lo_open=True)),
+    ParamSpec('corner_deviation', 0.015,
+              'm, overshoot allowed past a corner: sets the corner speeds', Range(0.001, 0.2)),
+    ParamSpec('min_speed', 0.02, 'm/s, floor of the along-path speed before a stop (no creeping)', Range(0.0, 0.2)),
+    ParamSpec('pose_timeout', 0.5, 's (sim), the base is stopped when the pose is older than this', Range(0.05, 10.0)),
+    ParamSpec('stall_timeout', 6.0, "s (sim) without progress before replanning, then 'blocked'", Range(0.5, 120.0)),
+    ParamSpec('stall_distance', 0.02, 'm of remaining path that count as progress', Range(0.001, 1.0)),
+    ParamSpec('replan_interval', 0.5, 's (sim), least time between two replans on object updates', Range(0.0, 60.0)),
+    ParamSpec('object_move_threshold', 0.02, 'm (and 0.05 rad): an object update this large replans', Range(0.0, 1.0)),
+    ParamSpec('rescue_radius', 0.06, 'm, how far a start/goal may be moved to reach the cell grid', Range(0.0, 0.5)),
+    ParamSpec('unknown_obstacle_range', 1.0,
+              'm; at a stall, laser returns this close to the robot that no wall or known object explains are '
+              'obstacles for the replan (0: off)', Range(0.0, 10.0)),
+    ParamSpec('unknown_obstacle_margin', 0.03,
+              'm; a laser return farther than this from every wall and known object is unexplained', Range(0.005, 0.5)),
+    ParamSpec('unknown_obstacle_keep', 30.0,
+              's (sim) the unknown obstacles seen at a stall are planned around (later goals too), unless a known '
+              'object comes to explain them', Range(0.0, 3600.0)),
+    ParamSpec('status_rate', 2.0, 'Hz (sim), progress updates of an active goal on /driver/status', Range(0.1, 100.0)),
+    ParamSpec('lift_timeout', 5.0,
+              "s (wall), how long /driver/lift waits for the simulator's /lift", Range(0.1, 120.0)),
+    ParamSpec('scan_sigma', 0.01, 'm, range noise of a scan point against the map', Range(0.0, 1.0, lo_open=True)),
+    ParamSpec('scan_gate', 0.1, 'm, points further from the map than this are outliers (first pass)', Range(0.01, 1.0)),
+    ParamSpec('scan_min_points', 30, 'inliers a scan needs to correct the pose', Range(3, 100000)),
+    ParamSpec('scan_effective_points', 50,
+              'information of a scan capped at this many independent points', Range(1, 100000)),
+    ParamSpec('scan_object_margin', 0.05, 'm, points this close to a known object are not matched', Range(0.0, 1.0)),
+    ParamSpec('scan_max_correction', 0.25,
+              'm (and rad), larger corrections of one scan are refused', Range(0.001, 5.0)),
+    ParamSpec('odom_noise_per_m', 0.03, 'odometry position sigma per metre travelled', Range(0.0, 1.0)),
+    ParamSpec('odom_noise_per_rad', 0.03, 'odometry heading sigma per radian turned (and per metre)', Range(0.0, 1.0)),
+    ParamSpec('init_search_xy', 0.15, 'm, half-width of the start-up correlative search (0: off)', Range(0.0, 2.0)),
+    ParamSpec('init_search_yaw', 0.15, 'rad, half-width of the start-up search in heading', Range(0.0, math.pi)),
+    ParamSpec('warn_throttle', 2.0, 's (wall), one warning per kind of bad input per this period', Range(0.0, 3600.0)),
+)
 
 
 @dataclass(frozen=True)
@@ -125,51 +115,18 @@ class DriverParams:
 
 
 def defaults() -> dict[str, Any]:
-    """Parameter name -> default, in declaration order (what the node declares)."""
-    return {name: (list(spec.default) if isinstance(spec.default, tuple) else spec.default)
-            for name, spec in SPECS.items()}
-
-
-def _number(name: str, value: Any, spec: Spec) -> float | int:
-    kind = type(spec.default)
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise ParamError(f"parameter {name} = {value!r}: must be a number ({spec.doc})")
-    if kind is int:
-        if not isinstance(value, int):
-            raise ParamError(f"parameter {name} = {value!r}: must be an integer ({spec.doc})")
-    elif not math.isfinite(value):
-        raise ParamError(f"parameter {name} = {value!r}: must be a finite number ({spec.doc})")
-    lo_bad = spec.lo is not None and (value <= spec.lo if spec.lo_open else value < spec.lo)
-    hi_bad = spec.hi is not None and value > spec.hi
-    if lo_bad or hi_bad:
-        lo = "(" if spec.lo_open else "["
-        raise ParamError(f"parameter {name} = {value!r}: must be in {lo}{spec.lo:g}, {spec.hi:g}] ({spec.doc})")
-    return value if kind is int else float(value)
+    """Parameter name -> default, in declaration order."""
+    return {spec.name: (list(spec.default) if isinstance(spec.default, tuple) else spec.default) for spec in SPECS}
 
 
 def parse_params(values: Mapping[str, Any]) -> DriverParams:
-    """Check every value against `SPECS`; raise ParamError naming the first bad one."""
-    out: dict[str, Any] = {}
-    for name, spec in SPECS.items():
-        value = values.get(name, spec.default)
-        if isinstance(spec.default, str):
-            if not isinstance(value, str) or not value.strip():
-                raise ParamError(f"parameter {name} = {value!r}: must be a non-empty string ({spec.doc})")
-            out[name] = value.strip()
-        elif isinstance(spec.default, tuple):
-            seq = list(value) if isinstance(value, list | tuple) else None
-            if seq is None or any(isinstance(v, bool) or not isinstance(v, int | float) for v in seq):
-                raise ParamError(f"parameter {name} = {value!r}: must be a list of numbers ({spec.doc})")
-            if len(seq) not in (0, 3) or not all(math.isfinite(v) for v in seq):
-                raise ParamError(f"parameter {name} = {value!r}: must be empty or 3 finite numbers ({spec.doc})")
-            out[name] = tuple(float(v) for v in seq)
-        else:
-            out[name] = _number(name, value, spec)
-    params = DriverParams(**out)
+    """Check every value against `SPECS`; raise InputError naming the first bad one."""
+    checked: dict[str, Any] = check_all(SPECS, values)
+    params = DriverParams(**checked)
     if params.carry_max_speed > params.max_speed:
-        raise ParamError(f"parameter carry_max_speed = {params.carry_max_speed!r}: must not exceed max_speed "
-                         f"({params.max_speed:g})")
+        raise InputError(f"parameter carry_max_speed = {params.carry_max_speed!r}: must not exceed max_speed "
+                         f"({params.max_speed:g})", "parameter")
     return params
 
 
-assert [f.name for f in fields(DriverParams)] == list(SPECS), "DriverParams and SPECS must list the same names"
+assert [f.name for f in fields(DriverParams)] == [s.name for s in SPECS], "DriverParams and SPECS: the same names"

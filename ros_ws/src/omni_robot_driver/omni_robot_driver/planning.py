@@ -28,9 +28,8 @@ import numpy as np
 from numpy.typing import NDArray
 from subgoal_common.cspace import GridSpec
 from subgoal_common.geometry import compose, inverse, point_rect_distance, rect_corners, rect_rect_distance
+from subgoal_common.occupancy import MapGrid
 from subgoal_common.world import Obstacles, PlanStatus, World
-
-from .maps import MapGrid
 
 FloatArray = NDArray[np.float64]
 FAR = -1.0e4  # where an object of the World that is not known any more is parked (off the grid)

@@ -16,12 +16,12 @@ from numpy.typing import NDArray
 from omni_robot_driver.core import CoreConfig, DriverCore, Output
 from omni_robot_driver.goals import Goal, GoalState, Status
 from omni_robot_driver.localization import scan_points
-from omni_robot_driver.maps import MapGrid
 from omni_robot_driver.params import parse_params
 from omni_robot_driver.planning import KnownObject, build_world
 from omni_robot_sim.config import SimConfig
 from omni_robot_sim.world import SimWorld
 from subgoal_common.geometry import compose, inverse
+from subgoal_common.occupancy import MapGrid
 from subgoal_common.scenario import Scenario
 
 FloatArray = NDArray[np.float64]

@@ -18,9 +18,9 @@ from omni_robot_driver.localization import (
     scan_points,
     transform,
 )
-from omni_robot_driver.maps import MapGrid
 from omni_robot_sim.world import SimWorld
 from subgoal_common.geometry import rect_corners
+from subgoal_common.occupancy import MapGrid
 
 # a 3 m x 2 m field of 0.5 m cells with one occupied block [1.0, 2.0] x [0.5, 1.5] (the distance
 # field's lattice is cell / 5 = 10 cm: coarse, to check exactness along walls by hand)

@@ -12,11 +12,12 @@ from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import OccupancyGrid, Odometry
 from omni_robot_driver import conversions as conv
 from omni_robot_driver.goals import GoalState, ProgressMonitor, Status, stamp_text
-from omni_robot_driver.params import ParamError, defaults, parse_params
+from omni_robot_driver.params import defaults, parse_params
 from qr_perception.conversions import objects_to_markers
 from qr_perception.geometry import Pose2D
 from qr_perception.tracker import TrackedObject
 from sensor_msgs.msg import LaserScan
+from subgoal_common.errors import InputError
 from subgoal_common.payload import Payload
 
 
@@ -34,7 +35,7 @@ def test_defaults_are_valid() -> None:
         ("control_rate", "fast", "must be a number"),
         ("scan_min_points", 2.5, "must be an integer"),
         ("scan_sigma", math.nan, "must be a finite number"),
-        ("initial_pose", [1.0, 2.0], "must be empty or 3 finite numbers"),
+        ("initial_pose", [1.0, 2.0], "must be a list of numbers of length 0 or 3"),
         ("initial_pose", "origin", "must be a list of numbers"),
         ("scenario", "  ", "must be a non-empty string"),
         ("carry_max_speed", 0.5, "must not exceed max_speed"),
@@ -43,7 +44,7 @@ def test_defaults_are_valid() -> None:
 def test_bad_values_name_the_parameter(name: str, value: object, needle: str) -> None:
     values = defaults()
     values[name] = value
-    with pytest.raises(ParamError, match=None) as err:
+    with pytest.raises(InputError, match=None) as err:
         parse_params(values)
     assert needle in str(err.value) and f"parameter {name}" in str(err.value)
 
@@ -87,19 +88,19 @@ def _goal(frame: str = "map", x: float = 1.0, qz: float = 0.0, qw: float = 1.0, 
 
 def test_goals_are_read_or_rejected_with_a_reason() -> None:
     g = conv.goal_from_msg(_goal(qz=math.sin(0.5), qw=math.cos(0.5)))
-    assert not isinstance(g, conv.Rejected)
     assert g.stamp == "7.000000042" and g.pose == pytest.approx([1.0, 2.0, 1.0])
     unnormalised = conv.goal_from_msg(_goal(qz=0.0, qw=2.0))
-    assert not isinstance(unnormalised, conv.Rejected) and unnormalised.pose[2] == pytest.approx(0.0)
+    assert unnormalised.pose[2] == pytest.approx(0.0)
     for msg, kind, needle in [
         (_goal(frame="odom"), "goal_frame", "frame 'odom', goals must be in 'map'"),
         (_goal(x=math.nan), "goal_nan", "non-finite position"),
         (_goal(qx=0.7, qw=0.7), "goal_orientation", "not a rotation about z"),
         (_goal(qw=0.0), "goal_orientation", "zero quaternion"),
     ]:
-        r = conv.goal_from_msg(msg)
-        assert isinstance(r, conv.Rejected) and r.kind == kind and needle in r.reason
-        assert r.reason.startswith("goal 7.000000042 refused")
+        with pytest.raises(InputError) as err:
+            conv.goal_from_msg(msg)
+        assert err.value.kind == kind and needle in str(err.value)
+        assert str(err.value).startswith("goal 7.000000042 refused")
 
 
 def test_map_cells_above_50_and_unknown_are_occupied() -> None:
@@ -111,14 +112,18 @@ def test_map_cells_above_50_and_unknown_are_occupied() -> None:
     msg.info.origin.orientation.w = 1.0
     msg.data = [0, 51, -1, 50, 100, 0]
     grid = conv.map_from_msg(msg)
-    assert not isinstance(grid, conv.Rejected)
     assert grid.occupied.tolist() == [[False, True, True], [False, True, False]]  # row 0 = lowest y
     assert grid.origin == (1.0, -2.0) and grid.width == pytest.approx(0.15)
     msg.info.origin.orientation.z, msg.info.origin.orientation.w = math.sin(0.25), math.cos(0.25)
-    assert isinstance(conv.map_from_msg(msg), conv.Rejected)
+    with pytest.raises(InputError, match="rotated origin"):
+        conv.map_from_msg(msg)
     msg.info.origin.orientation.z, msg.info.origin.orientation.w = 0.0, 1.0
     msg.data = [0, 0]
-    assert isinstance(conv.map_from_msg(msg), conv.Rejected)
+    with pytest.raises(InputError, match="cells"):
+        conv.map_from_msg(msg)
+    msg.header.frame_id = "odom"
+    with pytest.raises(InputError, match="frame"):
+        conv.map_from_msg(msg)
 
 
 def test_objects_from_perceptions_own_markers() -> None:
@@ -143,9 +148,7 @@ def test_odometry_and_scans_to_core_values() -> None:
     odom.pose.pose.position.x = 0.3
     odom.pose.pose.orientation.z, odom.pose.pose.orientation.w = math.sin(0.1), math.cos(0.1)
     odom.twist.twist.linear.x = 0.2
-    parsed = conv.odom_from_msg(odom)
-    assert not isinstance(parsed, conv.Rejected)
-    stamp, pose, twist = parsed
+    stamp, pose, twist = conv.odom_from_msg(odom)
     assert stamp == 2_000_000_500 and pose == pytest.approx([0.3, 0.0, 0.2]) and twist == (0.2, 0.0, 0.0)
     scan = LaserScan()
     scan.header.stamp = Time(sec=3)
@@ -153,11 +156,11 @@ def test_odometry_and_scans_to_core_values() -> None:
     scan.range_min, scan.range_max = 0.05, 8.0
     scan.ranges = [1.0, math.inf, 2.0]
     parsed_scan = conv.scan_from_msg(scan)
-    assert not isinstance(parsed_scan, conv.Rejected)
     assert parsed_scan[0] == 3_000_000_000
     assert parsed_scan[1] == pytest.approx(np.array([[0.0, -1.0], [0.0, 2.0]]), abs=1e-7)
     scan.ranges = []
-    assert isinstance(conv.scan_from_msg(scan), conv.Rejected)
+    with pytest.raises(InputError, match="empty scan"):
+        conv.scan_from_msg(scan)
 
 
 def test_outgoing_messages() -> None:

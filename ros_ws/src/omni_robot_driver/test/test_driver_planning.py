@@ -7,7 +7,6 @@ import math
 
 import numpy as np
 import pytest
-from omni_robot_driver.maps import MapGrid
 from omni_robot_driver.planning import (
     DriverPlanner,
     Footprint,
@@ -18,6 +17,7 @@ from omni_robot_driver.planning import (
     moved_objects,
     world_key,
 )
+from subgoal_common.occupancy import MapGrid
 
 RADIUS = 0.2
 CELL = 0.05

@@ -14,6 +14,8 @@ from dataclasses import dataclass, fields
 from types import MappingProxyType
 from typing import Any
 
+from subgoal_common.params import ParamSpec
+
 # Face numbering in the object frame (as in subgoal_common.payload): 0=+x, 1=+y, 2=-x, 3=-y.
 N_FACES = 4
 CAMERA_RENDERERS = ("columns", "tinyrenderer")
@@ -233,3 +235,9 @@ PARAM_DOCS: Mapping[str, str] = MappingProxyType({
     "odom_heading_noise": "rad per sqrt(m of travel), heading random walk of the odometry",
     "odom_position_noise": "m per sqrt(m of travel), position random walk of the odometry",
 })
+
+# The node's parameters: one per SimConfig field, its default and doc; the type (an integer is
+# accepted for a float) is checked on declaration, the ranges and cross-checks by SimConfig.validate.
+SPECS: tuple[ParamSpec, ...] = tuple(
+    ParamSpec(name, default, PARAM_DOCS[name]) for name, default in config_defaults().items()
+)

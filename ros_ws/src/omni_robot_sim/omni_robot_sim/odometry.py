@@ -15,14 +15,11 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from subgoal_common.geometry import wrap_angle
 
 from .config import SimConfig
 
 TURN_EQUIVALENT_M_PER_RAD = 0.2
-
-
-def _wrap(a: float) -> float:
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
 class DriftingOdometry:
@@ -56,6 +53,6 @@ class DriftingOdometry:
         c, s = math.cos(mid), math.sin(mid)
         self.pose[0] += c * mx - s * my
         self.pose[1] += s * mx + c * my
-        self.pose[2] = _wrap(th + mth)
+        self.pose[2] = wrap_angle(th + mth)
         if dt > 0.0:
             self.twist[:] = (mx / dt, my / dt, mth / dt)

@@ -23,42 +23,31 @@ float); invalid values end the node at start-up with one error line and exit cod
 from __future__ import annotations
 
 import math
-import sys
 import time
-from dataclasses import fields
+from typing import Any
 
-import rclpy
 from geometry_msgs.msg import PoseStamped, TwistStamped
 from nav_msgs.msg import OccupancyGrid, Odometry
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import PublisherEventCallbacks
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import CameraInfo, Image, LaserScan
 from std_msgs.msg import Float64, String
 from std_srvs.srv import SetBool
 from subgoal_common.scenario import ScenarioError, load_scenario
+from subgoal_ros import conversions as rc
+from subgoal_ros.errors import InputError
+from subgoal_ros.node import run_node
+from subgoal_ros.params import declare_params
+from subgoal_ros.qos import LATCHED, RELIABLE, SENSOR
 from visualization_msgs.msg import MarkerArray
 
 from . import conversions as conv
-from .config import SimConfig, config_defaults
+from .config import SPECS, SimConfig
 from .world import SimWorld
 
-LATCHED = QoSProfile(
-    depth=1,
-    history=HistoryPolicy.KEEP_LAST,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.TRANSIENT_LOCAL,
-)
-RELIABLE = QoSProfile(
-    depth=10,
-    history=HistoryPolicy.KEEP_LAST,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.VOLATILE,
-)
 # ground truth for evaluation: a deep history so a recorder or evaluator that stalls briefly loses nothing
 GROUND_TRUTH = QoSProfile(
     depth=200,
@@ -74,10 +63,6 @@ OBJECTS_PERIOD_NS = 100_000_000  # ground-truth objects re-published at most at 
 STATUS_PERIOD_WALL = 10.0  # s between status log lines
 LAG_STAT_LIMIT_NS = 60_000_000_000  # stamps further than this from sim time are not sim-time stamps
 WARN_PERIOD_WALL = 2.0  # s between two warnings about the same kind of bad input
-
-
-class ConfigError(Exception):
-    """A parameter or the scenario is invalid; str() is the one-line reason."""
 
 
 class _Every:
@@ -103,15 +88,15 @@ class SimNode(Node):
         super().__init__("sim")
         self.cfg = self._read_config()
         if self.get_parameter("use_sim_time").value:
-            raise ConfigError("parameter use_sim_time = True: the simulator is the clock source, it cannot use /clock")
+            raise InputError("parameter use_sim_time = True: the simulator is the clock source, it cannot use /clock")
         try:
             scenario = load_scenario(self.cfg.scenario)
         except ScenarioError as exc:
-            raise ConfigError(f"parameter scenario: {exc}") from None
+            raise InputError(f"parameter scenario: {exc}") from None
         try:
             self.world = SimWorld(scenario, self.cfg)
         except ValueError as exc:  # e.g. a face too small for its QR label
-            raise ConfigError(f"parameter scenario = {self.cfg.scenario!r}: {exc}") from None
+            raise InputError(f"parameter scenario = {self.cfg.scenario!r}: {exc}") from None
         self._sizes = {o.id: o.size for o in scenario.objects}
         self._step_ns = round(self.cfg.physics_dt * 1e9)
         self._rejected = 0
@@ -140,27 +125,12 @@ class SimNode(Node):
 
     # ------------------------------------------------------------------ set-up
     def _read_config(self) -> SimConfig:
-        """Declare one parameter per SimConfig field and build the validated config."""
-        dynamic = ParameterDescriptor(dynamic_typing=True)
-        values: dict[str, object] = {}
-        for name, default in config_defaults().items():
-            param = self.declare_parameter(name, default, dynamic)
-            values[name] = param.value
-        kwargs: dict[str, object] = {}
-        types = {
-            f.name: type(default) for f, default in zip(fields(SimConfig), config_defaults().values(), strict=True)
-        }
-        for name, value in values.items():
-            kind = types[name]
-            if kind is float and isinstance(value, int) and not isinstance(value, bool):
-                value = float(value)
-            if not isinstance(value, kind) or isinstance(value, bool) != (kind is bool):
-                raise ConfigError(f"parameter {name} = {value!r}: must be of type {kind.__name__}")
-            kwargs[name] = value
-        cfg = SimConfig(**kwargs)  # type: ignore[arg-type]
+        """Declare one parameter per SimConfig field (config.SPECS) and build the validated config."""
+        values: dict[str, Any] = declare_params(self, SPECS)
+        cfg = SimConfig(**values)
         problems = cfg.validate()
         if problems:
-            raise ConfigError(problems[0])
+            raise InputError(problems[0], "parameter")
         return cfg
 
     def _make_interfaces(self) -> None:
@@ -168,14 +138,14 @@ class SimNode(Node):
         # in every executor wait set (measured ~25 % of the node's CPU); subscribers still warn
         quiet = PublisherEventCallbacks(use_default_callbacks=False)
         self._pub_clock = self.create_publisher(ClockMsg, "/clock", RELIABLE, event_callbacks=quiet)
-        self._pub_scan = self.create_publisher(LaserScan, "/scan", qos_profile_sensor_data, event_callbacks=quiet)
+        self._pub_scan = self.create_publisher(LaserScan, "/scan", SENSOR, event_callbacks=quiet)
         self._pub_image = self.create_publisher(
-            Image, "/camera/image_raw", qos_profile_sensor_data, event_callbacks=quiet
+            Image, "/camera/image_raw", SENSOR, event_callbacks=quiet
         )
         self._pub_info = self.create_publisher(
-            CameraInfo, "/camera/camera_info", qos_profile_sensor_data, event_callbacks=quiet
+            CameraInfo, "/camera/camera_info", SENSOR, event_callbacks=quiet
         )
-        self._pub_odom = self.create_publisher(Odometry, "/odom", qos_profile_sensor_data, event_callbacks=quiet)
+        self._pub_odom = self.create_publisher(Odometry, "/odom", SENSOR, event_callbacks=quiet)
         self._pub_robot = self.create_publisher(PoseStamped, "/sim/robot_pose", GROUND_TRUTH, event_callbacks=quiet)
         # messages published every few steps are filled in place rather than rebuilt
         self._clock_msg = conv.clock_msg(0)
@@ -194,18 +164,19 @@ class SimNode(Node):
 
     def _publish_static(self) -> None:
         now = self.world.time_ns
-        self._pub_map.publish(conv.grid_msg(self.world.occupancy(), self.world.scenario.cell, now))
+        self._pub_map.publish(rc.grid_msg(self.world.occupancy(), self.world.scenario.cell, now))
         self._publish_objects()
         self._pub_lifted.publish(String(data=""))
 
     # ------------------------------------------------------------------ inputs
     def _on_cmd(self, msg: TwistStamped) -> None:
-        parsed = conv.twist_from_msg(msg)
-        if isinstance(parsed, conv.Rejected):
+        try:
+            command = conv.twist_from_msg(msg)
+        except InputError as exc:
             self._rejected += 1
-            self._warn_throttled(parsed.kind, f"{parsed.reason} ({self._rejected} rejected so far)")
+            self._warn_throttled(exc.kind, f"{exc} ({self._rejected} rejected so far)")
             return
-        self.world.set_command(*parsed)
+        self.world.set_command(*command)
         sent_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
         lag = self.world.time_ns - sent_ns
         if sent_ns > 0 and abs(lag) < LAG_STAT_LIMIT_NS:  # sim-time stamps only (not wall clock, not zero)
@@ -267,7 +238,7 @@ class SimNode(Node):
         w = self.world
         now = w.time_ns
         if self._sched["clock"].due(now):
-            conv.set_stamp(self._clock_msg.clock, now)
+            rc.set_stamp(self._clock_msg.clock, now)
             self._pub_clock.publish(self._clock_msg)
         if self._sched["odom"].due(now):
             conv.fill_odom(self._odom_msg, w.odometry.pose, w.odometry.twist, now)
@@ -331,26 +302,4 @@ class SimNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Start the simulator; exit code 2 (one error line) on a bad parameter or scenario."""
-    rclpy.init(args=args)
-    node: SimNode | None = None
-    try:
-        node = SimNode()
-        rclpy.spin(node)
-    except ConfigError as exc:
-        print(f"[sim] error: {exc}", file=sys.stderr)
-        return 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except Exception:
-        if rclpy.ok():
-            raise
-        # a signal shut the context down under the executor (it then fails to build its wait set)
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())
+    return run_node(SimNode, args, "sim")

@@ -30,7 +30,7 @@ import cv2
 import numpy as np
 import pybullet as pb
 from numpy.typing import NDArray
-from subgoal_common.geometry import compose, inverse
+from subgoal_common.geometry import compose, inverse, quaternion_from_yaw, wrap_angle
 from subgoal_common.scenario import Scenario
 
 from .columns import ColumnRenderer, Lighting, Surface
@@ -52,14 +52,6 @@ OBSTACLE_RGBA = (0.45, 0.50, 0.58, 1.0)
 LIGHT_DIRECTION = (0.4, -0.3, 1.0)
 LIGHT_AMBIENT = 0.75
 LIGHT_DIFFUSE = 0.25
-
-
-def _wrap(a: float) -> float:
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
-
-
-def _quat(theta: float) -> tuple[float, float, float, float]:
-    return (0.0, 0.0, math.sin(0.5 * theta), math.cos(0.5 * theta))
 
 
 class LiftStatus(Enum):
@@ -251,7 +243,7 @@ class SimWorld:
                 )
                 x, y, th = obj.start
                 body = pb.createMultiBody(
-                    0.0, col, vis, basePosition=(x, y, 0.0), baseOrientation=_quat(th), physicsClientId=c
+                    0.0, col, vis, basePosition=(x, y, 0.0), baseOrientation=quaternion_from_yaw(th), physicsClientId=c
                 )
                 if vis < 0 or col < 0 or body < 0:
                     raise RuntimeError(f"pybullet cannot build object {obj.id}")
@@ -449,14 +441,14 @@ class SimWorld:
         """Move the robot's body (and the carried object's) to a pose."""
         c = self._client
         x, y, th = float(pose[0]), float(pose[1]), float(pose[2])
-        pb.resetBasePositionAndOrientation(self._robot, (x, y, 0.0), _quat(th), physicsClientId=c)
+        pb.resetBasePositionAndOrientation(self._robot, (x, y, 0.0), quaternion_from_yaw(th), physicsClientId=c)
         if self._lifted is not None:
             rx, ry, rth = self._carry_rel
             ct, st = math.cos(th), math.sin(th)
-            ox, oy, oth = x + ct * rx - st * ry, y + st * rx + ct * ry, _wrap(th + rth)
+            ox, oy, oth = x + ct * rx - st * ry, y + st * rx + ct * ry, wrap_angle(th + rth)
             self._object_pose[self._lifted][:] = (ox, oy, oth)
             pb.resetBasePositionAndOrientation(
-                self._object_body[self._lifted], (ox, oy, 0.0), _quat(oth), physicsClientId=c
+                self._object_body[self._lifted], (ox, oy, 0.0), quaternion_from_yaw(oth), physicsClientId=c
             )
 
     def _collision(self, pose: FloatArray | tuple[float, float, float]) -> str | None:
@@ -505,7 +497,7 @@ class SimWorld:
         for obj in self.scenario.objects:
             hold = self.holding_pose(obj.id)
             dxy = math.hypot(self._pose[0] - hold[0], self._pose[1] - hold[1])
-            dth = abs(_wrap(float(self._pose[2] - hold[2])))
+            dth = abs(wrap_angle(float(self._pose[2] - hold[2])))
             if best is None or dxy < best[0]:
                 best = (dxy, dth, obj.id)
         assert best is not None  # a scenario has at least one object
@@ -707,7 +699,7 @@ def _integrate(start: tuple[float, float, float], dx: float, dy: float, dth: flo
     """Pose after a body-frame displacement (dx, dy in the start frame, rotated at mid-step)."""
     mid = start[2] + 0.5 * dth
     c, s = math.cos(mid), math.sin(mid)
-    return (start[0] + c * dx - s * dy, start[1] + s * dx + c * dy, _wrap(start[2] + dth))
+    return (start[0] + c * dx - s * dy, start[1] + s * dx + c * dy, wrap_angle(start[2] + dth))
 
 
 class _MeshBuilder:

@@ -13,7 +13,9 @@ from geometry_msgs.msg import TwistStamped
 from omni_robot_sim import conversions as conv
 from omni_robot_sim.config import SimConfig, config_defaults
 from omni_robot_sim.world import ScanData, SimWorld
+from subgoal_common.errors import InputError
 from subgoal_common.scenario import Scenario
+from subgoal_ros import conversions as rc
 
 MakeWorld = Callable[..., SimWorld]
 MakeScenario = Callable[..., Scenario]
@@ -67,7 +69,7 @@ def test_static_map_holds_the_obstacles_cell_exactly(make_world: MakeWorld, fiel
     # the bay's lower wall: x 1.0..2.7 (columns 20..53), y 2.75..2.85 (rows 55..56)
     assert (rows.min(), rows.max(), cols.min(), cols.max()) == (55, 56, 20, 53)
     assert len(rows) == 2 * 34
-    msg = conv.grid_msg(grid, 0.05, 0)
+    msg = rc.grid_msg(grid, 0.05, 0)
     assert (msg.info.width, msg.info.height, msg.info.resolution) == (54, 70, 0.05)
     assert msg.header.frame_id == "map" and msg.info.origin.position.x == 0.0
     assert msg.data[55 * 54 + 20] == 100 and msg.data[54 * 54 + 20] == 0 and msg.data[55 * 54 + 19] == 0
@@ -123,15 +125,15 @@ def test_commands_in_a_wrong_frame_or_not_finite_are_rejected() -> None:
     msg.header.frame_id = ""
     assert conv.twist_from_msg(msg) == (0.1, -0.2, 0.3)
     msg.header.frame_id = "map"
-    rejected = conv.twist_from_msg(msg)
-    assert isinstance(rejected, conv.Rejected) and rejected.kind == "frame"
-    assert "frame 'map' rejected" in rejected.reason
+    with pytest.raises(InputError) as err:
+        conv.twist_from_msg(msg)
+    assert err.value.kind == "frame" and "frame 'map' rejected" in str(err.value)
     msg.header.frame_id = "base_link"
     msg.twist.linear.y = math.nan
     for _ in range(2):
-        rejected = conv.twist_from_msg(msg)
-        assert isinstance(rejected, conv.Rejected) and rejected.kind == "non-finite"
-        assert "non-finite velocity" in rejected.reason
+        with pytest.raises(InputError) as err:
+            conv.twist_from_msg(msg)
+        assert err.value.kind == "non-finite" and "non-finite velocity" in str(err.value)
         msg.twist.linear.y, msg.twist.angular.z = 0.0, math.inf
 
 

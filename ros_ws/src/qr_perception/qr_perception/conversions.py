@@ -8,7 +8,6 @@ PoseArray, the stats String; plus the messages the tests and benchmarks feed the
 
 from __future__ import annotations
 
-import json
 import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
@@ -17,15 +16,21 @@ from typing import Any
 import cv2
 import numpy as np
 from builtin_interfaces.msg import Time
-from geometry_msgs.msg import Pose, PoseArray, PoseStamped
+from geometry_msgs.msg import PoseArray, PoseStamped
 from nav_msgs.msg import OccupancyGrid
 from numpy.typing import NDArray
 from sensor_msgs.msg import CameraInfo, Image, LaserScan
 from std_msgs.msg import String
+from subgoal_common.geometry import yaw_from_quaternion
 from subgoal_common.payload import FieldBounds
-from visualization_msgs.msg import Marker, MarkerArray
+from subgoal_ros import conversions as rc
+from subgoal_ros.conversions import ObjectMarker
+from subgoal_ros.conversions import sec_to_stamp as sec_to_stamp
+from subgoal_ros.conversions import stamp_sec as stamp_sec
+from subgoal_ros.errors import InputError as InputError
+from visualization_msgs.msg import MarkerArray
 
-from .geometry import Pose2D, quaternion_from_yaw, yaw_from_quaternion
+from .geometry import Pose2D
 from .reflectors import MAX_SCAN_POINTS, Scan
 from .tracker import Candidate, TrackedObject
 
@@ -33,31 +38,6 @@ FloatArray = NDArray[np.float64]
 UInt8Array = NDArray[np.uint8]
 ENCODINGS = {"rgb8": 3, "bgr8": 3, "mono8": 1}
 MAX_IMAGE_SIDE = 8192
-OBJECTS_NS = "objects"
-OBJECTS_INFO_NS = "objects_info"
-
-
-class InputError(ValueError):
-    """A message that cannot be used; `reason` is its category."""
-
-    def __init__(self, message: str, reason: str) -> None:
-        super().__init__(message)
-        self.reason = reason
-
-
-# ---------------------------------------------------------------- time
-
-
-def stamp_to_sec(stamp: Time) -> float:
-    return float(stamp.sec) + 1e-9 * float(stamp.nanosec)
-
-
-def sec_to_stamp(t: float) -> Time:
-    sec = math.floor(t)
-    nsec = round((t - sec) * 1e9)
-    if nsec >= 1_000_000_000:
-        sec, nsec = sec + 1, nsec - 1_000_000_000
-    return Time(sec=int(sec), nanosec=int(nsec))
 
 
 # ---------------------------------------------------------------- inbound
@@ -147,28 +127,19 @@ def pose_from_msg(msg: PoseStamped) -> Pose2D:
 
 def bounds_from_map(msg: OccupancyGrid) -> FieldBounds:
     """The field a target must lie in: [0, origin + extent] along x and y (map frame)."""
-    info = msg.info
-    res, w, h = float(info.resolution), int(info.width), int(info.height)
-    ox, oy = float(info.origin.position.x), float(info.origin.position.y)
-    if not (math.isfinite(res) and res > 0.0 and math.isfinite(ox) and math.isfinite(oy)):
-        raise InputError("map resolution/origin not finite and positive", "map")
-    if not (0 < w <= 100_000 and 0 < h <= 100_000) or len(msg.data) != w * h:
-        raise InputError(f"map is {w}x{h} cells with {len(msg.data)} values", "map")
-    width, height = ox + w * res, oy + h * res
+    if not (0 < msg.info.width <= 100_000 and 0 < msg.info.height <= 100_000):
+        raise InputError(f"map is {msg.info.width}x{msg.info.height} cells with {len(msg.data)} values", "map")
+    try:
+        grid = rc.map_from_msg(msg)
+    except InputError as exc:
+        raise InputError(str(exc), "map") from None
+    width, height = grid.origin[0] + grid.width, grid.origin[1] + grid.height
     if not (0.0 < width <= 1e4 and 0.0 < height <= 1e4):
         raise InputError(f"map extent {width:.3g} x {height:.3g} m does not contain a field at the origin", "map")
     return FieldBounds(width, height)
 
 
 # ---------------------------------------------------------------- outbound
-
-
-def _pose(x: float, y: float, z: float, yaw: float) -> Pose:
-    msg = Pose()
-    msg.position.x, msg.position.y, msg.position.z = float(x), float(y), float(z)
-    qx, qy, qz, qw = quaternion_from_yaw(yaw)
-    msg.orientation.x, msg.orientation.y, msg.orientation.z, msg.orientation.w = qx, qy, qz, qw
-    return msg
 
 
 def object_info(obj: TrackedObject) -> dict[str, Any]:
@@ -186,42 +157,18 @@ def object_info(obj: TrackedObject) -> dict[str, Any]:
 
 
 def objects_to_markers(objects: Iterable[TrackedObject], frame_id: str, stamp: Time, height: float) -> MarkerArray:
-    """Per object a CUBE (ns "objects", pose, scale = size x height) and a TEXT_VIEW_FACING
-    (ns "objects_info", same id, text = JSON {"id","target","holding","size","faces","seen","stamp"})."""
-    out = MarkerArray()
-    for obj in sorted(objects, key=lambda o: o.index):
-        cube = Marker()
-        cube.header.frame_id, cube.header.stamp = frame_id, stamp
-        cube.ns, cube.id, cube.type, cube.action = OBJECTS_NS, obj.index, Marker.CUBE, Marker.ADD
-        cube.pose = _pose(obj.pose.x, obj.pose.y, height / 2.0, obj.pose.yaw)
-        cube.scale.x, cube.scale.y, cube.scale.z = (
-            float(obj.payload.size[0]),
-            float(obj.payload.size[1]),
-            height,
-        )
-        cube.color.r, cube.color.g, cube.color.b, cube.color.a = 0.2, 0.6, 1.0, 0.8
-        cube.text = obj.payload.id
-        text = Marker()
-        text.header.frame_id, text.header.stamp = frame_id, stamp
-        text.ns, text.id, text.type, text.action = (
-            OBJECTS_INFO_NS,
-            obj.index,
-            Marker.TEXT_VIEW_FACING,
-            Marker.ADD,
-        )
-        text.pose = _pose(obj.pose.x, obj.pose.y, height + 0.1, obj.pose.yaw)
-        text.scale.z = 0.08
-        text.color.r, text.color.g, text.color.b, text.color.a = 1.0, 1.0, 1.0, 1.0
-        text.text = json.dumps(object_info(obj), separators=(",", ":"))
-        out.markers.extend([cube, text])
-    return out
+    """The /objects contract (`subgoal_ros.conversions.objects_msg`): per object a CUBE and an
+    objects_info TEXT whose JSON is {"id","target","holding","size","faces","seen","stamp"}."""
+    return rc.objects_msg([ObjectMarker(o.payload.id, o.index, (o.pose.x, o.pose.y, o.pose.yaw),
+                                        (float(o.payload.size[0]), float(o.payload.size[1])), height, object_info(o))
+                           for o in objects], frame_id, stamp)
 
 
 def candidates_to_pose_array(cands: Sequence[Candidate], frame_id: str, stamp: Time) -> PoseArray:
     """Each candidate: position = reflector centre (z 0), orientation = estimated outward face normal."""
     msg = PoseArray()
     msg.header.frame_id, msg.header.stamp = frame_id, stamp
-    msg.poses = [_pose(c.x, c.y, 0.0, c.normal_yaw) for c in cands]
+    msg.poses = [rc.pose_msg(c.x, c.y, c.normal_yaw) for c in cands]
     return msg
 
 
@@ -243,15 +190,8 @@ class ObjectView:
 
 
 def objects_from_markers(msg: MarkerArray) -> list[ObjectView]:
-    cubes = {m.id: m for m in msg.markers if m.ns == OBJECTS_NS and m.type == Marker.CUBE}
-    texts = {m.id: m for m in msg.markers if m.ns == OBJECTS_INFO_NS and m.type == Marker.TEXT_VIEW_FACING}
-    out = []
-    for mid, cube in sorted(cubes.items()):
-        info = json.loads(texts[mid].text) if mid in texts else {}
-        q = cube.pose.orientation
-        pose = Pose2D(cube.pose.position.x, cube.pose.position.y, yaw_from_quaternion(q.x, q.y, q.z, q.w))
-        out.append(ObjectView(str(info.get("id", cube.text)), pose, (cube.scale.x, cube.scale.y), info))
-    return out
+    views, _problems = rc.objects_from_msg(msg)
+    return [ObjectView(v.id, Pose2D(*v.pose), v.size, dict(v.info)) for v in views]
 
 
 def scan_to_msg(
@@ -316,7 +256,7 @@ def camera_info_msg(
 def pose_to_msg(pose: Pose2D, stamp: Time, frame_id: str = "map") -> PoseStamped:
     msg = PoseStamped()
     msg.header.frame_id, msg.header.stamp = frame_id, stamp
-    msg.pose = _pose(pose.x, pose.y, 0.0, pose.yaw)
+    msg.pose = rc.pose_msg(pose.x, pose.y, pose.yaw)
     return msg
 
 

@@ -13,17 +13,13 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
+from subgoal_common.geometry import wrap_angle
 from subgoal_common.payload import FACE_NORMALS
 
 FloatArray = NDArray[np.float64]
 
 # base_link -> camera_optical rotation: columns are the optical axes expressed in base_link.
 R_BASE_OPTICAL: FloatArray = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
-
-
-def wrap_angle(a: float) -> float:
-    """The angle in [-pi, pi)."""
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
 def angle_diff(a: float, b: float) -> float:
@@ -119,12 +115,3 @@ def box_distance(obj: Pose2D, size: Sequence[float], px: float, py: float) -> fl
     if dx <= 0.0 and dy <= 0.0:
         return -max(dx, dy)  # inside: distance to the nearest edge
     return math.hypot(max(dx, 0.0), max(dy, 0.0))
-
-
-def yaw_from_quaternion(qx: float, qy: float, qz: float, qw: float) -> float:
-    return math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
-
-
-def quaternion_from_yaw(yaw: float) -> tuple[float, float, float, float]:
-    """(x, y, z, w) of a rotation about z."""
-    return 0.0, 0.0, math.sin(0.5 * yaw), math.cos(0.5 * yaw)

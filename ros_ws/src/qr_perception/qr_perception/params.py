@@ -1,74 +1,71 @@
 """The perception node's parameters: defaults, ranges and validation (no ROS).
 
-Every parameter is declared by the node with the default below; `validate` turns the values
-the node got into a Config or raises ConfigError with one line naming the first bad one.
+Every parameter of `SPECS` is declared by the node (`subgoal_ros.params.declare_params`);
+`validate` turns the values the node got into a Config or raises InputError with one line
+naming the first bad one.
 Floats accept integers (`-p sensing_radius:=1`), never booleans.
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
+from subgoal_common.params import ParamSpec, Range
+from subgoal_common.params import validate as check_all
+
 from .qr import BACKENDS
 
-
-class ConfigError(ValueError):
-    """A parameter value is out of range or of the wrong type."""
-
-
-@dataclass(frozen=True)
-class Spec:
-    default: float | int | str
-    lo: float | None = None  # inclusive bounds unless open
-    hi: float | None = None
-    lo_open: bool = False
-    choices: tuple[str, ...] = ()
-    doc: str = ""
-
-
-SPECS: dict[str, Spec] = {
-    # reflectors
-    "sensing_radius": Spec(0.8, 0.0, 30.0, True, doc="m, reflectors are looked for within this radius"),
-    "intensity_threshold": Spec(500.0, 0.0, 1e9, True, doc="scan intensity at or above which a return is a reflector"),
-    "reflector_width": Spec(0.06, 0.0, 1.0, True, doc="m, width of a reflector strip (clusters up to 2x are kept)"),
-    "cluster_gap": Spec(0.05, 0.0, 1.0, True, doc="m, max distance between neighbouring returns of one strip"),
-    "min_cluster_points": Spec(3, 1, 1000, doc="returns a strip needs to count"),
-    "max_nan_fraction": Spec(0.5, 0.0, 1.0, doc="scans with more NaN ranges than this fraction are rejected"),
-    # the printed code and the camera mount
-    "code_size": Spec(0.12, 0.0, 1.0, True, doc="m, side of the QR symbol (finder-pattern outer edges)"),
-    "code_height": Spec(0.17, 0.0, 3.0, doc="m, height of the code centre above the floor"),
-    "camera_height": Spec(0.17, 0.0, 3.0, doc="m, height of camera_optical above the floor"),
-    "object_height": Spec(0.25, 0.0, 3.0, True, doc="m, box height (marker scale z)"),
-    "qr_backend": Spec("zxing", choices=BACKENDS, doc="QR decoder"),
-    "qr_upscale": Spec(2.0, 0.0, 4.0, doc="zxing: second pass on the frame enlarged this much (<= 1: off)"),
-    "max_code_distance": Spec(1.5, 0.0, 20.0, True, doc="m, code pose estimates further away are ignored"),
-    "max_reproj_px": Spec(3.0, 0.0, 100.0, True, doc="px, RMS corner error above which a code pose is refused"),
-    # fusion and tracking
-    "fuse_max_dist": Spec(0.15, 0.0, 2.0, doc="m, camera face estimate to reflector cluster distance for fusion"),
-    "fuse_max_angle_deg": Spec(25.0, 0.0, 90.0, doc="deg, camera/laser face-normal disagreement allowed for fusion"),
-    "camera_weight": Spec(0.2, 0.0, 1.0, True, doc="weight of a camera-only sighting (laser-refined: 1)"),
-    "moved_dist": Spec(0.08, 0.0, 10.0, True, doc="m, two consecutive sightings this far from the estimate restart it"),
-    "moved_angle_deg": Spec(12.0, 0.0, 180.0, True, doc="deg, same for yaw"),
-    "max_weight": Spec(10.0, 1.0, 1e6, doc="cap on an estimate's accumulated weight"),
-    "candidate_merge_dist": Spec(0.15, 0.0, 2.0, True, doc="m, clusters this close are one candidate"),
-    "candidate_min_hits": Spec(2, 1, 1000, doc="scans a candidate must be seen in before it is published"),
-    "candidate_miss_limit": Spec(10, 1, 100000, doc="scans in view without it before a candidate is forgotten"),
-    "associate_dist": Spec(0.1, 0.0, 2.0, doc="m, a cluster this close to a known object's footprint is that object"),
-    # time and rates
-    "image_rate_hz": Spec(15.0, 0.0, 1000.0, True, doc="max camera frames processed per second"),
-    "publish_rate_hz": Spec(5.0, 0.0, 1000.0, True, doc="rate of /perception/candidates and checks for changes"),
-    "pose_max_dt": Spec(0.1, 0.0, 10.0, True, doc="s, max stamp gap between a sensor message and a robot pose"),
-    "pose_wait_s": Spec(
-        0.2, 0.0, 5.0, doc="s (wall), how long a scan/frame waits for a robot pose at or after its stamp"
-    ),
-    "pose_history_s": Spec(3.0, 0.1, 600.0, doc="s, robot poses kept for stamp lookup"),
-    "scan_image_max_dt": Spec(0.3, 0.0, 10.0, True, doc="s, max stamp gap between a frame and the scan fused with it"),
-    "warn_throttle_s": Spec(5.0, 0.0, 3600.0, doc="s, one warning per reason per this period"),
-    "map_frame": Spec("map", doc="frame of /robot_pose, /map and the outputs"),
-}
+SPECS: tuple[ParamSpec, ...] = (
+    ParamSpec('sensing_radius', 0.8, 'm, reflectors are looked for within this radius', Range(0.0, 30.0, lo_open=True)),
+    ParamSpec('intensity_threshold', 500.0,
+              'scan intensity at or above which a return is a reflector', Range(0.0, 1e9, lo_open=True)),
+    ParamSpec('reflector_width', 0.06,
+              'm, width of a reflector strip (clusters up to 2x are kept)', Range(0.0, 1.0, lo_open=True)),
+    ParamSpec('cluster_gap', 0.05,
+              'm, max distance between neighbouring returns of one strip', Range(0.0, 1.0, lo_open=True)),
+    ParamSpec('min_cluster_points', 3, 'returns a strip needs to count', Range(1, 1000)),
+    ParamSpec('max_nan_fraction', 0.5, 'scans with more NaN ranges than this fraction are rejected', Range(0.0, 1.0)),
+    ParamSpec('code_size', 0.12,
+              'm, side of the QR symbol (finder-pattern outer edges)', Range(0.0, 1.0, lo_open=True)),
+    ParamSpec('code_height', 0.17, 'm, height of the code centre above the floor', Range(0.0, 3.0)),
+    ParamSpec('camera_height', 0.17, 'm, height of camera_optical above the floor', Range(0.0, 3.0)),
+    ParamSpec('object_height', 0.25, 'm, box height (marker scale z)', Range(0.0, 3.0, lo_open=True)),
+    ParamSpec('qr_backend', 'zxing', 'QR decoder', choices=BACKENDS),
+    ParamSpec('qr_upscale', 2.0, 'zxing: second pass on the frame enlarged this much (<= 1: off)', Range(0.0, 4.0)),
+    ParamSpec('max_code_distance', 1.5,
+              'm, code pose estimates further away are ignored', Range(0.0, 20.0, lo_open=True)),
+    ParamSpec('max_reproj_px', 3.0,
+              'px, RMS corner error above which a code pose is refused', Range(0.0, 100.0, lo_open=True)),
+    ParamSpec('fuse_max_dist', 0.15,
+              'm, camera face estimate to reflector cluster distance for fusion', Range(0.0, 2.0)),
+    ParamSpec('fuse_max_angle_deg', 25.0,
+              'deg, camera/laser face-normal disagreement allowed for fusion', Range(0.0, 90.0)),
+    ParamSpec('camera_weight', 0.2,
+              'weight of a camera-only sighting (laser-refined: 1)', Range(0.0, 1.0, lo_open=True)),
+    ParamSpec('moved_dist', 0.08,
+              'm, two consecutive sightings this far from the estimate restart it', Range(0.0, 10.0, lo_open=True)),
+    ParamSpec('moved_angle_deg', 12.0, 'deg, same for yaw', Range(0.0, 180.0, lo_open=True)),
+    ParamSpec('max_weight', 10.0, "cap on an estimate's accumulated weight", Range(1.0, 1e6)),
+    ParamSpec('candidate_merge_dist', 0.15, 'm, clusters this close are one candidate', Range(0.0, 2.0, lo_open=True)),
+    ParamSpec('candidate_min_hits', 2, 'scans a candidate must be seen in before it is published', Range(1, 1000)),
+    ParamSpec('candidate_miss_limit', 10, 'scans in view without it before a candidate is forgotten', Range(1, 100000)),
+    ParamSpec('associate_dist', 0.1,
+              "m, a cluster this close to a known object's footprint is that object", Range(0.0, 2.0)),
+    ParamSpec('image_rate_hz', 15.0, 'max camera frames processed per second', Range(0.0, 1000.0, lo_open=True)),
+    ParamSpec('publish_rate_hz', 5.0,
+              'rate of /perception/candidates and checks for changes', Range(0.0, 1000.0, lo_open=True)),
+    ParamSpec('pose_max_dt', 0.1,
+              's, max stamp gap between a sensor message and a robot pose', Range(0.0, 10.0, lo_open=True)),
+    ParamSpec('pose_wait_s', 0.2,
+              's (wall), how long a scan/frame waits for a robot pose at or after its stamp', Range(0.0, 5.0)),
+    ParamSpec('pose_history_s', 3.0, 's, robot poses kept for stamp lookup', Range(0.1, 600.0)),
+    ParamSpec('scan_image_max_dt', 0.3,
+              's, max stamp gap between a frame and the scan fused with it', Range(0.0, 10.0, lo_open=True)),
+    ParamSpec('warn_throttle_s', 5.0, 's, one warning per reason per this period', Range(0.0, 3600.0)),
+    ParamSpec('map_frame', 'map', 'frame of /robot_pose, /map and the outputs'),
+)
 
 
 @dataclass(frozen=True)
@@ -108,39 +105,10 @@ class Config:
 
 
 def defaults() -> dict[str, Any]:
-    return {name: spec.default for name, spec in SPECS.items()}
-
-
-def _check(name: str, spec: Spec, value: object) -> float | int | str:
-    if isinstance(spec.default, str):
-        if not isinstance(value, str):
-            raise ConfigError(f"parameter {name} must be a string, got {value!r}")
-        if spec.choices and value not in spec.choices:
-            raise ConfigError(f"parameter {name} must be one of {', '.join(spec.choices)}, got {value!r}")
-        if not spec.choices and not value.strip():
-            raise ConfigError(f"parameter {name} must not be empty")
-        return value
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise ConfigError(f"parameter {name} must be a number, got {value!r}")
-    if isinstance(spec.default, int) and not isinstance(value, int):
-        raise ConfigError(f"parameter {name} must be an integer, got {value!r}")
-    num: float | int = value if isinstance(spec.default, int) else float(value)
-    if not math.isfinite(num):
-        raise ConfigError(f"parameter {name} must be finite, got {value!r}")
-    lo_bad = spec.lo is not None and (num <= spec.lo if spec.lo_open else num < spec.lo)
-    hi_bad = spec.hi is not None and num > spec.hi
-    if lo_bad or hi_bad:
-        lo = "(" if spec.lo_open else "["
-        raise ConfigError(f"parameter {name}={value!r} outside {lo}{spec.lo}, {spec.hi}]")
-    return num
+    return {spec.name: spec.default for spec in SPECS}
 
 
 def validate(values: Mapping[str, object]) -> Config:
-    """A Config from the given values (missing ones take their defaults), or ConfigError."""
-    unknown = sorted(set(values) - set(SPECS))
-    if unknown:
-        raise ConfigError(f"unknown parameter(s) {', '.join(unknown)}")
-    out: dict[str, Any] = {}
-    for name, spec in SPECS.items():
-        out[name] = _check(name, spec, values.get(name, spec.default))
-    return Config(**out)
+    """A Config from the given values (missing ones take their defaults), or InputError."""
+    checked: dict[str, Any] = check_all(SPECS, values, strict=True)
+    return Config(**checked)

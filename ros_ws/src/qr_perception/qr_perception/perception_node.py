@@ -9,118 +9,40 @@ unexpectedly is counted (bad_inputs/internal_<callback>) and logged, and the nod
 
 from __future__ import annotations
 
-import bisect
 import math
-import sys
 import time
 from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
-import rclpy
 from geometry_msgs.msg import PoseArray, PoseStamped
 from nav_msgs.msg import OccupancyGrid
-from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.qos import (
-    DurabilityPolicy,
-    HistoryPolicy,
-    QoSProfile,
-    ReliabilityPolicy,
-    qos_profile_sensor_data,
-)
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import CameraInfo, Image, LaserScan
 from std_msgs.msg import String
 from subgoal_common.payload import FieldBounds, Payload, PayloadError, parse_payload
+from subgoal_ros.errors import InputError
+from subgoal_ros.node import run_node
+from subgoal_ros.params import declare_params
+from subgoal_ros.qos import LATCHED, RELIABLE, SENSOR
 from visualization_msgs.msg import MarkerArray
 
 from . import conversions as conv
-from .geometry import Pose2D, face_width, interpolate_pose, object_from_face
-from .params import SPECS, Config, ConfigError, validate
+from .geometry import Pose2D, face_width, object_from_face
+from .params import SPECS, Config, validate
 from .qr import QrReader, code_regions, estimate_face_pose, fuse_with_scan
-from .reflectors import (
-    Cluster,
-    ReflectorParams,
-    Scan,
-    ScanError,
-    find_reflectors,
-    scan_points,
-    validate_scan,
-)
+from .reflectors import ReflectorParams, Scan, find_reflectors, scan_points, validate_scan
 from .stats import Stats
+from .timeline import RESTART_AFTER, PoseHistory, ScanRecord, Stamp, StampOrder
 from .tracker import CandidateParams, CandidateTracker, ObjectTracker, TrackerParams
 
-LATCHED = QoSProfile(
-    depth=1,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.TRANSIENT_LOCAL,
-    history=HistoryPolicy.KEEP_LAST,
-)
-RELIABLE = QoSProfile(
-    depth=10,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.VOLATILE,
-    history=HistoryPolicy.KEEP_LAST,
-)
 # depth 1: the middleware keeps only the newest frame, so a slow frame never builds a queue
-LATEST_IMAGE = QoSProfile(
-    depth=1,
-    reliability=ReliabilityPolicy.BEST_EFFORT,
-    durability=DurabilityPolicy.VOLATILE,
-    history=HistoryPolicy.KEEP_LAST,
-)
+LATEST_IMAGE = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.VOLATILE,
+                          history=HistoryPolicy.KEEP_LAST)
 MAX_PENDING_SCANS = 20
-RESTART_AFTER = 10  # consecutive older stamps on a topic that mean its publisher restarted
-ALLOWED_EXTRA_PARAMS = ("use_sim_time", "start_type_description_service")
-
-
-@dataclass(frozen=True)
-class ScanRecord:
-    stamp: float
-    robot: Pose2D
-    points_map: np.ndarray
-    clusters_map: list[Cluster]
-
-
-class PoseHistory:
-    """Robot poses by stamp; `at(t)` interpolates between the two around t (if at most 4 max_dt
-    apart), else takes the nearest within max_dt."""
-
-    def __init__(self, keep_s: float, max_dt: float) -> None:
-        self.keep_s, self.max_dt = keep_s, max_dt
-        self.stamps: list[float] = []
-        self.poses: list[Pose2D] = []
-
-    def add(self, t: float, pose: Pose2D) -> None:
-        if self.stamps and t == self.stamps[-1]:
-            self.poses[-1] = pose
-            return
-        self.stamps.append(t)
-        self.poses.append(pose)
-        cut = bisect.bisect_left(self.stamps, t - self.keep_s)
-        if cut > 0:
-            del self.stamps[:cut]
-            del self.poses[:cut]
-
-    def clear(self) -> None:
-        self.stamps.clear()
-        self.poses.clear()
-
-    def at(self, t: float) -> Pose2D | None:
-        if not self.stamps:
-            return None
-        i = bisect.bisect_left(self.stamps, t)
-        if i < len(self.stamps) and self.stamps[i] == t:
-            return self.poses[i]
-        if 0 < i < len(self.stamps):
-            t0, t1 = self.stamps[i - 1], self.stamps[i]
-            if t1 - t0 <= 4.0 * self.max_dt:
-                return interpolate_pose(self.poses[i - 1], self.poses[i], (t - t0) / (t1 - t0))
-        best = min((j for j in (i - 1, i) if 0 <= j < len(self.stamps)), key=lambda j: abs(self.stamps[j] - t))
-        return self.poses[best] if abs(self.stamps[best] - t) <= self.max_dt else None
 
 
 class PerceptionNode(Node):
@@ -158,23 +80,22 @@ class PerceptionNode(Node):
         self.pending_frame: tuple[float, float, np.ndarray, float] | None = None
         self.camera: conv.CameraModel | None = None
         self.bounds: FieldBounds | None = None
-        self.last_stamp: dict[str, float] = {}
-        self._out_of_order: dict[str, int] = {}
+        self.stamp_order = StampOrder()
         self.last_frame_stamp: float | None = None
         self.frame_ms: deque[float] = deque(maxlen=500)
-        self._last_now = self._now()
+        self.stamp_order.clock_jumped(self._now())
         self._published = (-1, -1)
 
         self.pub_candidates = self.create_publisher(PoseArray, "/perception/candidates", RELIABLE)
         self.pub_objects = self.create_publisher(MarkerArray, "/objects", LATCHED)
         self.pub_stats = self.create_publisher(String, "/perception/stats", LATCHED)
-        self.create_subscription(LaserScan, "/scan", self._guard("scan", self.on_scan), qos_profile_sensor_data)
+        self.create_subscription(LaserScan, "/scan", self._guard("scan", self.on_scan), SENSOR)
         self.create_subscription(Image, "/camera/image_raw", self._guard("image", self.on_image), LATEST_IMAGE)
         self.create_subscription(
             CameraInfo,
             "/camera/camera_info",
             self._guard("camera_info", self.on_camera_info),
-            qos_profile_sensor_data,
+            SENSOR,
         )
         self.create_subscription(PoseStamped, "/robot_pose", self._guard("robot_pose", self.on_pose), RELIABLE)
         self.create_subscription(OccupancyGrid, "/map", self._guard("map", self.on_map), LATCHED)
@@ -187,19 +108,7 @@ class PerceptionNode(Node):
     # ------------------------------------------------------------ setup
 
     def _load_parameters(self) -> Config:
-        values: dict[str, object] = {}
-        for name, spec in SPECS.items():
-            desc = ParameterDescriptor(description=spec.doc, read_only=True, dynamic_typing=True)
-            values[name] = self.declare_parameter(name, spec.default, desc).value
-        overrides = getattr(self, "_parameter_overrides", {}) or {}
-        unknown = sorted(
-            n
-            for n in overrides
-            if n not in SPECS and n not in ALLOWED_EXTRA_PARAMS and not n.startswith("qos_overrides.")
-        )
-        if unknown:
-            self.get_logger().warning(f"ignoring unknown parameter(s): {', '.join(unknown)}")
-        return validate(values)
+        return validate(declare_params(self, SPECS))
 
     def _guard(self, name: str, fn: Callable[..., None]) -> Callable[..., None]:
         """Wrap a callback so that nothing it raises reaches the executor."""
@@ -222,8 +131,6 @@ class PerceptionNode(Node):
 
     def _reset_time(self, why: str) -> None:
         self.get_logger().warning(f"{why}: clearing stamp and pose histories")
-        self.last_stamp.clear()
-        self._out_of_order.clear()
         self.poses.clear()
         self.scans.clear()
         self.pending_scans.clear()
@@ -236,37 +143,32 @@ class PerceptionNode(Node):
         The node's clock going backwards (a restarted simulation), or RESTART_AFTER messages in a
         row older than the last one on a topic (a restarted publisher on another clock), clear
         every history first: a single old message is refused, a new timeline is followed."""
-        now = self._now()
-        if now + 1.0 < self._last_now:
+        if self.stamp_order.clock_jumped(self._now()):
+            self.stamp_order.clear()
             self._reset_time("clock jumped backwards")
-        self._last_now = now
-        if not math.isfinite(stamp):
+        last = self.stamp_order.last.get(topic)
+        verdict = self.stamp_order.check(topic, stamp)
+        if verdict is Stamp.NON_FINITE:
             self._warn("bad_stamps", topic, "non-finite stamp")
-            return False
-        last = self.last_stamp.get(topic)
-        if last is not None and stamp < last:
-            self._out_of_order[topic] = self._out_of_order.get(topic, 0) + 1
-            if self._out_of_order[topic] < RESTART_AFTER:
-                self._warn("bad_stamps", topic, f"stamp {stamp:.3f} older than the last one {last:.3f}")
-                return False
+        elif verdict is Stamp.OLDER:
+            self._warn("bad_stamps", topic, f"stamp {stamp:.3f} older than the last one {last:.3f}")
+        elif verdict is Stamp.RESTART:
             self._reset_time(f"{RESTART_AFTER} {topic} messages in a row went back in time")
-        self._out_of_order[topic] = 0
-        self.last_stamp[topic] = stamp
-        return True
+        return verdict in (Stamp.OK, Stamp.RESTART)
 
     # ------------------------------------------------------------ inputs
 
     def on_map(self, msg: OccupancyGrid) -> None:
         try:
             self.bounds = conv.bounds_from_map(msg)
-        except conv.InputError as exc:
-            self._warn("bad_inputs", exc.reason, str(exc))
+        except InputError as exc:
+            self._warn("bad_inputs", exc.kind, str(exc))
 
     def on_camera_info(self, msg: CameraInfo) -> None:
         try:
             self.camera = conv.camera_from_msg(msg)
-        except conv.InputError as exc:
-            self._warn("bad_inputs", exc.reason, str(exc))
+        except InputError as exc:
+            self._warn("bad_inputs", exc.kind, str(exc))
 
     def on_pose(self, msg: PoseStamped) -> None:
         frame = msg.header.frame_id
@@ -275,23 +177,23 @@ class PerceptionNode(Node):
             return
         try:
             pose = conv.pose_from_msg(msg)
-        except conv.InputError as exc:
-            self._warn("bad_poses", exc.reason, str(exc))
+        except InputError as exc:
+            self._warn("bad_poses", exc.kind, str(exc))
             return
-        t = conv.stamp_to_sec(msg.header.stamp)
+        t = conv.stamp_sec(msg.header.stamp)
         if self._check_stamp("robot_pose", t):
             self.poses.add(t, pose)
             self._drain()
 
     def on_scan(self, msg: LaserScan) -> None:
-        t = conv.stamp_to_sec(msg.header.stamp)
+        t = conv.stamp_sec(msg.header.stamp)
         if not self._check_stamp("scan", t):
             return
         try:
             scan = conv.scan_from_msg(msg)
             validate_scan(scan, self.cfg.max_nan_fraction)
-        except (conv.InputError, ScanError) as exc:
-            self._warn("bad_scans", exc.reason, str(exc))
+        except InputError as exc:
+            self._warn("bad_scans", exc.kind, str(exc))
             return
         if len(self.pending_scans) >= MAX_PENDING_SCANS:
             self.pending_scans.popleft()
@@ -300,7 +202,7 @@ class PerceptionNode(Node):
         self._drain()
 
     def on_image(self, msg: Image) -> None:
-        t = conv.stamp_to_sec(msg.header.stamp)
+        t = conv.stamp_sec(msg.header.stamp)
         if not self._check_stamp("image", t):
             return
         if t == self.last_frame_stamp:
@@ -316,8 +218,8 @@ class PerceptionNode(Node):
         t0 = time.perf_counter()
         try:
             gray = conv.image_to_gray(msg, (self.camera.width, self.camera.height))
-        except conv.InputError as exc:
-            self._warn("bad_images", exc.reason, str(exc))
+        except InputError as exc:
+            self._warn("bad_images", exc.kind, str(exc))
             return
         self.last_frame_stamp = t
         if self.pending_frame is not None:  # only the newest frame is worth processing
@@ -469,29 +371,6 @@ class PerceptionNode(Node):
         self._published = (self.objects.version, self.stats.version)
 
 
-def main(args: list[str] | None = None) -> None:
-    rclpy.init(args=args)
-    node: PerceptionNode | None = None
-    code = 0
-    try:
-        node = PerceptionNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except RuntimeError:
-        if rclpy.ok():
-            raise
-        # Ctrl-C/SIGTERM shut the context down while the executor was taking a message: a clean stop
-    except ConfigError as exc:
-        print(f"perception: error: {exc}", file=sys.stderr)
-        code = 2
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    if code:
-        sys.exit(code)
-
-
-if __name__ == "__main__":
-    main()
+def main(args: list[str] | None = None) -> int:
+    """Start perception; exit code 2 (one error line) on a bad parameter."""
+    return run_node(PerceptionNode, args, "perception")

@@ -15,19 +15,17 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
+from subgoal_common.errors import InputError
+from subgoal_common.geometry import wrap_angle
 
-from .geometry import Pose2D, wrap_angle
+from .geometry import Pose2D
 
 FloatArray = NDArray[np.float64]
 MAX_SCAN_POINTS = 100_000
 
 
-class ScanError(ValueError):
-    """A scan that cannot be used; `reason` is its category (empty, size_mismatch, bad_header, nan)."""
-
-    def __init__(self, message: str, reason: str) -> None:
-        super().__init__(message)
-        self.reason = reason
+class ScanError(InputError):
+    """A scan that cannot be used; `kind` is its category (empty, size_mismatch, bad_header, nan)."""
 
 
 @dataclass(frozen=True)

@@ -20,9 +20,10 @@ import math
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 
+from subgoal_common.geometry import wrap_angle
 from subgoal_common.payload import Payload
 
-from .geometry import Pose2D, angle_diff, box_distance, wrap_angle
+from .geometry import Pose2D, angle_diff, box_distance
 from .reflectors import Cluster
 
 

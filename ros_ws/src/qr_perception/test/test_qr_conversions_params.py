@@ -11,9 +11,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from qr_perception import conversions as conv
 from qr_perception.geometry import Pose2D, angle_diff
-from qr_perception.params import SPECS, ConfigError, defaults, validate
+from qr_perception.params import SPECS, defaults, validate
 from qr_perception.synth import CameraSpec
 from qr_perception.tracker import Candidate, TrackedObject
+from subgoal_common.errors import InputError
 from subgoal_common.payload import Payload
 
 STAMP = conv.sec_to_stamp(12.5)
@@ -23,7 +24,7 @@ STAMP = conv.sec_to_stamp(12.5)
 def test_stamps_round_trip(t: float) -> None:
     s = conv.sec_to_stamp(t)
     assert 0 <= s.nanosec < 1_000_000_000
-    assert conv.stamp_to_sec(s) == pytest.approx(t, abs=2e-9 * max(1.0, t))
+    assert conv.stamp_sec(s) == pytest.approx(t, abs=2e-9 * max(1.0, t))
 
 
 def test_images_of_every_accepted_encoding_give_the_same_gray() -> None:
@@ -67,7 +68,7 @@ def test_bad_images_are_input_errors(change: dict[str, object], reason: str) -> 
         setattr(msg, k, v)
     with pytest.raises(conv.InputError) as info:
         conv.image_to_gray(msg)
-    assert info.value.reason == reason
+    assert info.value.kind == reason
 
 
 def test_image_must_match_camera_info() -> None:
@@ -175,18 +176,18 @@ def test_scan_round_trip() -> None:
 def test_defaults_are_valid_and_documented() -> None:
     cfg = validate(defaults())
     assert cfg.sensing_radius == 0.8 and cfg.code_size == 0.12 and cfg.qr_backend == "zxing"
-    assert all(spec.doc for spec in SPECS.values())
+    assert all(spec.doc for spec in SPECS)
 
 
 @settings(max_examples=200)
 @given(
-    st.sampled_from(sorted(SPECS)),
+    st.sampled_from(sorted(s.name for s in SPECS)),
     st.one_of(st.floats(allow_nan=True), st.integers(-(10**6), 10**6), st.text(max_size=8), st.booleans(), st.none()),
 )
 def test_validation_never_raises_anything_but_config_error(name: str, value: object) -> None:
     try:
         cfg = validate({name: value})
-    except ConfigError as exc:
+    except InputError as exc:
         assert name in str(exc) and "\n" not in str(exc)
     else:
         assert getattr(cfg, name) == value
@@ -207,10 +208,10 @@ def test_validation_never_raises_anything_but_config_error(name: str, value: obj
     ],
 )
 def test_out_of_range_or_wrong_type(name: str, value: object) -> None:
-    with pytest.raises(ConfigError, match=name):
+    with pytest.raises(InputError, match=name):
         validate({name: value})
 
 
 def test_unknown_parameter() -> None:
-    with pytest.raises(ConfigError, match="sensing_raduis"):
+    with pytest.raises(InputError, match="sensing_raduis"):
         validate({"sensing_raduis": 1.0})

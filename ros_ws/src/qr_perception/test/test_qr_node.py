@@ -17,11 +17,12 @@ import pytest
 import rclpy
 from qr_perception import conversions as conv
 from qr_perception.geometry import Pose2D, angle_diff
-from qr_perception.params import ConfigError
-from qr_perception.perception_node import PerceptionNode, PoseHistory
+from qr_perception.perception_node import PerceptionNode
 from qr_perception.scenes import Scene, look_at_face
 from qr_perception.synth import SynthObject
+from qr_perception.timeline import PoseHistory
 from rclpy.parameter import Parameter
+from subgoal_common.errors import InputError
 from subgoal_common.payload import Payload
 
 A = SynthObject(Payload("A", 0, (0.4, 0.3), (2.0, 3.0, 1.0), (-0.45, 0.0, 0.0)), Pose2D(1.0, 1.2, 0.4))
@@ -303,7 +304,7 @@ def test_frames_faster_than_the_rate_are_skipped(context: Any) -> None:
     ],
 )
 def test_bad_parameters_raise_config_error(context: Any, name: str, value: Any) -> None:
-    with pytest.raises(ConfigError, match=name):
+    with pytest.raises(InputError, match=name):
         make_node(context, **{name: value})
 
 

@@ -145,7 +145,7 @@ def test_cluster_to_map_frame() -> None:
 def test_unusable_scans_are_rejected(mutate, reason: str) -> None:  # type: ignore[no-untyped-def]
     with pytest.raises(ScanError) as info:
         validate_scan(mutate(wall_scan(0.5, [])))
-    assert info.value.reason == reason
+    assert info.value.kind == reason
 
 
 def test_all_inf_scan_is_valid_and_has_no_reflectors() -> None:

@@ -33,6 +33,7 @@ class Watcher:
         from rclpy.signals import SignalHandlerOptions
         from std_msgs.msg import String
         from subgoal_bag.msgtypes import import_message_type
+        from subgoal_ros.qos import EVENTS, LATCHED
 
         self._lock = threading.Lock()
         self._records = RunRecords()
@@ -43,9 +44,7 @@ class Watcher:
         rclpy.init(context=self.context, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
         self.node = rclpy.create_node(name, context=self.context,
                                       parameter_overrides=[Parameter("use_sim_time", value=True)])
-        latched = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        self._info_pub = self.node.create_publisher(String, RUN_INFO_TOPIC, latched)
+        self._info_pub = self.node.create_publisher(String, RUN_INFO_TOPIC, LATCHED)
         self._info_pub.publish(String(data=json.dumps(run_info, separators=(",", ":"))))
         profiles = {
             "latched": QoSProfile(depth=LATCHED_DEPTH, history=HistoryPolicy.KEEP_LAST,
@@ -54,9 +53,7 @@ class Watcher:
                                    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE),
             "events": QoSProfile(depth=EVENTS_DEPTH, history=HistoryPolicy.KEEP_LAST,
                                  reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE),
-            "latched_events": QoSProfile(depth=EVENTS_DEPTH, history=HistoryPolicy.KEEP_LAST,
-                                         reliability=ReliabilityPolicy.RELIABLE,
-                                         durability=DurabilityPolicy.TRANSIENT_LOCAL),
+            "latched_events": EVENTS,
         }
         for w in WATCHED:
             self.node.create_subscription(import_message_type(w.msgtype), w.topic, self._callback(w.field),

@@ -8,6 +8,7 @@ bad value raises `InputError` (kind "parameter") with one line naming it.
 """
 from __future__ import annotations
 
+import array
 import math
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
@@ -130,6 +131,8 @@ class ParamSpec:
             return value
         if kind in (Kind.INT, Kind.FLOAT):
             return self._number(value, value, kind)
+        if isinstance(value, array.array):  # rclpy may hand array parameters over as array.array
+            value = value.tolist()
         if not isinstance(value, list | tuple):
             raise self._bad(value, f"a {kind.value}")
         if self.length and len(value) not in self.length:

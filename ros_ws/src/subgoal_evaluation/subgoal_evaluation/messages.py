@@ -11,6 +11,8 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
+from subgoal_common.geometry import yaw_from_quaternion
+
 from .summary import DistanceRecord, JsonRecord, ObjectsRecord, OutlineRecord, Point, Pose, PoseRecord, RunRecords
 
 MARKER_CUBE, MARKER_LINE_STRIP, MARKER_LINE_LIST = 1, 4, 5
@@ -54,8 +56,8 @@ def stamp_s(stamp: Any) -> float:
 
 
 def yaw(q: Any) -> float:
-    """Yaw (rad) of a geometry_msgs/Quaternion."""
-    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+    """Yaw (rad) of a geometry_msgs/Quaternion (read by attribute: a rosbags or an rclpy message)."""
+    return yaw_from_quaternion(float(q.x), float(q.y), float(q.z), float(q.w))
 
 
 def pose2d(pose: Any) -> Pose:

@@ -20,7 +20,7 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any, TypeVar
 
-from subgoal_common.geometry import rect_corners
+from subgoal_common.geometry import rect_corners, wrap_angle
 from subgoal_common.protocol import Milestone, MilestoneTracker
 from subgoal_common.scenario import Scenario
 
@@ -110,11 +110,6 @@ _R = TypeVar("_R", PoseRecord, ObjectsRecord, JsonRecord, OutlineRecord, Distanc
 
 
 # -- small pieces ----------------------------------------------------------------------------------
-
-
-def wrap_angle(a: float) -> float:
-    """The angle in [-pi, pi)."""
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
 def path_length(poses: Sequence[PoseRecord]) -> float:

@@ -5,6 +5,7 @@ import math
 
 import pytest
 from run_records import GOALS, SCEN, STARTS, finished_run, square
+from subgoal_common.geometry import wrap_angle
 from subgoal_evaluation.summary import (
     AT_GOAL_ANGLE_DEG,
     AT_GOAL_POSITION_M,
@@ -22,7 +23,6 @@ from subgoal_evaluation.summary import (
     pose_at,
     snapshot_at,
     timeline,
-    wrap_angle,
 )
 
 

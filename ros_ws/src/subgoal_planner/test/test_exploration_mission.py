@@ -13,11 +13,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pytest
+from subgoal_common.occupancy import MapGrid
 from subgoal_common.protocol import DriverState, DriverStatus
 from subgoal_common.scenario import load_scenario
 from subgoal_common.world import World, occupancy_from_scenario
 from subgoal_planner.exploration.approach import Candidate
-from subgoal_planner.exploration.grid import KnownObject, MapGrid
+from subgoal_planner.exploration.grid import KnownObject
 from subgoal_planner.exploration.mission import Explorer, GoalCommand, GoalKind, MissionConfig, Phase, PointStatus
 
 DT = 100_000_000  # tick: 0.1 s

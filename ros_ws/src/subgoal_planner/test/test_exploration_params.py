@@ -4,7 +4,8 @@ from __future__ import annotations
 import math
 
 import pytest
-from subgoal_planner.exploration.params import ParamError, defaults, parse_start_pose, validate
+from subgoal_common.errors import InputError
+from subgoal_planner.exploration.params import defaults, parse_start_pose, validate
 from subgoal_planner.exploration.planner import CoverMethod
 
 
@@ -17,15 +18,15 @@ def test_parameters_defaults_and_errors() -> None:
     assert cfg.mission.cover_method is CoverMethod.GREEDY
     for values, start, msg in [
         ({"sensing_radius": 0.0}, None, "sensing_radius"),
-        ({"dwell_s": "1"}, None, "dwell_s must be a number"),
-        ({"approach_attempts": 1.5}, None, "approach_attempts must be an integer"),
-        ({"prune_along_path": 1}, None, "prune_along_path must be true or false"),
+        ({"dwell_s": "1"}, None, "dwell_s = .1.: must be a number"),
+        ({"approach_attempts": 1.5}, None, "approach_attempts = 1.5: must be an integer"),
+        ({"prune_along_path": 1}, None, "prune_along_path = 1: must be true or false"),
         ({"plan_margin": 0.9}, None, "plan_margin"),
         ({"goal_timeout_s": math.inf}, None, "finite"),
         ({"bogus": 1}, None, "unknown parameter"),
         ({}, [1.0, math.nan, 0.0], "start_pose"),
         ({}, "0,0,0", "start_pose"),
     ]:
-        with pytest.raises(ParamError, match=msg):
+        with pytest.raises(InputError, match=msg):
             validate(values, start)
     assert parse_start_pose(None) is None

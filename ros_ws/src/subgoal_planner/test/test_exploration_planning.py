@@ -6,11 +6,12 @@ import time
 
 import numpy as np
 import pytest
+from subgoal_common.occupancy import MapGrid
 from subgoal_common.scenario import load_scenario
 from subgoal_common.world import occupancy_from_scenario
 from subgoal_planner.exploration.approach import Candidate, approach_poses, near_known_object
 from subgoal_planner.exploration.coverage import COVERED, NOT_COVERED, OCCUPIED, CoverageGrid
-from subgoal_planner.exploration.grid import DiskSpace, KnownObject, MapGrid
+from subgoal_planner.exploration.grid import DiskSpace, KnownObject
 from subgoal_planner.exploration.planner import CoverMethod, ExplorationPlanner
 from subgoal_planner.exploration.tour import distance_matrix, nearest_neighbour, tour_length, two_opt
 from subgoal_planner.exploration.visibility import build_template, visibility

@@ -6,8 +6,8 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 from subgoal_common.geometry import BoolArray
+from subgoal_common.occupancy import MapGrid
 
-from .grid import MapGrid
 from .visibility import SensorTemplate, build_template, visible_from
 
 COVERED = 0

@@ -8,8 +8,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 from scipy import ndimage
-from subgoal_common.cspace import GridSpec
-from subgoal_common.geometry import BoolArray, FloatArray
+from subgoal_common.geometry import BoolArray
+from subgoal_common.occupancy import MapGrid
 from subgoal_common.world import World
 
 IntArray = NDArray[np.int64]
@@ -25,59 +25,6 @@ class KnownObject:
     object_id: str
     pose: tuple[float, float, float]
     size: tuple[float, float]
-
-
-@dataclass(frozen=True)
-class MapGrid:
-    """Occupancy (ny, nx) bool, row = y, column = x; cell (r, q) has its centre at
-    origin + ((q + 0.5) * cell, (r + 0.5) * cell). Everything outside the grid is wall."""
-
-    occupied: BoolArray
-    cell: float
-    origin: tuple[float, float] = (0.0, 0.0)
-
-    def __post_init__(self) -> None:
-        if self.occupied.ndim != 2 or self.occupied.size == 0:
-            raise ValueError(f"occupancy must be a non-empty 2-D array, got shape {self.occupied.shape}")
-        if not (math.isfinite(self.cell) and self.cell > 0):
-            raise ValueError(f"cell size must be positive, got {self.cell}")
-
-    @property
-    def shape(self) -> tuple[int, int]:
-        return (int(self.occupied.shape[0]), int(self.occupied.shape[1]))
-
-    @property
-    def width(self) -> float:
-        return self.shape[1] * self.cell
-
-    @property
-    def height(self) -> float:
-        return self.shape[0] * self.cell
-
-    @property
-    def free(self) -> BoolArray:
-        return np.asarray(~self.occupied)
-
-    def spec(self) -> GridSpec:
-        return GridSpec(self.width, self.height, self.cell)
-
-    def to_local(self, xy: Sequence[float] | FloatArray) -> FloatArray:
-        """Map-frame (x, y) -> grid-frame (origin at the grid's lower-left corner)."""
-        return np.asarray(xy[:2], dtype=np.float64) - np.asarray(self.origin)
-
-    def cell_of(self, x: float, y: float) -> tuple[int, int] | None:
-        """(row, col) of the cell containing the map point, None outside the grid."""
-        q = math.floor((x - self.origin[0]) / self.cell)
-        r = math.floor((y - self.origin[1]) / self.cell)
-        if 0 <= r < self.shape[0] and 0 <= q < self.shape[1]:
-            return (r, q)
-        return None
-
-    def centre(self, r: int | IntArray, q: int | IntArray) -> FloatArray:
-        """Map-frame centres of cells (row, col); broadcasts."""
-        x = (np.asarray(q, dtype=np.float64) + 0.5) * self.cell + self.origin[0]
-        y = (np.asarray(r, dtype=np.float64) + 0.5) * self.cell + self.origin[1]
-        return np.stack([x, y], axis=-1)
 
 
 class DiskSpace:

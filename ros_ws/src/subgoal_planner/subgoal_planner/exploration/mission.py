@@ -22,11 +22,12 @@ from dataclasses import dataclass, field
 from enum import Enum
 from typing import Any
 
+from subgoal_common.occupancy import MapGrid
 from subgoal_common.protocol import DriverState, DriverStatus, same_stamp
 
 from .approach import ApproachPose, Candidate, approach_poses, near_known_object
 from .coverage import CoverageGrid
-from .grid import KnownObject, MapGrid
+from .grid import KnownObject
 from .planner import CoverMethod, ExplorationPlan, ExplorationPlanner, TourPoint
 
 NS = 1_000_000_000

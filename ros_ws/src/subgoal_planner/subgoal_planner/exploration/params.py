@@ -1,64 +1,67 @@
 """The explorer node's parameters: defaults, ranges, validation (no ROS).
 
-`validate` turns the values the node got into a NodeConfig or raises ParamError with one line
+One `ParamSpec` table (`SPECS`: what the node declares and tools/param_docs.py documents);
+`validate` turns the values the node got into a NodeConfig or raises InputError with one line
 naming the first bad value. Floats accept integers, never booleans.
 """
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
+from subgoal_common.errors import InputError
+from subgoal_common.params import Kind, ParamSpec, Range
+from subgoal_common.params import validate as check_all
+
 from .mission import MissionConfig
 from .planner import CoverMethod
 
-
-class ParamError(ValueError):
-    """A parameter value is out of range or of the wrong type; str() is the one-line reason."""
-
-
-@dataclass(frozen=True)
-class Spec:
-    default: float | int | str | bool
-    lo: float | None = None
-    hi: float | None = None
-    lo_open: bool = False
-    choices: tuple[str, ...] = ()
-    doc: str = ""
-
-
-SPECS: dict[str, Spec] = {
-    "sensing_radius": Spec(0.8, 0.0, 10.0, True, doc="m, radius within which the laser finds reflectors"),
-    "plan_margin": Spec(0.05, 0.0, 1.0, doc="m, tour points are planned for sensing_radius - plan_margin"),
-    "robot_radius": Spec(0.2, 0.0, 2.0, True, doc="m, the disk robot (as the driver plans it)"),
-    "candidate_spacing": Spec(0.1, 0.0, 1.0, True, doc="m, spacing of the standing positions tried as tour points"),
-    "cover_method": Spec("lattice", choices=tuple(m.value for m in CoverMethod),
-                         doc="lattice: r*sqrt(2) square lattice moved to standable cells + greedy rest; greedy"),
-    "prune_along_path": Spec(False, doc="also drop points the planned legs of the others sense anyway"),
-    "approach_distance": Spec(0.6, 0.25, 1.5, doc="m, preferred distance from a candidate face to the robot centre"),
-    "approach_attempts": Spec(3, 1, 20, doc="approach poses tried per candidate (blocked, or code not read); "
-                                           "also tries of a candidate without a reachable approach pose"),
-    "dwell_s": Spec(1.0, 0.0, 60.0, doc="s (ROS time), pause at an approach pose for the camera"),
-    "goal_timeout_s": Spec(120.0, 0.0, 3600.0, True, doc="s (ROS time), a goal not reached by then is given up"),
-    "status_timeout_s": Spec(5.0, 0.0, 600.0, True, doc="s, a goal with no /driver/status by then is re-sent"),
-    "retry_delay_s": Spec(1.0, 0.0, 60.0, doc="s, wait before re-sending an aborted goal"),
-    "max_aborts": Spec(2, 0, 100, doc="aborts of one goal in a row before it is given up"),
-    "object_settle_s": Spec(2.0, 0.0, 60.0, doc="s, no goal for this long after the recognized set changes "
-                                                 "(the driver rebuilds its planner)"),
-    "foreign_hold_s": Spec(5.0, 0.0, 600.0, doc="s, no goal is sent while another commander's goal is active, "
-                                                "for at most this long after its last status"),
-    "candidate_merge_dist": Spec(0.3, 0.0, 5.0, True, doc="m, a candidate this close to one approached is not new"),
-    "object_margin": Spec(0.15, 0.0, 2.0, doc="m, a candidate this close to a recognized object is that object"),
-    "mop_up_rounds": Spec(2, 0, 20, doc="extra tours for cells still not sensed after the tour"),
-    "return_attempts": Spec(3, 1, 100, doc="tries to drive back to the start"),
-    "return_tolerance": Spec(0.15, 0.0, 5.0, True, doc="m, farther from the start than this after an interruption: "
-                                                         "return again"),
-    "tick_rate_hz": Spec(10.0, 0.0, 1000.0, True, doc="Hz (ROS time), mission updates"),
-    "coverage_period_s": Spec(1.0, 0.0, 600.0, True, doc="s (ROS time), at most one /exploration/coverage per period"),
-    "map_frame": Spec("map", doc="frame of /map, /robot_pose, the candidates and the goals"),
-}
-# start_pose is declared apart: [x, y, theta] (map), or unset = the first /robot_pose
+SPECS: tuple[ParamSpec, ...] = (
+    ParamSpec('sensing_radius', 0.8,
+              'm, radius within which the laser finds reflectors', Range(0.0, 10.0, lo_open=True)),
+    ParamSpec('plan_margin', 0.05, 'm, tour points are planned for sensing_radius - plan_margin', Range(0.0, 1.0)),
+    ParamSpec('robot_radius', 0.2, 'm, the disk robot (as the driver plans it)', Range(0.0, 2.0, lo_open=True)),
+    ParamSpec('candidate_spacing', 0.1,
+              'm, spacing of the standing positions tried as tour points', Range(0.0, 1.0, lo_open=True)),
+    ParamSpec('cover_method', 'lattice',
+              'lattice: r*sqrt(2) square lattice moved to standable cells + greedy rest; greedy',
+              choices=tuple(m.value for m in CoverMethod)),
+    ParamSpec('prune_along_path', False, 'also drop points the planned legs of the others sense anyway'),
+    ParamSpec('approach_distance', 0.6,
+              'm, preferred distance from a candidate face to the robot centre', Range(0.25, 1.5)),
+    ParamSpec('approach_attempts', 3,
+              'approach poses tried per candidate (blocked, or code not read); also tries of a candidate without a '
+              'reachable approach pose', Range(1, 20)),
+    ParamSpec('dwell_s', 1.0, 's (ROS time), pause at an approach pose for the camera', Range(0.0, 60.0)),
+    ParamSpec('goal_timeout_s', 120.0,
+              's (ROS time), a goal not reached by then is given up', Range(0.0, 3600.0, lo_open=True)),
+    ParamSpec('status_timeout_s', 5.0,
+              's, a goal with no /driver/status by then is re-sent', Range(0.0, 600.0, lo_open=True)),
+    ParamSpec('retry_delay_s', 1.0, 's, wait before re-sending an aborted goal', Range(0.0, 60.0)),
+    ParamSpec('max_aborts', 2, 'aborts of one goal in a row before it is given up', Range(0, 100)),
+    ParamSpec('object_settle_s', 2.0,
+              's, no goal for this long after the recognized set changes (the driver rebuilds its planner)',
+              Range(0.0, 60.0)),
+    ParamSpec('foreign_hold_s', 5.0,
+              "s, no goal is sent while another commander's goal is active, for at most this long after its last "
+              'status', Range(0.0, 600.0)),
+    ParamSpec('candidate_merge_dist', 0.3,
+              'm, a candidate this close to one approached is not new', Range(0.0, 5.0, lo_open=True)),
+    ParamSpec('object_margin', 0.15,
+              'm, a candidate this close to a recognized object is that object', Range(0.0, 2.0)),
+    ParamSpec('mop_up_rounds', 2, 'extra tours for cells still not sensed after the tour', Range(0, 20)),
+    ParamSpec('return_attempts', 3, 'tries to drive back to the start', Range(1, 100)),
+    ParamSpec('return_tolerance', 0.15,
+              'm, farther from the start than this after an interruption: return again', Range(0.0, 5.0, lo_open=True)),
+    ParamSpec('tick_rate_hz', 10.0, 'Hz (ROS time), mission updates', Range(0.0, 1000.0, lo_open=True)),
+    ParamSpec('coverage_period_s', 1.0,
+              's (ROS time), at most one /exploration/coverage per period', Range(0.0, 600.0, lo_open=True)),
+    ParamSpec('map_frame', 'map', 'frame of /map, /robot_pose, the candidates and the goals'),
+    ParamSpec('start_pose', None, '[x, y, theta] in map; unset: the first /robot_pose', kind=Kind.FLOATS,
+              length=(2, 3)),
+)
+_START = SPECS[-1]
 
 
 @dataclass(frozen=True)
@@ -71,57 +74,29 @@ class NodeConfig:
 
 
 def defaults() -> dict[str, Any]:
-    return {name: spec.default for name, spec in SPECS.items()}
-
-
-def _check(name: str, spec: Spec, value: object) -> float | int | str | bool:
-    if isinstance(spec.default, bool):
-        if not isinstance(value, bool):
-            raise ParamError(f"parameter {name} must be true or false, got {value!r}")
-        return value
-    if isinstance(spec.default, str):
-        if not isinstance(value, str):
-            raise ParamError(f"parameter {name} must be a string, got {value!r}")
-        if spec.choices and value not in spec.choices:
-            raise ParamError(f"parameter {name} must be one of {', '.join(spec.choices)}, got {value!r}")
-        if not value.strip():
-            raise ParamError(f"parameter {name} must not be empty")
-        return value
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise ParamError(f"parameter {name} must be a number, got {value!r}")
-    if isinstance(spec.default, int) and not isinstance(value, int):
-        raise ParamError(f"parameter {name} must be an integer, got {value!r}")
-    num: float | int = value if isinstance(spec.default, int) else float(value)
-    if not math.isfinite(num):
-        raise ParamError(f"parameter {name} must be finite, got {value!r}")
-    lo_bad = spec.lo is not None and (num <= spec.lo if spec.lo_open else num < spec.lo)
-    hi_bad = spec.hi is not None and num > spec.hi
-    if lo_bad or hi_bad:
-        raise ParamError(f"parameter {name}={value!r} outside {'(' if spec.lo_open else '['}{spec.lo}, {spec.hi}]")
-    return num
+    return {s.name: s.default for s in SPECS}
 
 
 def parse_start_pose(value: object) -> tuple[float, float, float] | None:
     """None (unset) or a list of 2-3 finite numbers -> (x, y, theta)."""
-    if value is None:
+    pose = _START.check(value)
+    if pose is None:
         return None
-    if isinstance(value, list | tuple) and len(value) in (2, 3) and all(
-        isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) for v in value
-    ):
-        return (float(value[0]), float(value[1]), float(value[2]) if len(value) == 3 else 0.0)
-    raise ParamError(f"parameter start_pose must be [x, y, theta] (finite numbers, map frame), got {value!r}")
+    assert isinstance(pose, tuple)
+    return (float(pose[0]), float(pose[1]), float(pose[2]) if len(pose) == 3 else 0.0)
 
 
 def validate(values: Mapping[str, object], start_pose: object = None) -> NodeConfig:
-    """A NodeConfig from these values (missing ones take their defaults), or ParamError."""
-    unknown = sorted(set(values) - set(SPECS))
-    if unknown:
-        raise ParamError(f"unknown parameter(s) {', '.join(unknown)}")
-    v = {name: _check(name, spec, values.get(name, spec.default)) for name, spec in SPECS.items()}
+    """A NodeConfig from these values (missing ones take their defaults), or InputError."""
+    merged = dict(values)
+    if start_pose is not None:
+        merged["start_pose"] = start_pose
+    v: dict[str, Any] = check_all(SPECS, merged, strict=True)
     if float(v["plan_margin"]) >= float(v["sensing_radius"]):
-        raise ParamError(f"parameter plan_margin={v['plan_margin']} must be below sensing_radius={v['sensing_radius']}")
+        raise InputError(f"parameter plan_margin = {v['plan_margin']}: must be below sensing_radius "
+                         f"({v['sensing_radius']})", "parameter")
     mission_fields = set(MissionConfig.__dataclass_fields__)
     kw: dict[str, Any] = {k: val for k, val in v.items() if k in mission_fields}
     kw["cover_method"] = CoverMethod(v["cover_method"])
-    return NodeConfig(MissionConfig(**kw), parse_start_pose(start_pose), float(v["tick_rate_hz"]),
+    return NodeConfig(MissionConfig(**kw), parse_start_pose(v["start_pose"]), float(v["tick_rate_hz"]),
                       float(v["coverage_period_s"]), str(v["map_frame"]))

@@ -25,8 +25,9 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy import sparse
 from subgoal_common.geometry import BoolArray, FloatArray
+from subgoal_common.occupancy import MapGrid
 
-from .grid import DiskSpace, KnownObject, MapGrid
+from .grid import DiskSpace, KnownObject
 from .tour import distance_matrix, nearest_neighbour, tour_length, two_opt
 from .visibility import SensorTemplate, build_template, visibility
 

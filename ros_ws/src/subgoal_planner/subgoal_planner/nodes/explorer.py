@@ -24,64 +24,33 @@ from __future__ import annotations
 
 import json
 import math
-import sys
 from collections.abc import Callable
 from typing import Any
 
-import numpy as np
-import rclpy
 from geometry_msgs.msg import PoseArray, PoseStamped
 from nav_msgs.msg import OccupancyGrid, Path
-from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import String
-from subgoal_common.protocol import MilestoneTracker, ProtocolError, parse_driver_status, parse_executive_state
-from visualization_msgs.msg import Marker, MarkerArray
+from subgoal_common.protocol import MilestoneTracker, parse_executive_state
+from subgoal_ros import conversions as conv
+from subgoal_ros.errors import InputError
+from subgoal_ros.node import run_node
+from subgoal_ros.params import declare_params
+from subgoal_ros.qos import EVENTS, LATCHED, RELIABLE
+from visualization_msgs.msg import MarkerArray
 
 from ..exploration.approach import Candidate
-from ..exploration.grid import KnownObject, MapGrid
+from ..exploration.grid import KnownObject
 from ..exploration.mission import Explorer, GoalCommand
-from ..exploration.params import SPECS, NodeConfig, ParamError, validate
+from ..exploration.params import SPECS, NodeConfig, validate
 
-LATCHED = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
-EVENTS = QoSProfile(depth=100, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
-                    durability=DurabilityPolicy.TRANSIENT_LOCAL)  # a late subscriber still gets every milestone
-RELIABLE = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.VOLATILE)
-OBJECTS_NS = "objects"
 WARN_PERIOD_NS = 5_000_000_000  # one warning per kind per 5 s (ROS time)
 
 
-def yaw_of(q: Any) -> float:
-    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
-
-
-def map_grid_from_msg(msg: OccupancyGrid) -> MapGrid:
-    """OccupancyGrid -> MapGrid: >= 50 or unknown (-1) is occupied. ValueError when unusable."""
-    info = msg.info
-    w, h, res = int(info.width), int(info.height), float(info.resolution)
-    if w <= 0 or h <= 0 or not (math.isfinite(res) and res > 0):
-        raise ValueError(f"map {w}x{h} cells of {res} m")
-    if len(msg.data) != w * h:
-        raise ValueError(f"map data has {len(msg.data)} cells, not {w}x{h}")
-    if abs(yaw_of(info.origin.orientation)) > 1e-6:
-        raise ValueError("map origin is rotated (not supported)")
-    data = np.asarray(msg.data, dtype=np.int16).reshape(h, w)
-    return MapGrid((data >= 50) | (data < 0), res, (float(info.origin.position.x), float(info.origin.position.y)))
-
-
 def objects_from_markers(msg: MarkerArray) -> list[KnownObject]:
-    """The CUBE markers of namespace "objects" (the recognized set, per qr_perception)."""
-    out = []
-    for m in msg.markers:
-        if m.ns == OBJECTS_NS and m.type == Marker.CUBE and m.action == Marker.ADD:
-            p = m.pose.position
-            out.append(KnownObject(m.text or str(m.id), (float(p.x), float(p.y), yaw_of(m.pose.orientation)),
-                                   (float(m.scale.x), float(m.scale.y))))
-    return out
+    """The recognized set (the CUBEs of /objects, per qr_perception); malformed ones are skipped."""
+    objects, _problems = conv.objects_from_msg(msg)
+    return [KnownObject(o.id, o.pose, o.size) for o in objects]
 
 
 class ExplorerNode(Node):
@@ -117,20 +86,7 @@ class ExplorerNode(Node):
 
     # ------------------------------------------------------------------ set-up
     def _load_parameters(self) -> NodeConfig:
-        values: dict[str, object] = {}
-        for name, spec in SPECS.items():
-            desc = ParameterDescriptor(description=spec.doc, read_only=True, dynamic_typing=True)
-            values[name] = self.declare_parameter(name, spec.default, desc).value
-        start = self.declare_parameter(
-            "start_pose", None,
-            ParameterDescriptor(description="[x, y, theta] map frame; unset: the first /robot_pose",
-                                read_only=True, dynamic_typing=True)).value
-        overrides = getattr(self, "_parameter_overrides", {}) or {}
-        unknown = sorted(n for n in overrides if n not in SPECS and n not in ("start_pose", "use_sim_time")
-                         and not n.startswith("qos_overrides."))
-        if unknown:
-            self.get_logger().warning(f"ignoring unknown parameter(s): {', '.join(unknown)}")
-        return validate(values, start)
+        return validate(declare_params(self, SPECS))
 
     def _now(self) -> int:
         return int(self.get_clock().now().nanoseconds)
@@ -148,7 +104,7 @@ class ExplorerNode(Node):
         def run(*args: Any) -> None:
             try:
                 fn(*args)
-            except (ValueError, ProtocolError) as exc:
+            except (InputError, ValueError) as exc:
                 self._warn(name, f"ignored bad {name} input: {exc}")
             except Exception as exc:
                 self._warn(f"internal_{name}", f"internal error in {name}: {type(exc).__name__}: {exc}")
@@ -164,7 +120,7 @@ class ExplorerNode(Node):
     # ------------------------------------------------------------------ inputs
     def on_map(self, msg: OccupancyGrid) -> None:
         if self._frame_ok(msg.header.frame_id, "/map"):
-            self.mission.set_map(map_grid_from_msg(msg))
+            self.mission.set_map(conv.map_from_msg(msg))
 
     def on_pose(self, msg: PoseStamped) -> None:
         if not self._frame_ok(msg.header.frame_id, "/robot_pose"):
@@ -173,15 +129,15 @@ class ExplorerNode(Node):
         vals = (p.x, p.y, q.x, q.y, q.z, q.w)
         if not all(math.isfinite(v) for v in vals) or abs(math.sqrt(q.x**2 + q.y**2 + q.z**2 + q.w**2) - 1) > 0.1:
             raise ValueError("/robot_pose not finite or quaternion not normalised")
-        self.mission.on_pose(float(p.x), float(p.y), yaw_of(q), self._now())
+        self.mission.on_pose(float(p.x), float(p.y), conv.yaw_of(q), self._now())
 
     def on_status(self, msg: String) -> None:
-        self.mission.on_driver_status(parse_driver_status(msg.data), self._now())
+        self.mission.on_driver_status(conv.driver_status_from_msg(msg), self._now())
 
     def on_candidates(self, msg: PoseArray) -> None:
         if not self._frame_ok(msg.header.frame_id, "/perception/candidates"):
             return
-        cands = [Candidate(float(p.position.x), float(p.position.y), yaw_of(p.orientation)) for p in msg.poses
+        cands = [Candidate(float(p.position.x), float(p.position.y), conv.yaw_of(p.orientation)) for p in msg.poses
                  if math.isfinite(p.position.x) and math.isfinite(p.position.y)]
         self.mission.on_candidates(cands)
 
@@ -207,12 +163,8 @@ class ExplorerNode(Node):
 
     # ------------------------------------------------------------------ outputs
     def _publish_goal(self, cmd: GoalCommand) -> None:
-        msg = PoseStamped()
-        msg.header.frame_id = self.cfg.map_frame
-        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(cmd.stamp_ns, 1_000_000_000)
         x, y, th = cmd.pose
-        msg.pose.position.x, msg.pose.position.y = float(x), float(y)
-        msg.pose.orientation.z, msg.pose.orientation.w = math.sin(th / 2), math.cos(th / 2)
+        msg = conv.pose_stamped(x, y, th, cmd.stamp_ns, self.cfg.map_frame)
         self.goal_pub.publish(msg)
         self.get_logger().info(f"goal {cmd.kind.value} ({x:.2f}, {y:.2f}, {th:.2f})")
 
@@ -236,14 +188,8 @@ class ExplorerNode(Node):
             return
         self._coverage_version, self._coverage_ns = cov.version, now
         g = cov.grid
-        msg = OccupancyGrid()
-        msg.header.frame_id = self.cfg.map_frame
-        msg.header.stamp = self.get_clock().now().to_msg()
-        msg.info.resolution = float(g.cell)
-        msg.info.height, msg.info.width = g.shape
-        msg.info.origin.position.x, msg.info.origin.position.y = g.origin
-        msg.info.origin.orientation.w = 1.0
-        msg.data = cov.as_occupancy().reshape(-1).tolist()
+        msg = conv.grid_msg(cov.as_occupancy(), g.cell, int(self.get_clock().now().nanoseconds), g.origin,
+                            self.cfg.map_frame)
         self.coverage_pub.publish(msg)
 
     def _publish_path(self) -> None:
@@ -255,36 +201,12 @@ class ExplorerNode(Node):
         msg.header.frame_id = self.cfg.map_frame
         msg.header.stamp = self.get_clock().now().to_msg()
         for x, y, th in [m.start, *[p.point.pose for p in m.points], m.start]:
-            ps = PoseStamped()
-            ps.header = msg.header
-            ps.pose.position.x, ps.pose.position.y = float(x), float(y)
-            ps.pose.orientation.z, ps.pose.orientation.w = math.sin(th / 2), math.cos(th / 2)
+            ps = PoseStamped(header=msg.header)
+            conv.set_pose(ps.pose, x, y, th)
             msg.poses.append(ps)
         self.path_pub.publish(msg)
 
 
 def main(args: list[str] | None = None) -> int:
     """Start the explorer; exit code 2 with one error line on a bad parameter."""
-    rclpy.init(args=args)
-    node: ExplorerNode | None = None
-    try:
-        node = ExplorerNode()
-        rclpy.spin(node)
-    except ParamError as exc:
-        print(f"explorer: error: {exc}", file=sys.stderr)
-        return 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except Exception:
-        if rclpy.ok():
-            raise
-        # a signal shut the context down under the executor
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())
+    return run_node(ExplorerNode, args, "explorer")
