@@ -28,15 +28,16 @@ def test_an_integer_for_a_float_parameter_is_accepted_and_sigterm_is_a_clean_sto
     # rclpy alone refuses `goal_timeout_s:=60` (INTEGER for a DOUBLE) with InvalidParameterTypeException
     proc = launch("subgoal_planner", "explorer", params={"goal_timeout_s": 60, "sensing_radius": 1})
     wait_log(proc, "explorer up: sensing radius 1.0 m")
-    assert proc.stop(signal.SIGTERM) == 0, proc.log()
-    assert "Traceback" not in proc.log()
+    code = proc.stop(signal.SIGTERM)
+    log = proc.log_path.read_text(encoding="utf-8", errors="replace")
+    assert code == 0 and "Traceback" not in log, log
 
 
 @pytest.mark.parametrize(("pkg", "exe", "params", "line"), [
     ("omni_robot_driver", "driver", {"max_speed": 5},
-     "driver: error: parameter max_speed = 5.0: must be in (0, 2] (m/s, empty robot)"),
+     "driver: error: parameter max_speed = 5: must be in (0, 2] (m/s, empty robot)"),
     ("subgoal_planner", "explorer", {"goal_timeout_s": 0},
-     "explorer: error: parameter goal_timeout_s = 0.0: must be in (0, 3600]"),
+     "explorer: error: parameter goal_timeout_s = 0: must be in (0, 3600]"),
 ])
 def test_out_of_range_is_one_line_and_exit_2(launch: Any, pkg: str, exe: str, params: dict[str, Any],
                                              line: str) -> None:

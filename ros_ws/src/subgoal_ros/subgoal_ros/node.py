@@ -10,9 +10,12 @@ Each executable's main is then
 """
 from __future__ import annotations
 
+import signal
 import sys
+import threading
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from types import FrameType
 
 import rclpy
 from rclpy.executors import ExternalShutdownException
@@ -22,9 +25,20 @@ from subgoal_common.errors import InputError
 EXIT_USAGE = 2
 
 
+def _terminate(signum: int, frame: FrameType | None) -> None:
+    """SIGTERM ends the node like Ctrl-C (rclpy, chaining to the default action, would kill it: -15)."""
+    raise KeyboardInterrupt
+
+
+def _clean_sigterm() -> None:
+    if threading.current_thread() is threading.main_thread() and signal.getsignal(signal.SIGTERM) == signal.SIG_DFL:
+        signal.signal(signal.SIGTERM, _terminate)
+
+
 def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None, name: str | None = None) -> int:
     """Run the node `factory()` builds until shutdown; the process exit code (0, or 2 on bad input)."""
     label = name or Path(sys.argv[0]).name or "node"
+    _clean_sigterm()  # before rclpy.init, so that rclpy's own handler chains to it
     try:
         rclpy.init(args=list(args) if args is not None else None)
     except Exception as exc:  # rcl refuses malformed --ros-args (e.g. `-p x` without :=)
