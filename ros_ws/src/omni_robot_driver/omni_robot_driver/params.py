@@ -67,6 +67,9 @@ SPECS: tuple[ParamSpec, ...] = (
     ParamSpec('init_search_xy', 0.15, 'm, half-width of the start-up correlative search (0: off)', Range(0.0, 2.0)),
     ParamSpec('init_search_yaw', 0.15, 'rad, half-width of the start-up search in heading', Range(0.0, math.pi)),
     ParamSpec('warn_throttle', 2.0, 's (wall), one warning per kind of bad input per this period', Range(0.0, 3600.0)),
+    # restart
+    ParamSpec("state_file", "", "JSON file keeping what a restarted driver needs (docs/restart.md); empty: none",
+              allow_empty=True),
 )
 
 
@@ -112,6 +115,7 @@ class DriverParams:
     init_search_xy: float
     init_search_yaw: float
     warn_throttle: float
+    state_file: str
 
 
 def defaults() -> dict[str, Any]:

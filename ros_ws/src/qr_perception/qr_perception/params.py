@@ -65,6 +65,8 @@ SPECS: tuple[ParamSpec, ...] = (
               's, max stamp gap between a frame and the scan fused with it', Range(0.0, 10.0, lo_open=True)),
     ParamSpec('warn_throttle_s', 5.0, 's, one warning per reason per this period', Range(0.0, 3600.0)),
     ParamSpec('map_frame', 'map', 'frame of /robot_pose, /map and the outputs'),
+    ParamSpec("state_file", "", "JSON file keeping the recognized objects for a restart (docs/restart.md); "
+              "empty: none", allow_empty=True),
 )
 
 
@@ -102,6 +104,7 @@ class Config:
     scan_image_max_dt: float
     warn_throttle_s: float
     map_frame: str
+    state_file: str
 
 
 def defaults() -> dict[str, Any]:

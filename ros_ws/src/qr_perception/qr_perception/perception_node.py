@@ -21,9 +21,10 @@ from geometry_msgs.msg import PoseArray, PoseStamped
 from nav_msgs.msg import OccupancyGrid
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from sensor_msgs.msg import CameraInfo, Image, LaserScan
+from sensor_msgs.msg import CameraInfo, CompressedImage, Image, LaserScan
 from std_msgs.msg import String
 from subgoal_common.payload import FieldBounds, Payload, PayloadError, parse_payload
+from subgoal_common.statefile import StateError, read_state, write_state
 from subgoal_ros.errors import InputError
 from subgoal_ros.node import run_node
 from subgoal_ros.params import declare_params
@@ -35,7 +36,7 @@ from .geometry import Pose2D, face_width, object_from_face
 from .params import SPECS, Config, validate
 from .qr import QrReader, code_regions, estimate_face_pose, fuse_with_scan
 from .reflectors import ReflectorParams, Scan, find_reflectors, scan_points, validate_scan
-from .stats import Stats
+from .stats import Stats, frame_ms_summary
 from .timeline import RESTART_AFTER, PoseHistory, ScanRecord, Stamp, StampOrder
 from .tracker import CandidateParams, CandidateTracker, ObjectTracker, TrackerParams
 
@@ -85,12 +86,17 @@ class PerceptionNode(Node):
         self.frame_ms: deque[float] = deque(maxlen=500)
         self.stamp_order.clock_jumped(self._now())
         self._published = (-1, -1)
+        self._saved_version = self.objects.version
+        self._restore()
 
         self.pub_candidates = self.create_publisher(PoseArray, "/perception/candidates", RELIABLE)
         self.pub_objects = self.create_publisher(MarkerArray, "/objects", LATCHED)
         self.pub_stats = self.create_publisher(String, "/perception/stats", LATCHED)
         self.create_subscription(LaserScan, "/scan", self._guard("scan", self.on_scan), SENSOR)
         self.create_subscription(Image, "/camera/image_raw", self._guard("image", self.on_image), LATEST_IMAGE)
+        # the same frames as PNG/JPEG (image_transport's name; what a bag with --compress-images replays)
+        self.create_subscription(CompressedImage, "/camera/image_raw/compressed",
+                                 self._guard("image", self.on_compressed_image), LATEST_IMAGE)
         self.create_subscription(
             CameraInfo,
             "/camera/camera_info",
@@ -109,6 +115,27 @@ class PerceptionNode(Node):
 
     def _load_parameters(self) -> Config:
         return validate(declare_params(self, SPECS))
+
+    def _restore(self) -> None:
+        """A restart: the recognized objects back from `state_file` (docs/restart.md)."""
+        if not self.cfg.state_file:
+            return
+        try:
+            state = read_state(self.cfg.state_file, "perception")
+            ids = [] if state is None else self.objects.restore(state)
+        except StateError as exc:
+            self.get_logger().warning(f"starting with no objects: {exc}")
+            return
+        self._saved_version = self.objects.version
+        if ids:
+            self.get_logger().info(f"restarted: {len(ids)} recognized object(s) back from {self.cfg.state_file}: "
+                                   f"{', '.join(ids)}")
+
+    def _save(self) -> None:
+        """Keep the recognized objects in `state_file` after a change (before it is published)."""
+        if self.cfg.state_file and self._saved_version != self.objects.version:
+            write_state(self.cfg.state_file, "perception", self.objects.to_state())
+            self._saved_version = self.objects.version
 
     def _guard(self, name: str, fn: Callable[..., None]) -> Callable[..., None]:
         """Wrap a callback so that nothing it raises reaches the executor."""
@@ -138,11 +165,8 @@ class PerceptionNode(Node):
         self.last_frame_stamp = None
 
     def _check_stamp(self, topic: str, stamp: float) -> bool:
-        """False (counted) when a message is older than the last accepted one on its topic.
-
-        The node's clock going backwards (a restarted simulation), or RESTART_AFTER messages in a
-        row older than the last one on a topic (a restarted publisher on another clock), clear
-        every history first: a single old message is refused, a new timeline is followed."""
+        """False (counted) when a message is older than the last accepted one on its topic; the clock
+        going back, or a topic restarting (timeline.StampOrder), clears every history first."""
         if self.stamp_order.clock_jumped(self._now()):
             self.stamp_order.clear()
             self._reset_time("clock jumped backwards")
@@ -202,6 +226,13 @@ class PerceptionNode(Node):
         self._drain()
 
     def on_image(self, msg: Image) -> None:
+        self._on_frame(msg, lambda expected: conv.image_to_gray(msg, expected))
+
+    def on_compressed_image(self, msg: CompressedImage) -> None:
+        self._on_frame(msg, lambda expected: conv.compressed_to_gray(msg, expected))
+
+    def _on_frame(self, msg: Image | CompressedImage,
+                  to_gray: Callable[[tuple[int, int]], conv.UInt8Array]) -> None:
         t = conv.stamp_sec(msg.header.stamp)
         if not self._check_stamp("image", t):
             return
@@ -217,7 +248,7 @@ class PerceptionNode(Node):
             return
         t0 = time.perf_counter()
         try:
-            gray = conv.image_to_gray(msg, (self.camera.width, self.camera.height))
+            gray = to_gray((self.camera.width, self.camera.height))
         except InputError as exc:
             self._warn("bad_images", exc.kind, str(exc))
             return
@@ -353,20 +384,13 @@ class PerceptionNode(Node):
         frame = self.cfg.map_frame
         self.pub_candidates.publish(conv.candidates_to_pose_array(self.candidates.published(), frame, stamp))
         if force or self._published[0] != self.objects.version:
+            self._save()
             self.pub_objects.publish(
                 conv.objects_to_markers(self.objects.objects.values(), frame, stamp, self.cfg.object_height)
             )
         if force or self._published[1] != self.stats.version:
-            ms = np.array(self.frame_ms) if self.frame_ms else np.zeros(1)
-            text = self.stats.to_json(
-                objects=len(self.objects.objects),
-                candidates=len(self.candidates.published()),
-                frame_ms={
-                    "p50": round(float(np.percentile(ms, 50)), 2),
-                    "p99": round(float(np.percentile(ms, 99)), 2),
-                    "n": len(self.frame_ms),
-                },
-            )
+            text = self.stats.to_json(objects=len(self.objects.objects), candidates=len(self.candidates.published()),
+                                      frame_ms=frame_ms_summary(self.frame_ms))
             self.pub_stats.publish(conv.stats_to_msg(text))
         self._published = (self.objects.version, self.stats.version)
 

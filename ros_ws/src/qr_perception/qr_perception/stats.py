@@ -5,7 +5,9 @@ from __future__ import annotations
 import json
 import time
 from collections import Counter
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
+
+import numpy as np
 
 CATEGORIES = ("rejected", "bad_scans", "bad_images", "bad_stamps", "bad_poses", "bad_inputs", "dropped")
 
@@ -55,3 +57,11 @@ class Stats:
 
     def to_json(self, **extra: object) -> str:
         return json.dumps(self.snapshot(**extra), sort_keys=True, separators=(",", ":"))
+
+
+def frame_ms_summary(frame_ms: Iterable[float]) -> dict[str, float | int]:
+    """Median and 99th percentile (ms, 2 decimals) of the frame processing times, and their number."""
+    values = list(frame_ms)
+    ms = np.array(values) if values else np.zeros(1)
+    return {"p50": round(float(np.percentile(ms, 50)), 2), "p99": round(float(np.percentile(ms, 99)), 2),
+            "n": len(values)}

@@ -11,6 +11,14 @@
   time (messages arriving before the first /clock are stamped with the first clock value).
 - Callbacks do no work beyond stamping and enqueueing the bytes (``raw=True``: no deserialization);
   ``writer.ThreadedBagWriter`` writes and bounds what a hard kill can lose (``max_cache_s``).
+- Camera frames: with ``compress_images`` png or jpeg, each ``sensor_msgs/msg/Image`` topic ``T``
+  is stored as ``T/compressed`` (``sensor_msgs/msg/CompressedImage``, ``images.py``), encoded in
+  the writer thread; a frame that is not a valid image is counted as rejected, not stored.
+- /tf and /tf_static (``tf2_msgs/msg/TFMessage``, which the PyPI wheels cannot publish) are written
+  from what is recorded (``tf.TfFeed``): ``odom -> base_link`` per /odom message, ``map -> odom`` per
+  /robot_pose message, and once the static sensor mounts on /tf_static, stored with the latched
+  (transient local) QoS a static broadcaster offers. Live /tf and /tf_static topics (a real install's
+  broadcaster) are then not recorded a second time. ``--no-tf`` records them as any other topic.
 """
 from __future__ import annotations
 
@@ -23,12 +31,15 @@ from pathlib import Path
 from typing import Any
 
 from .errors import BagError
+from .images import COMPRESSED_TYPE, IMAGE_TYPE, ImageCompressor, ImageFormat, compressed_topic
 from .msgtypes import UnknownMessageTypeError, import_message_type, normalize_type_name
 from .qos import describe, is_weaker_request, qos_from_rclpy, subscription_qos
 from .runtime import ros_node, stop_on_signals
+from .tf import TF_QOS, TF_STATIC_QOS, TF_STATIC_TOPIC, TF_TOPIC, TF_TYPE, TfCodecError, TfFeed
 from .writer import BagWriter, ThreadedBagWriter
 
 DRAIN_QUIET_S = 0.3  # after SIGINT: no message for this long means the delivered backlog is taken
+TF_KEY, TF_STATIC_KEY = -1, -2  # sink keys of the derived topics (subscribed topics count from 1)
 
 
 @dataclass(frozen=True)
@@ -80,9 +91,26 @@ class Recorder:
     depth: int = 100
     log: Callable[[str], None] = print
     warn: Callable[[str], None] = print
+    images: ImageCompressor | None = None
+    """Store Image topics as CompressedImage (``T/compressed``); None: as received."""
     _subscribed: dict[str, _Subscribed] = field(default_factory=dict)
+    _bag_topics: set[str] = field(default_factory=set)
     _skipped: set[str] = field(default_factory=set)
     received: int = 0  # messages handed to the sink so far
+    tf: TfFeed | None = None  # derive /tf and /tf_static from the recorded /odom and /robot_pose
+    tf_errors: int = 0
+
+    _tf_started: bool = False
+
+    def _start_tf(self) -> None:
+        """Register /tf and /tf_static (with the first recorded source topic) and write the mounts."""
+        if self.tf is None or self._tf_started:
+            return
+        self._tf_started = True
+        self.sink.add_topic(TF_KEY, TF_TOPIC, TF_TYPE, [TF_QOS])
+        self.sink.add_topic(TF_STATIC_KEY, TF_STATIC_TOPIC, TF_TYPE, [TF_STATIC_QOS])
+        self.sink.put(TF_STATIC_KEY, self.node.get_clock().now().nanoseconds, TfFeed.static_message())
+        self.log(f"writing {TF_TOPIC} (from {', '.join(self.tf.sources)}) and {TF_STATIC_TOPIC} (sensor mounts)")
 
     @property
     def topics(self) -> list[str]:
@@ -93,6 +121,10 @@ class Recorder:
         """Subscribe to newly seen wanted topics; weaken subscriptions new publishers cannot serve."""
         for topic, types in self.node.get_topic_names_and_types():
             if not self.selection.wants(topic) or topic in self._skipped:
+                continue
+            if self.tf is not None and topic in (TF_TOPIC, TF_STATIC_TOPIC):
+                self._skipped.add(topic)
+                self.log(f"not recording the live {topic}: it is written from {', '.join(self.tf.sources)}")
                 continue
             if topic in self._subscribed:
                 self._check_compatible(topic)
@@ -120,23 +152,47 @@ class Recorder:
             self._skipped.add(topic)
             self.warn(f"not recording {topic}: {exc}")
             return
+        bag_topic, bag_type, bag_hash = topic, msgtype, rihs01
+        transform = None
+        if self.images is not None and msgtype == IMAGE_TYPE:
+            bag_topic, bag_type, bag_hash, transform = compressed_topic(topic), COMPRESSED_TYPE, None, self.images
+        if bag_topic in self._bag_topics:
+            self._skipped.add(topic)
+            self.warn(f"not recording {topic}: the bag already has {bag_topic}")
+            return
         key = len(self._subscribed) + len(self._skipped) + 1
-        self.sink.add_topic(key, topic, msgtype, offers, rihs01)
+        if self.tf is not None and topic in self.tf.sources:
+            self._start_tf()
+        self.sink.add_topic(key, bag_topic, bag_type, offers, bag_hash, transform)
+        self._bag_topics.add(bag_topic)
         request = subscription_qos(offers, self.depth)
         sub = self._create(cls, topic, key, request)
         self._subscribed[topic] = _Subscribed(key, msgtype, sub, request)
+        stored = f", stored as {bag_topic} [{bag_type}, {self.images.fmt.value}]" if self.images and transform else ""
         self.log(f"recording {topic} [{msgtype}] offered {describe(offers)}, "
-                 f"subscribed {request.reliability.name.lower()}/{request.durability.name.lower()}")
+                 f"subscribed {request.reliability.name.lower()}/{request.durability.name.lower()}{stored}")
 
     def _create(self, cls: Any, topic: str, key: int, request: Any) -> Any:
         from rclpy.event_handler import SubscriptionEventCallbacks
 
         clock = self.node.get_clock()
         put = self.sink.put
+        feed = self.tf if self.tf is not None and topic in self.tf.sources else None
 
         def on_message(data: bytes) -> None:
             self.received += 1
-            put(key, clock.now().nanoseconds, data)
+            now = clock.now().nanoseconds
+            put(key, now, data)
+            if feed is not None:
+                try:
+                    tf = feed.feed(topic, data)
+                except TfCodecError as exc:
+                    self.tf_errors += 1
+                    if self.tf_errors in (1, 10, 100, 1000):
+                        self.warn(f"{topic}: message {self.tf_errors} not usable for {TF_TOPIC}: {exc}")
+                    return
+                if tf is not None:
+                    put(TF_KEY, now, tf)
 
         def on_incompatible(event: Any) -> None:
             self.warn(f"{topic}: a publisher offers a QoS incompatible with the recorder "
@@ -189,6 +245,9 @@ class RecordOptions:
     node_name: str = "subgoal_bag_recorder"
     ros_args: tuple[str, ...] = ()
     executor: str = "events"
+    compress_images: ImageFormat = ImageFormat.NONE
+    jpeg_quality: int = 90
+    tf: bool = True  # write /tf and /tf_static derived from /odom and /robot_pose
 
 
 def _executor(kind: str, context: Any) -> Any:
@@ -238,8 +297,11 @@ def record(opts: RecordOptions) -> int:
         })
         sink = ThreadedBagWriter(writer, opts.max_cache_s, int(opts.max_queue_mb * 2**20),
                                  hold_zero_stamps=sim)
+        images = (None if opts.compress_images is ImageFormat.NONE
+                  else ImageCompressor(opts.compress_images, opts.jpeg_quality))
         rec = Recorder(node, sink, opts.selection, opts.qos_depth,
-                       log=logger.info, warn=logger.warning)
+                       log=logger.info, warn=logger.warning, images=images,
+                       tf=TfFeed.create() if opts.tf else None)
         executor = _executor(opts.executor, node.context)
         executor.add_node(node)
         started = time.monotonic()
@@ -271,6 +333,9 @@ def record(opts: RecordOptions) -> int:
         )
         for topic in sorted(stats.written):
             dropped = stats.dropped.get(topic, 0)
+            rejected = stats.rejected.get(topic, 0)
             logger.info(f"  {topic}: {stats.written[topic]} written"
-                        + (f", {dropped} DROPPED" if dropped else ""))
+                        + (f", {dropped} DROPPED" if dropped else "")
+                        + (f", {rejected} REJECTED (first: {stats.first_rejection.get(topic, '')})"
+                           if rejected else ""))
     return 0

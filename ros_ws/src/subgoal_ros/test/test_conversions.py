@@ -103,7 +103,8 @@ def test_objects_round_trip_and_skips() -> None:
     objs = [conv.ObjectMarker("B", 1, (1.0, 2.0, 0.5), (0.3, 0.2), 0.25, {"id": "B", "holding": [0, 0, 0]}),
             conv.ObjectMarker("A", 0, (0.5, 0.5, -3.0), (0.4, 0.4), 0.25, {"id": "A"})]
     msg = conv.objects_msg(objs, "map", conv.to_stamp(5))
-    assert [m.ns for m in msg.markers] == ["objects", "objects_info"] * 2
+    assert [m.ns for m in msg.markers] == ["objects", "objects_label", "objects_info"] * 2
+    assert msg.markers[1].text == "A" and msg.markers[2].color.a == 0.0
     assert msg.markers[0].pose.position.z == pytest.approx(0.125) and msg.markers[0].text == "A"
     back, problems = conv.objects_from_msg(msg)
     assert problems == []
@@ -113,7 +114,7 @@ def test_objects_round_trip_and_skips() -> None:
         assert got.info == want.info and got.height == pytest.approx(0.25)
     # a cube without its info text keeps its id from the cube's text; bad ones are named, not raised
     bad = MarkerArray()
-    bad.markers = [msg.markers[0],
+    bad.markers = [msg.markers[0], msg.markers[1],
                    conv.marker("objects", 5, Marker.CUBE, conv.pose_msg(0, 0, 0), (0.0, 1.0, 1.0),
                                conv.OBJECT_RGBA, "map", Time(), "Z"),
                    conv.marker("objects", 6, Marker.CUBE, conv.pose_msg(0, 0, 0), (1.0, 1.0, 1.0),

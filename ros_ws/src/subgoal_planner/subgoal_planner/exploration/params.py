@@ -58,6 +58,8 @@ SPECS: tuple[ParamSpec, ...] = (
     ParamSpec('coverage_period_s', 1.0,
               's (ROS time), at most one /exploration/coverage per period', Range(0.0, 600.0, lo_open=True)),
     ParamSpec('map_frame', 'map', 'frame of /map, /robot_pose, the candidates and the goals'),
+    ParamSpec("state_file", "", "JSON file keeping the tour's progress for a restart (docs/restart.md); empty: none",
+              allow_empty=True),
     ParamSpec('start_pose', None, '[x, y, theta] in map; unset: the first /robot_pose', kind=Kind.FLOATS,
               length=(2, 3)),
 )
@@ -71,6 +73,7 @@ class NodeConfig:
     tick_rate_hz: float
     coverage_period_s: float
     map_frame: str
+    state_file: str = ""
 
 
 def defaults() -> dict[str, Any]:
@@ -99,4 +102,4 @@ def validate(values: Mapping[str, object], start_pose: object = None) -> NodeCon
     kw: dict[str, Any] = {k: val for k, val in v.items() if k in mission_fields}
     kw["cover_method"] = CoverMethod(v["cover_method"])
     return NodeConfig(MissionConfig(**kw), parse_start_pose(v["start_pose"]), float(v["tick_rate_hz"]),
-                      float(v["coverage_period_s"]), str(v["map_frame"]))
+                      float(v["coverage_period_s"]), str(v["map_frame"]), str(v["state_file"]))

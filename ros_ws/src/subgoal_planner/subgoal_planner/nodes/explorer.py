@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import json
 import math
+import time
 from collections.abc import Callable
 from typing import Any
 
@@ -32,6 +33,7 @@ from nav_msgs.msg import OccupancyGrid, Path
 from rclpy.node import Node
 from std_msgs.msg import String
 from subgoal_common.protocol import MilestoneTracker, parse_executive_state
+from subgoal_common.statefile import StateError, read_state, write_state
 from subgoal_ros import conversions as conv
 from subgoal_ros.errors import InputError
 from subgoal_ros.node import run_node
@@ -45,6 +47,7 @@ from ..exploration.mission import Explorer, GoalCommand
 from ..exploration.params import SPECS, NodeConfig, validate
 
 WARN_PERIOD_NS = 5_000_000_000  # one warning per kind per 5 s (ROS time)
+STATE_PERIOD_WALL_S = 1.0  # the restart state (state_file) is written at most this often, when it changed
 
 
 def objects_from_markers(msg: MarkerArray) -> list[KnownObject]:
@@ -60,6 +63,15 @@ class ExplorerNode(Node):
         super().__init__("explorer")
         self.cfg: NodeConfig = self._load_parameters()
         self.mission = Explorer(self.cfg.mission, self.cfg.start_pose, log=self.get_logger().info)
+        self._saved_state = ""
+        self._saved_wall = -math.inf
+        if self.cfg.state_file:
+            try:
+                state = read_state(self.cfg.state_file, "explorer")
+                if state is not None:
+                    self.mission.restore(state)
+            except StateError as exc:
+                self.get_logger().warning(f"starting the tour afresh: {exc}")
         self._warned: dict[str, int] = {}
         self._published_state = ""
         self._coverage_version = -1
@@ -160,6 +172,18 @@ class ExplorerNode(Node):
         self._publish_state()
         self._publish_coverage(now)
         self._publish_path()
+        self._save_state()
+
+    def _save_state(self) -> None:
+        """The tour's progress to `state_file` when it changed (a restart goes on from there)."""
+        if not self.cfg.state_file or time.monotonic() - self._saved_wall < STATE_PERIOD_WALL_S:
+            return
+        self._saved_wall = time.monotonic()
+        snap = self.mission.snapshot()
+        text = json.dumps(snap)
+        if text != self._saved_state:
+            write_state(self.cfg.state_file, "explorer", snap)
+            self._saved_state = text
 
     # ------------------------------------------------------------------ outputs
     def _publish_goal(self, cmd: GoalCommand) -> None:
