@@ -137,7 +137,7 @@ def test_objects_from_perceptions_own_markers() -> None:
     assert a.id == "A" and a.pose == pytest.approx([0.55, 1.6, math.pi / 2])
     assert a.size == pytest.approx([0.4, 0.3]) and a.holding == pytest.approx([-0.45, 0.0, 0.0])
     assert a.holding_pose() == pytest.approx([0.55, 1.15, math.pi / 2])
-    msg.markers[1].text = "{not json"
+    next(m for m in msg.markers if m.ns == "objects_info").text = "{not json"
     objects, problems = conv.objects_from_msg(msg)
     assert objects == [] and "not JSON" in problems[0]
 
