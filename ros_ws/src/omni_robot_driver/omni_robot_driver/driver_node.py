@@ -320,7 +320,7 @@ class DriverNode(Node):
 
     def destroy_node(self) -> None:
         self._pool.shutdown(wait=False, cancel_futures=True)
-        super().destroy_node()
+        super().destroy_node()  # type: ignore[no-untyped-call]  # rclpy leaves Node.destroy_node unannotated
 
 
 def main(args: list[str] | None = None) -> int:
