@@ -13,6 +13,7 @@ import math
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from enum import Enum
+from typing import Any
 
 from .errors import InputError
 
@@ -175,9 +176,10 @@ def defaults(specs: Iterable[ParamSpec]) -> dict[str, ParamValue]:
 
 
 def validate(specs: Sequence[ParamSpec] | Mapping[str, ParamSpec], values: Mapping[str, object],
-             strict: bool = False) -> dict[str, ParamValue]:
+             strict: bool = False) -> dict[str, Any]:
     """Every spec's checked value (missing ones take their defaults), or InputError naming the first
-    bad one; with `strict`, a name no spec has is an error too."""
+    bad one; with `strict`, a name no spec has is an error too. The values are of their specs' kinds
+    (typed Any, so that a table's values go straight into its typed config dataclass)."""
     table = specs if isinstance(specs, Mapping) else spec_table(specs)
     if strict and (unknown := sorted(set(values) - set(table))):
         raise InputError(f"unknown parameter(s) {', '.join(unknown)}", "parameter")

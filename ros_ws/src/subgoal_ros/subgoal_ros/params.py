@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable, Mapping, Sequence
+from typing import Any
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
 from rclpy.node import Node
@@ -60,7 +61,7 @@ def raw_overrides(node: Node) -> dict[str, object]:
 
 
 def declare_params(node: Node, specs: Sequence[ParamSpec] | Mapping[str, ParamSpec],
-                   extra: Iterable[str] = ()) -> dict[str, ParamValue]:
+                   extra: Iterable[str] = ()) -> dict[str, Any]:
     """Validate the overrides against `specs`, declare every parameter, return name -> value.
 
     Raises InputError (one line, kind "parameter") on the first bad value. Overrides no spec
