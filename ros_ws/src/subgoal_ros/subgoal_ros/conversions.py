@@ -11,8 +11,9 @@ lower-left cell, row = y; a cell is occupied when its value is > 50 or unknown (
 lower-left corner of cell (0, 0) and must be unrotated.
 
 /objects contract (docs/interfaces.md): per object a CUBE (ns "objects", id = the object's index,
-pose = centre, scale = size x height, text = its id) and a TEXT_VIEW_FACING (ns "objects_info",
-same id, text = JSON with at least "id").
+pose = centre, scale = size x height, text = its id), a TEXT_VIEW_FACING label (ns "objects_label",
+same id, text = its id) and a transparent TEXT_VIEW_FACING (ns "objects_info", same id, text =
+JSON with at least "id").
 """
 from __future__ import annotations
 
@@ -38,6 +39,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 MAP_FRAME = "map"
 OBJECTS_NS = "objects"
 OBJECTS_INFO_NS = "objects_info"
+OBJECTS_LABEL_NS = "objects_label"
 PLANAR_TOLERANCE = 1e-3  # |qx|, |qy| of a normalised quaternion above this: not a rotation about z
 ORIGIN_YAW_TOLERANCE = 1e-6  # rad; a /map origin rotated more than this is refused
 NS_PER_S = 1_000_000_000
@@ -242,19 +244,23 @@ def marker(ns: str, mid: int, mtype: int, pose: Pose, scale: tuple[float, float,
 
 
 OBJECT_RGBA: Rgba = (0.2, 0.6, 1.0, 0.8)
-TEXT_RGBA: Rgba = (1.0, 1.0, 1.0, 1.0)
+LABEL_RGBA: Rgba = (1.0, 1.0, 1.0, 1.0)
+INFO_RGBA: Rgba = (1.0, 1.0, 1.0, 0.0)  # fully transparent: no viewer draws the JSON over the objects
 
 
 def objects_msg(objects: Iterable[ObjectMarker], frame: str, stamp: Time) -> MarkerArray:
-    """/objects: per object the CUBE (centre at half its height) and the objects_info TEXT above it."""
+    """/objects: per object the CUBE (centre at half its height), a TEXT_VIEW_FACING label above it (ns
+    "objects_label", text = the id: what RViz and Foxglove draw) and the objects_info TEXT (the JSON)."""
     out = MarkerArray()
     for o in sorted(objects, key=lambda o: o.index):
         x, y, yaw = o.pose
         cube = marker(OBJECTS_NS, o.index, Marker.CUBE, pose_msg(x, y, yaw, o.height / 2.0),
                       (o.size[0], o.size[1], o.height), OBJECT_RGBA, frame, stamp, o.id)
+        label = marker(OBJECTS_LABEL_NS, o.index, Marker.TEXT_VIEW_FACING, pose_msg(x, y, yaw, o.height + 0.1),
+                       (0.0, 0.0, 0.15), LABEL_RGBA, frame, stamp, o.id)
         text = marker(OBJECTS_INFO_NS, o.index, Marker.TEXT_VIEW_FACING, pose_msg(x, y, yaw, o.height + 0.1),
-                      (0.0, 0.0, 0.08), TEXT_RGBA, frame, stamp, json.dumps(dict(o.info), separators=(",", ":")))
-        out.markers.extend([cube, text])
+                      (0.0, 0.0, 0.08), INFO_RGBA, frame, stamp, json.dumps(dict(o.info), separators=(",", ":")))
+        out.markers.extend([cube, label, text])
     return out
 
 

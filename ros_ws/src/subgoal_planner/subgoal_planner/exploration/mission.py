@@ -23,12 +23,13 @@ from enum import Enum
 from typing import Any
 
 import numpy as np
+from subgoal_common.occupancy import MapGrid
 from subgoal_common.protocol import DriverState, DriverStatus, same_stamp
 from subgoal_common.statefile import StateError, finite_floats
 
 from .approach import ApproachPose, Candidate, approach_poses, near_known_object
 from .coverage import CoverageGrid
-from .grid import KnownObject, MapGrid
+from .grid import KnownObject
 from .planner import CoverMethod, ExplorationPlan, ExplorationPlanner, TourPoint
 
 NS = 1_000_000_000
