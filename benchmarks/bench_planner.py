@@ -31,10 +31,12 @@ from subgoal_planner.core.planner import Mode, PlannerSettings, PlanStatus, plan
 
 
 def bench_ratio(scenarios: list[str], states: int, seed: int, planned_evals: int, exact_evals: int,
-                png: Path | None) -> dict[str, Any]:
-    """planned (anytime, evaluation budget) against optimal (exact) from fresh random start states."""
+                png: Path | None, stop_after_s: float = math.inf) -> dict[str, Any]:
+    """planned (anytime, evaluation budget) against optimal (exact) from fresh random start states;
+    past `stop_after_s` seconds no further state is started (the JSON says how many were measured)."""
     from tqdm import tqdm
 
+    t_start = time.perf_counter()
     out: dict[str, Any] = {}
     for name in scenarios:
         scen = load_scenario(name)
@@ -42,6 +44,8 @@ def bench_ratio(scenarios: list[str], states: int, seed: int, planned_evals: int
         goal = scen.goal_state()
         rows = []
         for state, robot in tqdm(fresh_initial_states(world, scen, None, seed, states), desc=name, file=sys.stderr):
+            if time.perf_counter() - t_start > stop_after_s:
+                break
             t0 = time.perf_counter()
             p = plan_rearrangement(world, state, robot, goal, PlannerSettings(
                 mode=Mode.ANYTIME, time_budget=3600.0, max_evaluations=planned_evals))
@@ -56,16 +60,16 @@ def bench_ratio(scenarios: list[str], states: int, seed: int, planned_evals: int
                          "optimal_m": o.cost if exact else math.nan, "lower_bound_m": ref, "exact": exact,
                          "optimal_s": to, "ratio": p.cost / ref if ref > 0 else 1.0,
                          "transfers": len(p), "temporaries": sum(s.temporary for s in p.steps)})
-        ratios = np.array([r["ratio"] for r in rows])
+        ratios = np.array([r["ratio"] for r in rows] or [math.nan])
         ex = [r for r in rows if r["exact"]]
         exr = np.array([r["ratio"] for r in ex]) if ex else np.array([math.nan])
-        out[name] = {"states": states, "exact_proven": len(ex),
+        out[name] = {"states": len(rows), "states_asked": states, "exact_proven": len(ex),
                      "ratio_mean_exact": float(exr.mean()), "ratio_worst_exact": float(exr.max()),
                      "ratio_mean_all": float(ratios.mean()), "ratio_worst_all": float(ratios.max()),
-                     "planned_mean_m": float(np.mean([r["planned_m"] for r in rows])),
-                     "planned_s_mean": float(np.mean([r["planned_s"] for r in rows])),
-                     "planned_s_max": float(np.max([r["planned_s"] for r in rows])),
-                     "optimal_s_mean": float(np.mean([r["optimal_s"] for r in rows])),
+                     "planned_mean_m": _stat(np.mean, rows, "planned_m"),
+                     "planned_s_mean": _stat(np.mean, rows, "planned_s"),
+                     "planned_s_max": _stat(np.max, rows, "planned_s"),
+                     "optimal_s_mean": _stat(np.mean, rows, "optimal_s"),
                      "planned_failed": sum(r["planned_status"] not in ("optimal", "feasible") for r in rows),
                      "rows": rows}
     if png is not None:
@@ -86,6 +90,10 @@ def bench_ratio(scenarios: list[str], states: int, seed: int, planned_evals: int
         png.parent.mkdir(parents=True, exist_ok=True)
         fig.savefig(png, dpi=100)
     return out
+
+
+def _stat(fn: Any, rows: list[dict[str, Any]], key: str) -> float:
+    return float(fn([r[key] for r in rows])) if rows else math.nan
 
 
 def bench_table2(trials: int, seed: int) -> dict[str, Any]:
@@ -131,11 +139,13 @@ def main() -> int:
     ap.add_argument("--budget", type=float, default=20.0, help="s, scale: the anytime budget")
     ap.add_argument("--planned-evals", type=int, default=20_000)
     ap.add_argument("--exact-evals", type=int, default=100_000)
+    ap.add_argument("--stop-after-s", type=float, default=math.inf, help="ratio: start no state after this")
     ap.add_argument("--json", type=Path)
     ap.add_argument("--png", type=Path)
     ns = ap.parse_args()
     if ns.what == "ratio":
-        doc = bench_ratio(ns.scenarios.split(","), ns.states, ns.seed, ns.planned_evals, ns.exact_evals, ns.png)
+        doc = bench_ratio(ns.scenarios.split(","), ns.states, ns.seed, ns.planned_evals, ns.exact_evals, ns.png,
+                          ns.stop_after_s)
         show = {k: {kk: vv for kk, vv in v.items() if kk != "rows"} for k, v in doc.items()}
     elif ns.what == "table2":
         doc = show = bench_table2(ns.trials, ns.seed)
