@@ -1,4 +1,6 @@
 # The README's two commands: `make demo` and `make test`. Both start with an idempotent `make setup`.
+# `make unit`: the unit level without its slow tests (docs/testing.md), fast and without DDS (SUBGOAL_NO_DDS=1 fails
+# any test that initialises rclpy).
 SHELL := /bin/bash
 .DEFAULT_GOAL := demo
 ROOT := $(abspath .)
@@ -16,7 +18,7 @@ RTF ?= 4
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 export PATH := $(VENV)/bin:$(PATH)
 
-.PHONY: setup python-version venv build demo test experiment clean
+.PHONY: setup python-version venv build demo test unit experiment clean
 
 setup: python-version venv build
 
@@ -49,6 +51,9 @@ experiment: setup
 
 test: setup
 	$(PY) tools/with_domain.py -- $(PY) -m pytest
+
+unit: setup
+	SUBGOAL_NO_DDS=1 $(PY) -m pytest -m "unit and not slow" -q
 
 clean:
 	rm -rf ros_ws/build ros_ws/install ros_ws/log

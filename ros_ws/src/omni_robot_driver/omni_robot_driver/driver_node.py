@@ -47,7 +47,7 @@ from visualization_msgs.msg import MarkerArray
 
 from . import conversions as conv
 from .core import CoreConfig, DriverCore, Output, WorldRequest
-from .goals import GoalState
+from .goals import GoalState, stamp_text
 from .localization import ScanOutcome, ScanUpdate
 from .params import DriverParams, ParamError, defaults, parse_params
 from .planning import build_world
@@ -174,6 +174,8 @@ class DriverNode(Node):
     # ------------------------------------------------------------------ outputs
     def _emit(self, out: Output) -> None:
         now = self._now_ns()
+        if out.statuses:  # a goal started or ended: on disk before its commander hears of it
+            self._save_state()
         if out.cmd is not None:
             self._pub_cmd.publish(conv.twist_msg(out.cmd, now))
         if out.path is not None:
@@ -189,8 +191,6 @@ class DriverNode(Node):
             self.get_logger().info(line)
         for kind, text in out.warnings:
             self._warn(kind, text)
-        if out.statuses:  # a goal started or ended: on disk before anyone hears of it
-            self._save_state()
 
     # ------------------------------------------------------------------ inputs
     def _on_odom(self, msg: Odometry) -> None:
@@ -237,7 +237,7 @@ class DriverNode(Node):
         parsed = conv.goal_from_msg(msg)
         if isinstance(parsed, conv.Rejected):
             self._warn(parsed.kind, parsed.reason)
-            stamp = conv.stamp_text(msg.header.stamp.sec, msg.header.stamp.nanosec)
+            stamp = stamp_text(msg.header.stamp.sec, msg.header.stamp.nanosec)
             self._emit(self.core.refuse(stamp, parsed.reason))
             return
         self._emit(self.core.on_goal(parsed, self._now_ns()))
@@ -334,7 +334,7 @@ class DriverNode(Node):
 
     def destroy_node(self) -> None:
         self._pool.shutdown(wait=False, cancel_futures=True)
-        super().destroy_node()
+        super().destroy_node()  # type: ignore[no-untyped-call]  # rclpy leaves Node.destroy_node unannotated
 
 
 def main(args: list[str] | None = None) -> int:

@@ -79,10 +79,11 @@ def _rewrite(src: Path, dst: Path, header_edit: dict[str, object]) -> None:
     header.update(header_edit)
     arrays["header"] = np.frombuffer(json.dumps(header).encode(), dtype=np.uint8)
     buf = io.BytesIO()
-    np.savez(buf, **arrays)  # type: ignore[arg-type]
+    np.savez(buf, **arrays)
     dst.write_bytes(buf.getvalue())
 
 
+@pytest.mark.slow
 def test_bad_files_are_rejected_with_a_clear_message(small: tuple[Library, Path], tmp_path: Path) -> None:
     _, path = small
     raw = path.read_bytes()
