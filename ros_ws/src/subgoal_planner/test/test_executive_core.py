@@ -320,7 +320,8 @@ def test_a_code_target_that_is_the_goal_rounded_is_the_scenario_goal() -> None:
     objs = []
     for k, o in enumerate(scen.objects):
         g = o.goal
-        target = np.array([round(g[0], 4), round(g[1], 4), round(g[2], 5)]) + (np.array([0.02, 0.0, 0.0]) if k == 0 else 0.0)
+        off = np.array([0.02, 0.0, 0.0]) if k == 0 else np.zeros(3)  # the first code really differs
+        target = np.array([round(g[0], 4), round(g[1], 4), round(g[2], 5)]) + off
         objs.append(RecognizedObject(o.id, np.array(o.start, dtype=np.float64), (o.size[0], o.size[1]), target,
                                      np.array(o.holding, dtype=np.float64)))
     assert any(not np.array_equal(objs[k].target, scen.objects[k].goal) for k in range(1, len(objs)))
