@@ -21,10 +21,11 @@ from collections.abc import Iterable
 from dataclasses import dataclass, field
 from typing import Any
 
+from subgoal_common.geometry import wrap_angle
 from subgoal_common.payload import FieldBounds, Payload, PayloadError, encode_payload, parse_payload
 from subgoal_common.statefile import StateError, finite_floats
 
-from .geometry import Pose2D, angle_diff, box_distance, wrap_angle
+from .geometry import Pose2D, angle_diff, box_distance
 from .reflectors import Cluster
 
 
