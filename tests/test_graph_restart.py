@@ -26,7 +26,7 @@ from rosnodes import ROOT, NodeProcess, TopicProbe
 from subgoal_common.scenario import load_scenario
 from subgoal_planner.core.library import build_library
 
-pytestmark = [pytest.mark.topic, pytest.mark.slow]
+pytestmark = [pytest.mark.graph, pytest.mark.topic, pytest.mark.slow]
 
 SCENARIO = ROOT / "tests" / "fixtures" / "scenarios" / "field2.yaml"
 REAL_TIME_FACTOR = 4.0
