@@ -24,7 +24,6 @@ from pathlib import Path
 import pytest
 from demo_support import Runner, analyse, assert_same_timeline, pids_gone
 from rosnodes import ROOT, NodeProcess, TopicProbe
-from subgoal_bringup.library import plan_library
 from subgoal_common.scenario import load_scenario
 from subgoal_planner.core.library import build_library
 
@@ -33,12 +32,11 @@ pytestmark = [pytest.mark.graph, pytest.mark.topic, pytest.mark.slow]
 FIXTURES = ROOT / "tests" / "fixtures" / "scenarios"
 # scenario -> initial states per goal set of the test's library (None: the repository's library,
 # made by the runner on first use as `make demo` does: 2000 random runs per goal set up to 4 objects,
-# the full set planned beyond; "planned": the full set's series planned from the start, the sets
-# recognized on the way planned by the executive at run time). The suite's ring4 and bay6 do not
+# the full set planned beyond). The suite's ring4 and bay6 do not
 # pass yet (a ring4 run: online plans for 3 of the 4 objects not found within the executive's 2 s,
 # carries blocked by objects not recognized yet; see docs/results.md): `benchmarks/bench_graph.py
 # --scenario ring4` measures them; they join CASES when they pass.
-CASES: dict[str, int | str | None] = {"field3": None, "field2": 500, "field4": 100}
+CASES: dict[str, int | None] = {"field3": None, "field2": 500, "field4": 100}
 # The run gives up at RUN_TIMEOUT_S wall seconds with a summary naming why; pytest's own limit
 # (TEST_TIMEOUT_S, above the default 900 s) leaves room for the library build and the shutdown, so a
 # slow machine fails with that summary rather than a bare pytest-timeout.
@@ -71,10 +69,7 @@ def test_the_whole_graph_rearranges_every_object(tmp_path: Path, name: str) -> N
     states = CASES[name]
     if states is not None:
         lib = tmp_path / f"{name}.npz"
-        if states == "planned":
-            plan_library(lib, scen, print)
-        else:
-            build_library(scen, initial_states=int(states), seed=1).save(lib)
+        build_library(scen, initial_states=states, seed=1).save(lib)
         args += ["--library", str(lib)]
     runner = Runner(*args)
     rc = runner.wait(RUN_TIMEOUT_S + 120)
