@@ -87,6 +87,7 @@ class CoreConfig:
     unknown_range: float
     unknown_margin: float
     unknown_keep_ns: int
+    unknown_path_margin: float  # m (< 0: off): unexplained returns this close to the footprint ahead replan
     pose_timeout_ns: int
     status_period_ns: int
     stall_ticks: int  # control ticks without progress a stall needs besides the time (half the nominal)
@@ -118,6 +119,7 @@ class CoreConfig:
             unknown_range=p.unknown_obstacle_range,
             unknown_margin=p.unknown_obstacle_margin,
             unknown_keep_ns=round(p.unknown_obstacle_keep * 1e9),
+            unknown_path_margin=p.unknown_path_margin,
             pose_timeout_ns=round(p.pose_timeout * 1e9),
             status_period_ns=round(1e9 / p.status_rate),
             stall_ticks=max(1, round(0.5 * p.stall_timeout * p.control_rate)),
@@ -424,11 +426,17 @@ class DriverCore:
         """Issue 17: the core plans with the recognized objects only, and an object not recognized yet
         may stand on the way (on a ring of objects, every way passes one). Rather than drive into it
         and replan only after `stall_timeout` without progress, look at every new scan: returns no wall
-        or known object explains that come within the planner's clearance of the footprint along the
+        or known object explains that come within `unknown_path_margin` of the footprint along the
         rest of the path go into the unknown-obstacle layer (how many are new is returned, 0: nothing
-        on the way), and the caller replans around them (the layer still never closes a way)."""
+        on the way), and the caller replans around them (the layer still never closes a way).
+
+        The margin is a collision ahead, not the planner's clearance (3.8 cm): on field3 the core's way
+        around the lower wall passes an object not recognized yet (C) closer than the clearance without
+        touching it; with the clearance as the margin the driver replanned around the part of C the laser
+        had seen, and in the seed-1 run the loaded robot ended blocked against C (bench_graph field3: 1 of 4 runs succeeded, 43.5 m mean, against 4 of 4 and
+        39.7 m before this check)."""
         act = self.active
-        if (act is None or act.plan is None or act.follower is None or self.planner is None
+        if (self.cfg.unknown_path_margin < 0 or act is None or act.plan is None or act.follower is None or self.planner is None
                 or self._scan_points is None or self._scan_points[0] <= act.checked_scan_ns):
             return 0
         act.checked_scan_ns = self._scan_points[0]
@@ -444,9 +452,9 @@ class DriverCore:
         carried = self.book.carried
         load = self.book.current(pose).get(carried) if carried is not None else None
         fp = Footprint(self.cfg.robot_radius, load)
-        # each return stands for a LASER_SQUARE square, as in the planner: within the planner's clearance
-        # of the footprint (disk, and the load's rectangle) at some path pose, it is in the way
-        need = self.planner.world.clearance + 0.5 * LASER_SQUARE
+        # each return stands for a LASER_SQUARE square, as in the planner: within the margin of the
+        # footprint (disk, and the load's rectangle) at some path pose, it is in the way
+        need = self.cfg.unknown_path_margin + 0.5 * LASER_SQUARE
         d = np.hypot(pts[:, None, 0] - poses[None, :, 0], pts[:, None, 1] - poses[None, :, 1]) - fp.radius
         if fp.load_rel is not None and fp.load_size is not None:
             rects = rect_corners(np.array([compose(q, fp.load_rel) for q in poses]), fp.load_size)

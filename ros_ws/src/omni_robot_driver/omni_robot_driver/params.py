@@ -51,6 +51,10 @@ SPECS: tuple[ParamSpec, ...] = (
     ParamSpec('unknown_obstacle_keep', 30.0,
               's (sim) the unknown obstacles seen at a stall are planned around (later goals too), unless a known '
               'object comes to explain them', Range(0.0, 3600.0)),
+    ParamSpec('unknown_path_margin', 0.01,
+              'm; while following a path, unexplained laser returns this close to the footprint somewhere on the '
+              'rest of the path (a collision ahead, not a near pass) replan the path around them at once '
+              '(negative: only at a stall)', Range(-1.0, 0.5)),
     ParamSpec('status_rate', 2.0, 'Hz (sim), progress updates of an active goal on /driver/status', Range(0.1, 100.0)),
     ParamSpec('lift_timeout', 5.0,
               "s (wall), how long /driver/lift waits for the simulator's /lift", Range(0.1, 120.0)),
@@ -102,6 +106,7 @@ class DriverParams:
     unknown_obstacle_range: float
     unknown_obstacle_margin: float
     unknown_obstacle_keep: float
+    unknown_path_margin: float
     status_rate: float
     lift_timeout: float
     scan_sigma: float
