@@ -87,7 +87,8 @@ class CoreConfig:
     unknown_range: float
     unknown_margin: float
     unknown_keep_ns: int
-    unknown_path_margin: float  # m (< 0: off): unexplained returns this close to the footprint ahead replan
+    unknown_ahead: bool  # replan at once on unexplained returns ahead (else only at a stall)
+    unknown_path_margin: float  # m: with unknown_ahead, returns this close to the footprint ahead are in the way
     pose_timeout_ns: int
     status_period_ns: int
     stall_ticks: int  # control ticks without progress a stall needs besides the time (half the nominal)
@@ -119,6 +120,7 @@ class CoreConfig:
             unknown_range=p.unknown_obstacle_range,
             unknown_margin=p.unknown_obstacle_margin,
             unknown_keep_ns=round(p.unknown_obstacle_keep * 1e9),
+            unknown_ahead=p.unknown_ahead,
             unknown_path_margin=p.unknown_path_margin,
             pose_timeout_ns=round(p.pose_timeout * 1e9),
             status_period_ns=round(1e9 / p.status_rate),
@@ -430,13 +432,17 @@ class DriverCore:
         rest of the path go into the unknown-obstacle layer (how many are new is returned, 0: nothing
         on the way), and the caller replans around them (the layer still never closes a way).
 
-        The margin is a collision ahead, not the planner's clearance (3.8 cm): on field3 the core's way
-        around the lower wall passes an object not recognized yet (C) closer than the clearance without
-        touching it; with the clearance as the margin the driver replanned around the part of C the laser
-        had seen, and in the seed-1 run the loaded robot ended blocked against C (bench_graph field3: 1 of 4 runs succeeded, 43.5 m mean, against 4 of 4 and
-        39.7 m before this check)."""
+        Off by default (`unknown_ahead`). On field3 the core's way around the lower wall passes C, not
+        recognized yet, closer than the planner's clearance without touching it, and every check fired
+        there, with the clearance as the margin and with 1 cm alike (12 replans in one run, also on
+        returns that remained unexplained once every object was known); replanning around the part of
+        C the laser had seen made the first carry slower (89 s and 76 s blocked, against 63 s without
+        the check) and `benchmarks/bench_graph.py --scenario field3 --runs 4` fell from 4 of 4 runs
+        (39.7 m mean) to 1 of 4 (43.5 m). With it off a return in the way is handled at a stall, as
+        before. The ring tests switch it on.
+        """
         act = self.active
-        if (self.cfg.unknown_path_margin < 0 or act is None or act.plan is None or act.follower is None or self.planner is None
+        if (not self.cfg.unknown_ahead or act is None or act.plan is None or act.follower is None or self.planner is None
                 or self._scan_points is None or self._scan_points[0] <= act.checked_scan_ns):
             return 0
         act.checked_scan_ns = self._scan_points[0]

@@ -51,10 +51,12 @@ SPECS: tuple[ParamSpec, ...] = (
     ParamSpec('unknown_obstacle_keep', 30.0,
               's (sim) the unknown obstacles seen at a stall are planned around (later goals too), unless a known '
               'object comes to explain them', Range(0.0, 3600.0)),
+    ParamSpec('unknown_ahead', False,
+              'replan a followed path at once when a new scan shows unexplained returns within unknown_path_margin '
+              'of the footprint along the rest of it (off: only at a stall; see the driver core for why off)'),
     ParamSpec('unknown_path_margin', 0.01,
-              'm; while following a path, unexplained laser returns this close to the footprint somewhere on the '
-              'rest of the path (a collision ahead, not a near pass) replan the path around them at once '
-              '(negative: only at a stall)', Range(-1.0, 0.5)),
+              'm; with unknown_ahead, unexplained returns this close to the footprint somewhere on the rest of the '
+              'path are in the way', Range(0.0, 0.5)),
     ParamSpec('status_rate', 2.0, 'Hz (sim), progress updates of an active goal on /driver/status', Range(0.1, 100.0)),
     ParamSpec('lift_timeout', 5.0,
               "s (wall), how long /driver/lift waits for the simulator's /lift", Range(0.1, 120.0)),
@@ -106,6 +108,7 @@ class DriverParams:
     unknown_obstacle_range: float
     unknown_obstacle_margin: float
     unknown_obstacle_keep: float
+    unknown_ahead: bool
     unknown_path_margin: float
     status_rate: float
     lift_timeout: float

@@ -401,9 +401,10 @@ def test_an_object_not_recognized_yet_on_the_way_is_driven_around_before_the_rob
     D (D is in no World yet). Before, the driver ran into D, stalled, replanned after 6 s of pushing
     and gave up "blocked: no progress ... something the driver does not know blocks the way". Now a
     scan showing a surface on the rest of the path that no map or known object explains puts it into
-    the unknown-obstacle layer and the path is replanned around it at once."""
+    the unknown-obstacle layer and the path is replanned around it at once (with `unknown_ahead`, off
+    by default: the driver core says why)."""
     scen = load_scenario(RING4)
-    loop = make(loops, scen, known=("A",))
+    loop = make(loops, scen, known=("A",), params={"unknown_ahead": True})
     hold = compose(np.array(scen.objects[0].start), np.array(scen.objects[0].holding))
     st = loop.run_until_final(loop.goal(*hold), 120.0)
     assert st.state is GoalState.REACHED, (st, loop.rec.log[-5:])
