@@ -442,8 +442,8 @@ class DriverCore:
         before. The ring tests switch it on.
         """
         act = self.active
-        if (not self.cfg.unknown_ahead or act is None or act.plan is None or act.follower is None or self.planner is None
-                or self._scan_points is None or self._scan_points[0] <= act.checked_scan_ns):
+        if (not self.cfg.unknown_ahead or act is None or act.plan is None or act.follower is None
+                or self.planner is None or self._scan_points is None or self._scan_points[0] <= act.checked_scan_ns):
             return 0
         act.checked_scan_ns = self._scan_points[0]
         if act.last_cmd is not None and act.last_cmd.phase is not Phase.FOLLOW:
