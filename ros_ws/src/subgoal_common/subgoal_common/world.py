@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from collections import OrderedDict
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from enum import Enum
 
 import numpy as np
@@ -171,6 +171,17 @@ class World:
         idx = list(indices)
         return World(self.grid, self.occupied, self.robot_radius, [self.ids[i] for i in idx], self.sizes[idx],
                      self.holdings[idx], self.config, _shared=(self.disk, [self.carry[i] for i in idx]))
+
+    def feasibility_view(self) -> World:
+        """The same world answering feasibility only (`PlannerConfig.paths` off: the connectivity
+        floods, no path, length 0), sharing the C-spaces and the mask cache: a cheap, exact yes or no
+        for a transfer (a planner's blocker tests)."""
+        view = World(self.grid, self.occupied, self.robot_radius, self.ids, self.sizes, self.holdings,
+                     replace(self.config, paths=False), _shared=(self.disk, self.carry))
+        view._mask_cache = self._mask_cache  # masks do not depend on `paths`
+        view._placeable = self._placeable
+        view.mask_cache_size = self.mask_cache_size
+        return view
 
     @property
     def n_objects(self) -> int:

@@ -14,6 +14,8 @@ from subgoal_planner.core.planner import (
     PlannerSettings,
     PlanStatus,
     TransferCache,
+    _FirstPlan,
+    _overlaps_many,
     candidate_set,
     plan_rearrangement,
 )
@@ -199,3 +201,114 @@ def test_bad_settings_are_a_typed_no_plan() -> None:
     plan = plan_rearrangement(w, start, robot, goal, PlannerSettings(spacing=-1.0))
     assert plan.status is PlanStatus.NO_PLAN and plan.reason is NoPlanReason.BAD_INPUT
     assert "spacing" in plan.detail
+
+
+# --- the greedy first plan (`_FirstPlan`) ------------------------------------------------------------
+
+# B stands in the mouth of a dead-end alcove (0.5 m wide: nothing passes it) and A's goal lies at its
+# far end; B's goal is out in the open, where it is in nobody's way
+ALCOVE = """
+name: alcove_blocker
+field: {width: 2.5, height: 1.5}
+cell: 0.05
+robot: {radius: 0.1, start: [0.2, 0.2, 0.0]}
+obstacles:
+  - {x: 1.4, y: 1.0, width: 1.1, height: 0.05}
+  - {x: 1.4, y: 0.45, width: 1.1, height: 0.05}
+objects:
+  - {id: A, size: [0.2, 0.2], start: [0.6, 1.25, 0.0], goal: [2.25, 0.75, 0.0], holding: [-0.25, 0.0, 0.0]}
+  - {id: B, size: [0.2, 0.2], start: [1.65, 0.75, 0.0], goal: [0.6, 0.3, 0.0], holding: [-0.25, 0.0, 0.0]}
+"""
+
+# two goals one behind the other in a dead-end bay: A's (deepest) must be filled first
+BAY_TWO = """
+name: bay_two
+field: {width: 2.5, height: 1.5}
+cell: 0.05
+robot: {radius: 0.1, start: [0.2, 0.2, 0.0]}
+obstacles:
+  - {x: 1.0, y: 1.0, width: 1.5, height: 0.05}
+objects:
+  - {id: A, size: [0.2, 0.2], start: [0.6, 0.4, 0.0], goal: [2.3, 1.275, 0.0], holding: [-0.25, 0.0, 0.0]}
+  - {id: B, size: [0.2, 0.2], start: [1.4, 0.4, 0.0], goal: [1.8, 1.275, 0.0], holding: [-0.25, 0.0, 0.0]}
+"""
+
+
+def first_plan(text: str) -> tuple[World, np.ndarray, np.ndarray, np.ndarray, _FirstPlan]:
+    w, start, robot, goal = setup(text)
+    cands = candidate_set(w, start, goal, 0.25)
+    return w, start, robot, goal, _FirstPlan(TransferCache(w, cands, robot), lambda: False)
+
+
+def test_first_plan_swap_parks_one_object_then_places_both() -> None:
+    """A and B exchange places: the goal of each is occupied by the other, so the construction finds B
+    as A's blocker (B stands on A's goal), parks B on a temporary clear of both goals, and places A,
+    then B: three transfers, which is the least any plan needs; it replays under World.transfer to
+    its cost, and the exact optimum (in travel, not in transfers) is no more."""
+    w, start, robot, goal, fp = first_plan(SWAP)
+    found = fp.blockers(0, fp.cands.goal_index[0], frozenset({0}))
+    assert found is not None and found[0] == [1]
+    steps = fp.run()
+    assert steps is not None
+    assert [(i, to == fp.cands.goal_index[i]) for i, to, _ in steps] == [(1, False), (0, True), (1, True)]
+    buffer = fp.cands.poses[1][steps[0][1]]
+    for j in (0, 1):  # the buffer overlaps neither goal
+        corners = np.array([goal[j]])
+        assert not _overlaps_many(buffer[None], w.sizes[1], corners, w.sizes[j][None])[0]
+    cost = sum(c for *_, c in steps)
+    targets = [(i, fp.cands.poses[i][to]) for i, to, _ in steps]
+    assert replay(w, start[None], robot, targets) == pytest.approx(cost, abs=1e-9)
+    exact = plan_rearrangement(w, start, robot, goal, PlannerSettings(spacing=0.25, mode=Mode.EXACT))
+    assert exact.status is PlanStatus.OPTIMAL and len(exact) >= 3
+    assert exact.cost <= cost + 1e-9
+
+
+def test_first_plan_moves_the_alcove_blocker_straight_to_its_goal() -> None:
+    """B in the alcove's mouth blocks A's way in; B's goal blocks nobody, so B is parked at its goal
+    (no temporary) and then A goes in: two transfers, the optimum's count."""
+    w, start, robot, goal, fp = first_plan(ALCOVE)
+    direct = w.transfer(start, robot, 0, goal[0])
+    assert direct.status is not TransferStatus.DONE  # A cannot go in while B stands there
+    found = fp.blockers(0, fp.cands.goal_index[0], frozenset({0}))
+    assert found is not None and found[0] == [1]
+    steps = fp.run()
+    assert steps is not None
+    assert [(i, to == fp.cands.goal_index[i]) for i, to, _ in steps] == [(1, True), (0, True)]
+    cost = sum(c for *_, c in steps)
+    assert replay(w, start[None], robot, [(i, fp.cands.poses[i][to]) for i, to, _ in steps]) == pytest.approx(cost)
+    exact = plan_rearrangement(w, start, robot, goal, PlannerSettings(spacing=0.25, mode=Mode.EXACT))
+    assert exact.status is PlanStatus.OPTIMAL and len(exact) == 2
+    assert exact.cost <= cost + 1e-9
+
+
+def test_goal_dependencies_order_a_bay_deepest_first() -> None:
+    """B at its goal cuts A's way to the deeper goal, not the other way round: A goes first, and the
+    construction places A then B with no temporary."""
+    _, _, _, _, fp = first_plan(BAY_TWO)
+    assert fp.blocks == [set(), {0}]
+    assert fp.agenda() == [0, 1]
+    steps = fp.run()
+    assert steps is not None and [i for i, *_ in steps] == [0, 1]
+    assert all(to == fp.cands.goal_index[i] for i, to, _ in steps)
+
+
+def test_the_first_plan_comes_before_the_passes_and_prunes_them() -> None:
+    """With the construction on, the plan's first pass entry is the greedy one (weight 0), the first
+    plan time is recorded, and the exact result is the same optimum as with the passes alone."""
+    w, start, robot, goal = setup(SWAP)
+    on = plan_rearrangement(w, start, robot, goal, PlannerSettings(mode=Mode.EXACT))
+    off = plan_rearrangement(w, start, robot, goal, PlannerSettings(mode=Mode.EXACT, first_plan=False))
+    assert on.status is PlanStatus.OPTIMAL and off.status is PlanStatus.OPTIMAL
+    assert on.passes[0][0] == 0.0 and math.isfinite(on.first_s) and on.first_s <= on.time_s
+    assert all(w_ != 0.0 for w_, _ in off.passes)
+    assert on.cost == pytest.approx(off.cost, abs=1e-9)
+
+
+def test_construction_gives_up_where_no_plan_exists_and_the_search_says_why() -> None:
+    """In the corridor no order change is possible: the construction returns None, and the planner
+    still ends with a proof (no plan on the candidate set) and its reason."""
+    _, _, _, _, fp = first_plan(CORRIDOR)
+    assert fp.run() is None
+    w, start, robot, goal = setup(CORRIDOR)
+    plan = plan_rearrangement(w, start, robot, goal, PlannerSettings(spacing=0.25))
+    assert plan.status is PlanStatus.NO_PLAN and plan.reason in (NoPlanReason.EXHAUSTED, NoPlanReason.NO_FIRST_MOVE)

@@ -35,8 +35,8 @@ from dataclasses import dataclass, field
 from enum import Enum
 
 import numpy as np
-from subgoal_common.geometry import FloatArray, rect_corners, wrap_angle
-from subgoal_common.world import TransferStatus, World, same_config, same_configs
+from subgoal_common.geometry import FloatArray, compose, inverse, rect_corners, wrap_angle
+from subgoal_common.world import OFF_GRID, TransferStatus, World, same_config, same_configs
 
 __all__ = [
     "CandidateSet",
@@ -100,6 +100,10 @@ class PlannerSettings:
     # loaded part of the heuristic from paths among the static obstacles only (object alone): one path
     # query per candidate, far tighter than straight lines around walls
     static_heuristic: bool = True
+    # a greedy first plan (`_FirstPlan`: goal dependency order, blockers to buffers) before the A* passes;
+    # its cost prunes them. Off: the passes alone (as before issue 16's first-plan work)
+    first_plan: bool = True
+    improve_trials: int = 2000  # local search on the first plan: candidate plans costed at most
 
     def problems(self) -> list[str]:
         """What is wrong with these settings (empty when usable)."""
@@ -140,10 +144,12 @@ class Plan:
     detail: str = ""  # one line for people
     evaluations: int = 0  # World.transfer calls made (memo misses)
     expansions: int = 0
-    passes: tuple[tuple[float, float], ...] = ()  # (weight, cost of the best plan after the pass)
+    # (weight, cost of the best plan after the pass); weight 0: the greedy first plan
+    passes: tuple[tuple[float, float], ...] = ()
     time_s: float = 0.0
     candidates: int = 0  # temporary configurations per object (mean)
     holding: FloatArray | None = field(default=None, repr=False)  # (N, 3) holding offsets, for robots()
+    first_s: float = math.nan  # s from the call to the first plan found (nan: none)
 
     @property
     def ok(self) -> bool:
@@ -212,24 +218,26 @@ def lattice_temporaries(world: World, i: int, spacing: float, avoid: FloatArray 
         free = world.placeable(i, k)
         if not len(free):
             continue
-        keys = {(round(float(x) / c), round(float(y) / c)) for x, y in free}
         heading = float(wrap_angle(k * math.pi / 2))
-        for y in ys:
-            for x in xs:
-                if (round(float(x) / c), round(float(y) / c)) not in keys:
-                    continue
-                pose = np.array([x, y, heading])
-                if avoid is not None and avoid_sizes is not None and len(avoid) and _overlaps_any(
-                        pose, world.sizes[i], avoid, avoid_sizes):
-                    continue
-                key = (*_shape_key(world, i), float(x), float(y), float(k))
-                ok = memo.get(key) if memo is not None else None
-                if ok is None:
-                    ok = world.liftable(i, pose)
-                    if memo is not None:
-                        memo[key] = ok
-                if ok:
-                    out.append(pose)
+        # lattice points whose cell key (rounded x / c, y / c, as Python's round does) is a free cell's
+        gx, gy = np.meshgrid(xs, ys)
+        pts = np.column_stack([gx.ravel(), gy.ravel()])
+        span = 1 << 20
+        free_keys = np.round(free[:, 0] / c).astype(np.int64) * span + np.round(free[:, 1] / c).astype(np.int64)
+        keys = np.round(pts[:, 0] / c).astype(np.int64) * span + np.round(pts[:, 1] / c).astype(np.int64)
+        pts = pts[np.isin(keys, free_keys)]
+        grid = np.column_stack([pts, np.full(len(pts), heading)])
+        if avoid is not None and avoid_sizes is not None and len(avoid):
+            grid = grid[~_overlaps_many(grid, world.sizes[i], avoid, avoid_sizes)]
+        for pose in grid:
+            key = (*_shape_key(world, i), float(pose[0]), float(pose[1]), float(k))
+            ok = memo.get(key) if memo is not None else None
+            if ok is None:
+                ok = world.liftable(i, pose)
+                if memo is not None:
+                    memo[key] = ok
+            if ok:
+                out.append(pose)
     return np.array(out, dtype=np.float64).reshape(-1, 3)
 
 
@@ -240,12 +248,34 @@ def _shape_key(world: World, i: int) -> tuple[float, ...]:
 
 def _overlaps_any(pose: FloatArray, size: FloatArray, poses: FloatArray, sizes: FloatArray) -> bool:
     """Whether rectangle (pose, size) overlaps any of the rectangles (separating axis test)."""
-    a = rect_corners(pose[None], size).reshape(4, 2)
-    for p, s in zip(poses, sizes, strict=True):
-        b = rect_corners(p[None], s).reshape(4, 2)
-        if _sat_overlap(a, b):
-            return True
-    return False
+    return bool(_overlaps_many(np.asarray(pose, dtype=np.float64)[None], size, poses, sizes)[0])
+
+
+def _overlaps_many(poses: FloatArray, size: FloatArray, rects: FloatArray, sizes: FloatArray,
+                   eps: float = 1e-9) -> np.ndarray:
+    """Per rectangle (poses (M, 3), one size) whether it overlaps any of `rects` (E, 3) with `sizes`
+    (E, 2): the separating axis test of `_sat_overlap`, vectorised (the candidate set tests a few
+    hundred poses against every goal)."""
+    m = len(poses)
+    if not m or not len(rects):
+        return np.zeros(m, dtype=bool)
+    a = rect_corners(np.asarray(poses, dtype=np.float64), np.asarray(size, dtype=np.float64)).reshape(m, 4, 2)
+    b = rect_corners(np.asarray(rects, dtype=np.float64), np.asarray(sizes, dtype=np.float64)).reshape(-1, 4, 2)
+
+    def normals(c: FloatArray) -> FloatArray:
+        e = np.roll(c, -1, axis=-2) - c
+        return np.stack([-e[..., 1], e[..., 0]], axis=-1)
+
+    na, nb = normals(a), normals(b)
+    # axes of a: projections of a (M, 4 axes, 4 corners) and of b (M, E, 4, 4)
+    pa = np.einsum("mad,mcd->mac", na, a)
+    pb = np.einsum("mad,ecd->meac", na, b)
+    sep = ((pa.max(-1)[:, None] <= pb.min(-1) + eps) | (pb.max(-1) <= pa.min(-1)[:, None] + eps)).any(-1)
+    # axes of b
+    qb = np.einsum("ead,ecd->eac", nb, b)
+    qa = np.einsum("ead,mcd->meac", nb, a)
+    sep |= ((qa.max(-1) <= qb.min(-1)[None] + eps) | (qb.max(-1)[None] <= qa.min(-1) + eps)).any(-1)
+    return np.asarray((~sep).any(axis=1))
 
 
 def _sat_overlap(a: FloatArray, b: FloatArray, eps: float = 1e-9) -> bool:
@@ -304,7 +334,7 @@ def parking_subsets(world: World, cands: CandidateSet, start: FloatArray, goal: 
         others = [j for j in range(n) if j != i]
         rects = np.concatenate([start[others], goal[others]]) if others else np.zeros((0, 3))
         sizes = np.concatenate([world.sizes[others], world.sizes[others]]) + margin if others else np.zeros((0, 2))
-        clear = np.array([not _overlaps_any(poses[t], world.sizes[i], rects, sizes) for t in temps], dtype=bool)
+        clear = ~_overlaps_many(poses[temps], world.sizes[i], rects, sizes)
         gh = holds[cands.goal_index[i]]
         detour = np.hypot(*(holds[temps] - holds[0][None]).T) + np.hypot(*(holds[temps] - gh[None]).T)
         order = temps[np.lexsort((detour, ~clear))]
@@ -586,6 +616,368 @@ class _Search:
         return _Pass(None, math.inf, lb_open, not math.isfinite(lb_open), expansions, False)
 
 
+# --- the first plan ---------------------------------------------------------------------------------
+
+Step = tuple[int, int, float]  # (object, target candidate index, cost)
+# the room a transfer needs, as disks: centres (P, 2) and radii (P,) (the robot along its paths, sample
+# points of the carried object)
+Corridor = tuple[FloatArray, FloatArray]
+
+
+class _FirstPlan:
+    """A first feasible plan, built greedily (after TRLB-style tabletop rearrangement planners): the
+    objects go to their goals in the order of the goal dependency graph (i before j when j at its
+    goal blocks i's way to its own); a transfer that is infeasible is made feasible by moving its
+    blockers (the fewest objects whose removal makes it feasible, found by feasibility-only path
+    queries) to buffers from the candidate set (cheap, off the pending transfer's path, off the
+    others' holding poses), recursively when a blocker is itself blocked. Every transfer is costed
+    and checked by the shared `TransferCache`, so the plan replays exactly under `World.transfer`.
+    Not complete: when it gets stuck it returns None and the A* passes remain."""
+
+    def __init__(self, cache: TransferCache, out_of_budget: Callable[[], bool], max_depth: int | None = None,
+                 buffer_tries: int = 4) -> None:
+        self.cache = cache
+        self.world = cache.world
+        self.feas = cache.world.feasibility_view()
+        self.cands = cache.cands
+        self.n = len(self.cands.poses)
+        self.out_of_budget = out_of_budget
+        self.max_depth = self.n + 1 if max_depth is None else max_depth
+        self.buffer_tries = buffer_tries
+        self.idx = [0] * self.n
+        self.last = -1
+        self.steps: list[Step] = []
+        self.failed: set[tuple[int, int]] = set()  # (object, buffer) whose transfer could not be made feasible
+        gi = self.cands.goal_index
+        self.goal_pose = np.array([self.cands.poses[i][gi[i]] for i in range(self.n)]).reshape(-1, 3)
+        self.goal_hold = np.array([self.cands.holds[i][gi[i]] for i in range(self.n)]).reshape(-1, 2)
+        self.half_diag = np.hypot(self.world.sizes[:, 0], self.world.sizes[:, 1]) / 2.0
+        self.margin = self.world.clearance + self.world.grid.cell
+        self.blocks = self._goal_dependencies()
+
+    # state ------------------------------------------------------------------------------------------
+    def state(self) -> FloatArray:
+        return self.cache.state(tuple(self.idx))
+
+    def robot(self) -> FloatArray:
+        return np.asarray(self.cache.robot_at(tuple(self.idx), self.last), dtype=np.float64)
+
+    def placed(self, i: int) -> bool:
+        return self.idx[i] == self.cands.goal_index[i]
+
+    def do(self, i: int, to: int) -> bool:
+        """Carry i to its candidate `to` if that transfer is feasible now (costed by the cache)."""
+        c = self.cache.cost(tuple(self.idx), self.last, i, to)
+        if c is None:
+            return False
+        self.steps.append((i, to, c))
+        self.idx[i] = to
+        self.last = i
+        return True
+
+    def feasible(self, state: FloatArray, robot: FloatArray, i: int, target: FloatArray) -> bool:
+        self.cache.evaluations += 1
+        return self.feas.transfer(state, robot, i, target).status is TransferStatus.DONE
+
+    # the goal dependency graph --------------------------------------------------------------------
+    def _goal_dependencies(self) -> list[set[int]]:
+        """blocks[i]: the objects j whose loaded way from their start to their goal is cut when i
+        stands at its goal (every other object removed): j goes to its goal before i."""
+        n = self.n
+        out: list[set[int]] = [set() for _ in range(n)]
+        start = np.array([p[0] for p in self.cands.poses]).reshape(-1, 3)
+        for j in range(n):
+            if self.placed(j):
+                continue
+            hold_j = self.world.holding_pose(j, start[j])
+            dest_j = self.world.holding_pose(j, self.goal_pose[j])
+            for i in range(n):
+                if i == j or _overlaps_any(self.goal_pose[i], self.world.sizes[i], start[j][None],
+                                           self.world.sizes[j][None]):
+                    continue
+                state = np.full((n, 3), OFF_GRID)
+                state[:, 2] = 0.0
+                state[i] = self.goal_pose[i]
+                state[j] = start[j]
+                self.cache.evaluations += 1
+                if not self.feas.plan_carry(j, hold_j, dest_j, state).ok:
+                    out[i].add(j)
+        return out
+
+    def agenda(self) -> list[int]:
+        """Misplaced objects, those whose goal blocks no misplaced object first (then by how many
+        misplaced objects their goal blocks, then by index)."""
+        mis = [i for i in range(self.n) if not self.placed(i)]
+        return sorted(mis, key=lambda i: (sum(not self.placed(j) for j in self.blocks[i]), i))
+
+    # the construction -----------------------------------------------------------------------------
+    def run(self) -> list[Step] | None:
+        guard = 0
+        while not all(self.placed(i) for i in range(self.n)):
+            guard += 1
+            if guard > 4 * self.n + 8 or self.out_of_budget():
+                return None
+            for i in self.agenda():
+                if self.achieve(i, self.cands.goal_index[i], 0, frozenset(), []):
+                    break
+            else:
+                return None
+        return self.compact()
+
+    def achieve(self, i: int, to: int, depth: int, protect: frozenset[int],
+                corridors: list[Corridor]) -> bool:
+        """Carry i to candidate `to`, first moving aside what blocks it (not the `protect`ed objects)."""
+        for _ in range(3):
+            if self.do(i, to):
+                return True
+            if depth >= self.max_depth or self.out_of_budget():
+                return False
+            found = self.blockers(i, to, protect | {i})
+            if found is None:
+                return False
+            blockers, mine = found
+            for k in blockers:
+                if not self.park(k, depth + 1, protect | {i}, [*corridors, *mine]):
+                    return False
+        return self.do(i, to)
+
+    def _near(self, poses: FloatArray, k: int, corridors: Sequence[Corridor]) -> np.ndarray:
+        """Per pose (M, 3) whether object k there stands in any corridor: within the clearance of one
+        of its disks (the robot along the paths, sample points of the carried object)."""
+        poses = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
+        out = np.zeros(len(poses), dtype=bool)
+        half = self.world.sizes[k] / 2.0
+        c, s = np.cos(poses[:, 2]), np.sin(poses[:, 2])
+        for pts, radius in corridors:
+            if not len(pts):
+                continue
+            d = pts[None, :, :] - poses[:, None, :2]  # (M, P, 2)
+            u = np.abs(d[..., 0] * c[:, None] + d[..., 1] * s[:, None]) - half[0]
+            v = np.abs(-d[..., 0] * s[:, None] + d[..., 1] * c[:, None]) - half[1]
+            dist = np.hypot(np.maximum(u, 0.0), np.maximum(v, 0.0))
+            out |= (dist < radius[None] + self.margin).any(axis=1)
+        return out
+
+    def _corridor(self, i: int, empty: FloatArray | None, loaded: FloatArray | None) -> Corridor:
+        """The disks of a transfer of i along these (unsmoothed, cell by cell) paths, every second
+        point: the robot's, and on the loaded path 9 sample points of the carried object (corners,
+        edge midpoints, centre) with half their spacing as radius. Of the empty path only the last
+        half metre counts: after a blocker is parked the robot starts from somewhere else, but it still
+        has to come to i's holding pose."""
+        r = self.world.robot_radius
+        centres: list[FloatArray] = []
+        radii: list[FloatArray] = []
+        if empty is not None:
+            empty = empty[-max(2, int(round(0.5 / self.world.grid.cell))):]
+        for path in (empty, loaded):
+            if path is not None and len(path):
+                pts = np.asarray(path, dtype=np.float64)[::2, :2]
+                centres.append(pts)
+                radii.append(np.full(len(pts), r))
+        if loaded is not None and len(loaded):
+            hx, hy = self.world.sizes[i] / 2.0
+            local = np.array([[a, b, 0.0] for a in (-hx, 0.0, hx) for b in (-hy, 0.0, hy)])
+            objs = compose(np.asarray(loaded, dtype=np.float64)[::2], inverse(self.world.holdings[i]))
+            pts = compose(np.repeat(objs, len(local), axis=0), np.tile(local, (len(objs), 1)))[:, :2]
+            centres.append(pts)
+            radii.append(np.full(len(pts), max(hx, hy) / 2.0))
+        if not centres:
+            return np.zeros((0, 2)), np.zeros(0)
+        return np.concatenate(centres), np.concatenate(radii)
+
+    def blockers(self, i: int, to: int, protect: frozenset[int]
+                 ) -> tuple[list[int], list[Corridor]] | None:
+        """The fewest objects (not protected) whose removal makes carrying i to `to` feasible, and the
+        paths of that transfer without them (corridors to keep clear); None if removing all fails."""
+        state, robot = self.state(), self.robot()
+        target = self.cands.poses[i][to]
+        movable = [k for k in range(self.n) if k not in protect]
+        tiers = [[k for k in movable if not self.placed(k)], movable]
+        for tier in tiers if tiers[0] != tiers[1] else tiers[:1]:
+            if not tier:
+                continue
+            removed = state.copy()
+            removed[tier] = (OFF_GRID, OFF_GRID, 0.0)
+            if not self.feasible(removed, robot, i, target):
+                continue
+            self.cache.evaluations += 2
+            hold = self.world.holding_pose(i, state[i])
+            empty = self.world.plan_empty(robot, hold, removed, smooth=False)
+            loaded = self.world.plan_carry(i, hold, self.world.holding_pose(i, target), removed, smooth=False)
+            mine = [self._corridor(i, empty.poses if empty.ok else None, loaded.poses if loaded.ok else None)]
+            out = list(tier)
+            near = [k for k in tier if self._near(state[k], k, mine)[0]]
+            far = [k for k in tier if k not in near]
+            if far:  # those off the paths most likely block nothing: back all at once
+                trial = removed.copy()
+                trial[far] = state[far]
+                if self.feasible(trial, robot, i, target):
+                    removed = trial
+                    out = near
+            # then one at a time, the farthest from the robot first (the nearest are moved first anyway)
+            for k in sorted(out, key=lambda k: -float(np.hypot(*(state[k][:2] - robot[:2])))):
+                if len(out) == 1:
+                    break
+                trial = removed.copy()
+                trial[k] = state[k]
+                if self.feasible(trial, robot, i, target):
+                    removed = trial
+                    out = [x for x in out if x != k]
+            # the nearest to the robot moved first
+            out.sort(key=lambda k: float(np.hypot(*(state[k][:2] - robot[:2]))))
+            return out, mine
+        return None
+
+    def park(self, k: int, depth: int, protect: frozenset[int], corridors: list[Corridor]) -> bool:
+        """Move blocker k to a buffer: its goal when that blocks no misplaced object, else the
+        cheapest temporaries off the corridors, off the other objects, their holding poses and goals."""
+        state, robot = self.state(), self.robot()
+        poses, holds = self.cands.poses[k], self.cands.holds[k]
+        cur = self.idx[k]
+        others = [j for j in range(self.n) if j != k]
+        size = self.world.sizes[k]
+        ts = np.array([t for t in range(len(poses)) if t != cur and (k, t) not in self.failed], dtype=np.int64)
+        if not len(ts):
+            return False
+        # straight-line travel: to k, to the buffer, and later from the buffer to k's goal
+        cost = (float(np.hypot(*(holds[cur] - robot[:2]))) + np.hypot(*(holds[ts] - holds[cur][None]).T)
+                + np.hypot(*(holds[ts] - self.goal_hold[k][None]).T))
+        ok = ~_overlaps_many(poses[ts], size, state[others], self.world.sizes[others])
+        # other objects' holding poses (now and at their goals) under the buffer: heavy penalty
+        pts = np.concatenate([np.array([self.world.holding_pose(j, state[j])[:2] for j in others]).reshape(-1, 2),
+                              self.goal_hold[[j for j in others if not self.placed(j)]].reshape(-1, 2)])
+        grow = size + 2.0 * (self.world.robot_radius + self.margin)
+        penalty = np.zeros(len(ts))
+        if len(pts):
+            dots = np.column_stack([pts, np.zeros(len(pts))])
+            penalty += 10.0 * _overlaps_many(poses[ts], grow, dots, np.full((len(dots), 2), 1e-3))
+        # another object's goal footprint (only when avoid_goals is off can a temporary overlap one), or
+        # the buffer's own holding pose next to one (k could not be lifted there once that object is placed)
+        mis = [j for j in others if not self.placed(j)]
+        if mis:
+            penalty += 10.0 * _overlaps_many(poses[ts], size, self.goal_pose[mis], self.world.sizes[mis])
+            reach = 2.0 * (self.world.robot_radius + self.margin)
+            dots = np.column_stack([holds[ts], np.zeros(len(ts))])
+            penalty += 10.0 * _overlaps_many(dots, np.array([reach, reach]), self.goal_pose[mis],
+                                             self.world.sizes[mis])
+        gi = self.cands.goal_index[k]
+        goal_ok = all(self.placed(j) for j in self.blocks[k])
+        score = cost + penalty - np.where((ts == gi) & goal_ok, 1e3, 0.0)
+        score[(ts == gi) & ~goal_ok] += 1e3
+        # in a corridor of a pending transfer (it would block it again): tried after all others
+        score += 1e4 * self._near(poses[ts], k, corridors)
+        for m in np.argsort(score, kind="stable"):
+            if not ok[m]:
+                continue
+            t = int(ts[m])
+            if self.achieve(k, t, depth, protect, corridors):
+                return True
+            self.failed.add((k, t))
+            if self.out_of_budget():
+                return False
+            # at most `buffer_tries` attempts per parking
+            if sum(1 for kk, _ in self.failed if kk == k) >= self.buffer_tries * (depth + 1):
+                return False
+        return False
+
+    def compact(self) -> list[Step]:
+        """The plan with consecutive moves of one object merged into one (or dropped when the object
+        ends where it was) wherever the shorter plan is feasible and cheaper."""
+        steps = list(self.steps)
+        changed = True
+        while changed:
+            changed = False
+            for t in range(len(steps) - 1):
+                i = steps[t][0]
+                if steps[t + 1][0] != i:
+                    continue
+                before = self._config_before(steps, t, i)
+                final = steps[t + 1][1]
+                trial = steps[:t] + ([] if final == before else [(i, final, 0.0)]) + steps[t + 2:]
+                got = self.recost(trial)
+                if got is not None and sum(c for *_, c in got) < sum(c for *_, c in steps) - 1e-12:
+                    steps, changed = got, True
+                    break
+        return steps
+
+    def improve(self, steps: list[Step], max_trials: int) -> list[Step]:
+        """Local search on a plan (first improvement, every candidate plan costed again by `recost`):
+        for two moves of one object, go straight to the later target at the first move, or skip the
+        first move; another buffer for a temporary move (the few cheapest by straight lines, goal leg
+        included); two neighbouring moves of different objects swapped. Until no move helps, the
+        budget runs out or `max_trials` plans were costed."""
+        best = list(steps)
+        best_cost = sum(c for *_, c in best)
+        trials = 0
+
+        def neighbours(plan: list[Step]) -> list[list[Step]]:
+            out: list[list[Step]] = []
+            T = len(plan)
+            for s1 in range(T):
+                k, to1, _ = plan[s1]
+                nxt = next((u for u in range(s1 + 1, T) if plan[u][0] == k), None)
+                if nxt is not None:
+                    to2 = plan[nxt][1]
+                    out.append([*plan[:s1], (k, to2, 0.0), *plan[s1 + 1:nxt], *plan[nxt + 1:]])
+                    if s1 > 0:
+                        out.append(plan[:s1] + plan[s1 + 1:])
+            for s1 in range(T):
+                k, to1, _ = plan[s1]
+                if to1 == self.cands.goal_index[k]:
+                    continue
+                holds = self.cands.holds[k]
+                before = self._config_before(plan, s1, k)
+                ts = np.array([t for t in range(len(holds)) if t not in (to1, before)], dtype=np.int64)
+                if not len(ts):
+                    continue
+                score = (np.hypot(*(holds[ts] - holds[before][None]).T)
+                         + np.hypot(*(holds[ts] - self.goal_hold[k][None]).T))
+                for t in ts[np.argsort(score, kind="stable")[:3]]:
+                    out.append([*plan[:s1], (k, int(t), 0.0), *plan[s1 + 1:]])
+            for s1 in range(T - 1):
+                if plan[s1][0] != plan[s1 + 1][0]:
+                    out.append([*plan[:s1], plan[s1 + 1], plan[s1], *plan[s1 + 2:]])
+            return out
+
+        improved = True
+        while improved:
+            improved = False
+            for cand in neighbours(best):
+                if trials >= max_trials or self.out_of_budget():
+                    return best
+                trials += 1
+                got = self.recost(cand)
+                if got is None:
+                    continue
+                c = sum(x for *_, x in got)
+                if c < best_cost - 1e-9:
+                    best, best_cost, improved = got, c, True
+                    break
+        return best
+
+    @staticmethod
+    def _config_before(steps: Sequence[Step], t: int, i: int) -> int:
+        """Object i's candidate index before step t."""
+        for j in range(t - 1, -1, -1):
+            if steps[j][0] == i:
+                return steps[j][1]
+        return 0
+
+    def recost(self, steps: Sequence[Step]) -> list[Step] | None:
+        """The steps costed again from the start (memoised); None if one is infeasible."""
+        idx, last = tuple(0 for _ in range(self.n)), -1
+        out: list[Step] = []
+        for i, to, _ in steps:
+            if to == idx[i]:
+                return None
+            c = self.cache.cost(idx, last, i, to)
+            if c is None:
+                return None
+            out.append((i, to, c))
+            idx, last = (*idx[:i], to, *idx[i + 1:]), i
+        return out
+
+
 def _quick_no_plan(world: World, start: FloatArray, robot: FloatArray, goal: FloatArray,
                    cands: CandidateSet) -> tuple[NoPlanReason, str] | None:
     """Certificates of infeasibility that take a few path queries."""
@@ -652,11 +1044,22 @@ def plan_rearrangement(world: World, start: FloatArray, robot: FloatArray, goal:
         return cache.evaluations >= settings.max_evaluations or clock() > deadline
 
     try:
-        search = _Search(cache, settings, out_of_budget)
         best: list[tuple[int, int, float]] | None = None
         best_cost = math.inf
-        lower = search.h(tuple(0 for _ in range(n)), -1)
         passes: list[tuple[float, float]] = []
+        first_s = math.nan
+        if settings.first_plan:
+            first = _FirstPlan(cache, out_of_budget)
+            best = first.run()
+            if best is not None:
+                best_cost = sum(c for *_, c in best)
+                first_s = clock() - t0
+                passes.append((0.0, best_cost))
+                best = first.improve(best, settings.improve_trials)
+                best_cost = sum(c for *_, c in best)
+                passes.append((0.0, best_cost))
+        search = _Search(cache, settings, out_of_budget)
+        lower = search.h(tuple(0 for _ in range(n)), -1)
         expansions = 0
         optimal = False
         exhausted = False
@@ -667,6 +1070,8 @@ def plan_rearrangement(world: World, start: FloatArray, robot: FloatArray, goal:
             expansions += res.expansions
             if res.path is not None:
                 best, best_cost = res.path, res.cost
+                if math.isnan(first_s):
+                    first_s = clock() - t0
             passes.append((w, best_cost))
             if allowed is None and w == 1.0:
                 lower = max(lower, min(res.lower_bound, best_cost))
@@ -697,4 +1102,4 @@ def plan_rearrangement(world: World, start: FloatArray, robot: FloatArray, goal:
     steps = tuple(PlanStep(i, cands.poses[i][to].copy(), c, to != cands.goal_index[i]) for i, to, c in best)
     return Plan(PlanStatus.OPTIMAL if optimal else PlanStatus.FEASIBLE, start, robot, goal, steps, best_cost,
                 best_cost if optimal else min(lower, best_cost), NoPlanReason.NONE, "", cache.evaluations,
-                expansions, tuple(passes), elapsed, int(cands.temporaries), world.holdings)
+                expansions, tuple(passes), elapsed, int(cands.temporaries), world.holdings, first_s)
