@@ -3,6 +3,7 @@
     .venv/bin/python benchmarks/bench_planner.py ratio --states 100     # planned / optimal, paper3 + field3
     .venv/bin/python benchmarks/bench_planner.py table2                 # paper3 100 trials, both series sources
     .venv/bin/python benchmarks/bench_planner.py scale --scenario bay10 # planning time, one core
+    .venv/bin/python benchmarks/bench_planner.py first --budget 2       # every suite scenario: first plan
 
 Run under the heavy lock (`flock /tmp/heavy.lock ...`). `--json` writes the numbers, `--png` a picture.
 """
@@ -23,7 +24,7 @@ for _pkg in sorted((ROOT / "ros_ws" / "src").iterdir()):  # the packages' source
     if (_pkg / _pkg.name).is_dir():
         sys.path.insert(0, str(_pkg))
 
-from subgoal_common.scenario import load_scenario  # noqa: E402
+from subgoal_common.scenario import builtin_names, load_scenario  # noqa: E402
 from subgoal_common.world import World  # noqa: E402
 from subgoal_planner.core.experiment import ALL_CONDITIONS, ExperimentConfig, run_experiment, summary  # noqa: E402
 from subgoal_planner.core.library import fresh_initial_states  # noqa: E402
@@ -128,14 +129,36 @@ def bench_scale(scenario: str, budget: float) -> dict[str, Any]:
             "evaluations": p.evaluations, "passes": p.passes, "summary": p.summary()}
 
 
+def bench_first(scenarios: list[str], budget: float) -> dict[str, Any]:
+    """Per scenario, from its start (anytime, `budget` s on one core): when the first plan came, its
+    cost, and the plan at the end of the budget (the candidate set is part of the time)."""
+    out: dict[str, Any] = {}
+    for name in scenarios:
+        scen = load_scenario(name)
+        world = World.from_scenario(scen)
+        t0 = time.perf_counter()
+        p = plan_rearrangement(world, scen.start_state(), np.array(scen.robot_start), scen.goal_state(),
+                               PlannerSettings(mode=Mode.ANYTIME, time_budget=budget, max_evaluations=10**7))
+        wall = time.perf_counter() - t0
+        out[name] = {"objects": world.n_objects, "status": p.status.value,
+                     "first_s": round(p.first_s, 2) if math.isfinite(p.first_s) else None,
+                     "first_m": round(p.passes[0][1], 2) if p.passes else None,
+                     "cost_m": round(p.cost, 2) if p.ok else None, "lower_bound_m": round(p.lower_bound, 2),
+                     "transfers": len(p), "temporaries": sum(s.temporary for s in p.steps),
+                     "plan_s": round(wall, 2), "evaluations": p.evaluations}
+        print(f"{name}: {out[name]}", file=sys.stderr, flush=True)
+    return out
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("what", choices=["ratio", "table2", "scale"])
+    ap.add_argument("what", choices=["ratio", "table2", "scale", "first"])
     ap.add_argument("--states", type=int, default=100)
     ap.add_argument("--trials", type=int, default=100)
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--scenarios", default="paper3,field3")
     ap.add_argument("--scenario", default="bay10")
+    ap.add_argument("--suite", default="all", help="first: scenarios (comma-separated, or all of the suite)")
     ap.add_argument("--budget", type=float, default=20.0, help="s, scale: the anytime budget")
     ap.add_argument("--planned-evals", type=int, default=20_000)
     ap.add_argument("--exact-evals", type=int, default=100_000)
@@ -147,6 +170,9 @@ def main() -> int:
         doc = bench_ratio(ns.scenarios.split(","), ns.states, ns.seed, ns.planned_evals, ns.exact_evals, ns.png,
                           ns.stop_after_s)
         show = {k: {kk: vv for kk, vv in v.items() if kk != "rows"} for k, v in doc.items()}
+    elif ns.what == "first":
+        names = builtin_names() if ns.suite == "all" else ns.suite.split(",")
+        doc = show = bench_first(names, ns.budget)
     elif ns.what == "table2":
         doc = show = bench_table2(ns.trials, ns.seed)
     else:
