@@ -647,7 +647,6 @@ class _FirstPlan:
         self.idx = [0] * self.n
         self.last = -1
         self.steps: list[Step] = []
-        self.failed: set[tuple[int, int]] = set()  # (object, buffer) whose transfer could not be made feasible
         gi = self.cands.goal_index
         self.goal_pose = np.array([self.cands.poses[i][gi[i]] for i in range(self.n)]).reshape(-1, 3)
         self.goal_hold = np.array([self.cands.holds[i][gi[i]] for i in range(self.n)]).reshape(-1, 2)
@@ -681,26 +680,36 @@ class _FirstPlan:
 
     # the goal dependency graph --------------------------------------------------------------------
     def _goal_dependencies(self) -> list[set[int]]:
-        """blocks[i]: the objects j whose loaded way from their start to their goal is cut when i
-        stands at its goal (every other object removed): j goes to its goal before i."""
+        """blocks[i]: the objects j whose loaded way to their goal is cut when i stands at its goal
+        (every other object removed): j goes to its goal before i. j's way starts at its start, or,
+        where that overlaps i's goal or is j's goal already, at j's temporary nearest to its start
+        that does not overlap i's goal (a reference in the open)."""
         n = self.n
         out: list[set[int]] = [set() for _ in range(n)]
-        start = np.array([p[0] for p in self.cands.poses]).reshape(-1, 3)
+        sizes = self.world.sizes
         for j in range(n):
-            if self.placed(j):
-                continue
-            hold_j = self.world.holding_pose(j, start[j])
+            poses = self.cands.poses[j]
             dest_j = self.world.holding_pose(j, self.goal_pose[j])
+            temps = np.arange(len(poses))
+            temps = temps[(temps != 0) & (temps != self.cands.goal_index[j])]
+            near_first = temps[np.argsort(np.hypot(*(poses[temps, :2] - poses[0, :2][None]).T), kind="stable")]
             for i in range(n):
-                if i == j or _overlaps_any(self.goal_pose[i], self.world.sizes[i], start[j][None],
-                                           self.world.sizes[j][None]):
+                if i == j:
                     continue
+                ref: int | None = 0 if not self.placed(j) else None
+                if ref is not None and _overlaps_any(self.goal_pose[i], sizes[i], poses[0][None], sizes[j][None]):
+                    ref = None
+                if ref is None:
+                    clear = ~_overlaps_many(poses[near_first], sizes[j], self.goal_pose[i][None], sizes[i][None])
+                    if not clear.any():
+                        continue
+                    ref = int(near_first[int(np.argmax(clear))])
                 state = np.full((n, 3), OFF_GRID)
                 state[:, 2] = 0.0
                 state[i] = self.goal_pose[i]
-                state[j] = start[j]
+                state[j] = poses[ref]
                 self.cache.evaluations += 1
-                if not self.feas.plan_carry(j, hold_j, dest_j, state).ok:
+                if not self.feas.plan_carry(j, self.world.holding_pose(j, poses[ref]), dest_j, state).ok:
                     out[i].add(j)
         return out
 
@@ -717,8 +726,14 @@ class _FirstPlan:
             guard += 1
             if guard > 4 * self.n + 8 or self.out_of_budget():
                 return None
-            for i in self.agenda():
+            agenda = self.agenda()
+            for i in agenda:
                 if self.achieve(i, self.cands.goal_index[i], 0, frozenset(), []):
+                    break
+                # its blockers may need i itself out of the way (objects one behind the other in a
+                # dead end): park i, then try again
+                if i == agenda[0] and self.park(i, 1, frozenset(), []) and self.achieve(
+                        i, self.cands.goal_index[i], 0, frozenset(), []):
                     break
             else:
                 return None
@@ -836,7 +851,7 @@ class _FirstPlan:
         cur = self.idx[k]
         others = [j for j in range(self.n) if j != k]
         size = self.world.sizes[k]
-        ts = np.array([t for t in range(len(poses)) if t != cur and (k, t) not in self.failed], dtype=np.int64)
+        ts = np.array([t for t in range(len(poses)) if t != cur], dtype=np.int64)
         if not len(ts):
             return False
         # straight-line travel: to k, to the buffer, and later from the buffer to k's goal
@@ -866,17 +881,15 @@ class _FirstPlan:
         score[(ts == gi) & ~goal_ok] += 1e3
         # in a corridor of a pending transfer (it would block it again): tried after all others
         score += 1e4 * self._near(poses[ts], k, corridors)
+        tries = 0
         for m in np.argsort(score, kind="stable"):
             if not ok[m]:
                 continue
-            t = int(ts[m])
-            if self.achieve(k, t, depth, protect, corridors):
+            if self.achieve(k, int(ts[m]), depth, protect, corridors):
                 return True
-            self.failed.add((k, t))
-            if self.out_of_budget():
-                return False
-            # at most `buffer_tries` attempts per parking
-            if sum(1 for kk, _ in self.failed if kk == k) >= self.buffer_tries * (depth + 1):
+            tries += 1
+            # at most `buffer_tries` buffers per parking
+            if tries >= self.buffer_tries or self.out_of_budget():
                 return False
         return False
 
