@@ -3,7 +3,7 @@
     .venv/bin/python benchmarks/bench_planner.py ratio --states 100     # planned / optimal, paper3 + field3
     .venv/bin/python benchmarks/bench_planner.py table2                 # paper3 100 trials, both series sources
     .venv/bin/python benchmarks/bench_planner.py scale --scenario bay10 # planning time, one core
-    .venv/bin/python benchmarks/bench_planner.py first --budget 2       # every suite scenario: first plan
+    .venv/bin/python benchmarks/bench_planner.py first --budgets 2,20   # every suite scenario: first plan
 
 Run under the heavy lock (`flock /tmp/heavy.lock ...`). `--json` writes the numbers, `--png` a picture.
 """
@@ -129,24 +129,26 @@ def bench_scale(scenario: str, budget: float) -> dict[str, Any]:
             "evaluations": p.evaluations, "passes": p.passes, "summary": p.summary()}
 
 
-def bench_first(scenarios: list[str], budget: float) -> dict[str, Any]:
-    """Per scenario, from its start (anytime, `budget` s on one core): when the first plan came, its
-    cost, and the plan at the end of the budget (the candidate set is part of the time)."""
+def bench_first(scenarios: list[str], budgets: list[float]) -> dict[str, Any]:
+    """Per scenario and budget, from its start (anytime, `budget` s on one core): when the first plan
+    came, its cost, and the plan at the end of the budget (the candidate set is part of the time)."""
     out: dict[str, Any] = {}
     for name in scenarios:
         scen = load_scenario(name)
         world = World.from_scenario(scen)
-        t0 = time.perf_counter()
-        p = plan_rearrangement(world, scen.start_state(), np.array(scen.robot_start), scen.goal_state(),
-                               PlannerSettings(mode=Mode.ANYTIME, time_budget=budget, max_evaluations=10**7))
-        wall = time.perf_counter() - t0
-        out[name] = {"objects": world.n_objects, "status": p.status.value,
-                     "first_s": round(p.first_s, 2) if math.isfinite(p.first_s) else None,
-                     "first_m": round(p.passes[0][1], 2) if p.passes else None,
-                     "cost_m": round(p.cost, 2) if p.ok else None, "lower_bound_m": round(p.lower_bound, 2),
-                     "transfers": len(p), "temporaries": sum(s.temporary for s in p.steps),
-                     "plan_s": round(wall, 2), "evaluations": p.evaluations}
-        print(f"{name}: {out[name]}", file=sys.stderr, flush=True)
+        for budget in budgets:
+            t0 = time.perf_counter()
+            p = plan_rearrangement(world, scen.start_state(), np.array(scen.robot_start), scen.goal_state(),
+                                   PlannerSettings(mode=Mode.ANYTIME, time_budget=budget, max_evaluations=10**7))
+            wall = time.perf_counter() - t0
+            key = f"{name}@{budget:g}s"
+            out[key] = {"objects": world.n_objects, "budget_s": budget, "status": p.status.value,
+                        "first_s": round(p.first_s, 2) if math.isfinite(p.first_s) else None,
+                        "first_m": round(p.passes[0][1], 2) if p.passes else None,
+                        "cost_m": round(p.cost, 2) if p.ok else None, "lower_bound_m": round(p.lower_bound, 2),
+                        "transfers": len(p), "temporaries": sum(s.temporary for s in p.steps),
+                        "plan_s": round(wall, 2), "evaluations": p.evaluations}
+            print(f"{key}: {out[key]}", file=sys.stderr, flush=True)
     return out
 
 
@@ -160,6 +162,7 @@ def main() -> int:
     ap.add_argument("--scenario", default="bay10")
     ap.add_argument("--suite", default="all", help="first: scenarios (comma-separated, or all of the suite)")
     ap.add_argument("--budget", type=float, default=20.0, help="s, scale: the anytime budget")
+    ap.add_argument("--budgets", default="2,20", help="s, first: the anytime budgets (comma-separated)")
     ap.add_argument("--planned-evals", type=int, default=20_000)
     ap.add_argument("--exact-evals", type=int, default=100_000)
     ap.add_argument("--stop-after-s", type=float, default=math.inf, help="ratio: start no state after this")
@@ -172,7 +175,7 @@ def main() -> int:
         show = {k: {kk: vv for kk, vv in v.items() if kk != "rows"} for k, v in doc.items()}
     elif ns.what == "first":
         names = builtin_names() if ns.suite == "all" else ns.suite.split(",")
-        doc = show = bench_first(names, ns.budget)
+        doc = show = bench_first(names, [float(b) for b in ns.budgets.split(",")])
     elif ns.what == "table2":
         doc = show = bench_table2(ns.trials, ns.seed)
     else:

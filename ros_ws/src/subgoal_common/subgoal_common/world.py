@@ -153,7 +153,7 @@ class World:
             _shared = (pool.disk, [pool.carry(s, h) for s, h in zip(self.sizes, self.holdings, strict=True)])
         self.disk, self.carry = _shared
         self._mask_cache: OrderedDict[tuple[int, bytes], tuple[BoolArray, BoolArray]] = OrderedDict()
-        self._placeable: dict[tuple[int, int], FloatArray] = {}
+        self._placeable: dict[tuple[float, float, int], FloatArray] = {}
         self.queries = 0
         self.mask_cache_size = 16  # states whose masks are kept (a search over many states may raise it)
 
@@ -485,8 +485,8 @@ class World:
     def placeable(self, i: int, heading_index: int) -> FloatArray:
         """Cell centres (M, 2) where object i at heading heading_index * pi/2 lies inside the field
         clear of static obstacles: the free space random temporary configurations are drawn from."""
-        key = (i, heading_index % 4)
-        hit = self._placeable.get(key)
+        key = (round(float(self.sizes[i][0]), 9), round(float(self.sizes[i][1]), 9), heading_index % 4)
+        hit = self._placeable.get(key)  # objects of one size share it
         if hit is None:
             xs, ys = self.grid.centres()
             gx, gy = np.meshgrid(xs, ys)
