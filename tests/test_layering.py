@@ -205,3 +205,50 @@ def test_ros_free_code_imports_with_ros_unimportable() -> None:
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert proc.stdout.startswith("ok")
+
+
+# ---------------------------------------------------------------- one definition each
+# What every node repeats is defined once (the adapter subgoal_ros and the ROS-free subgoal_common);
+# each entry: a pattern, where it may appear, and why there.
+ONE_DEFINITION = {
+    "angle wrap": (
+        r"%\s*\(?\s*(2(\.0)?\s*\*\s*(math|np)\.pi|TWO_PI)\s*\)?\s*-\s*(math|np)\.pi|(math|np)\.remainder\(",
+        {"subgoal_common/subgoal_common/geometry.py": "wrap_angle itself, and compose's one-pose fast path",
+         "subgoal_common/subgoal_common/scenario.py": "a scenario's yaw as written is kept in [-pi, pi] (a written "
+                                                      "pi stays pi, which wrap_angle would turn to -pi)"}),
+    "latched QoS": (
+        r"DurabilityPolicy\.TRANSIENT_LOCAL",
+        {"subgoal_ros/subgoal_ros/qos.py": "LATCHED and EVENTS",
+         "subgoal_bringup/subgoal_bringup/watch.py": "the run watcher subscribes with a deeper history than LATCHED",
+         "subgoal_bag/subgoal_bag/qos.py": "recorded QoS profiles converted to rclpy's and back"}),
+    "yaw <-> quaternion": (
+        r"def \w*quaternion\w*\(|def yaw_(of|from)\w*\(",
+        {"subgoal_common/subgoal_common/geometry.py": "yaw_from_quaternion, quaternion_from_yaw",
+         "subgoal_ros/subgoal_ros/conversions.py": "the same on geometry_msgs/Quaternion"}),
+    "/map parsing": (
+        r"\binfo\.resolution\b(?!\s*=[^=])",  # a read of the cell size (writing one is building a map)
+        {"subgoal_ros/subgoal_ros/conversions.py": "map_from_msg"}),
+}
+
+
+def test_what_every_node_repeats_is_defined_once() -> None:
+    """One angle wrap, one latched QoS, one yaw/quaternion pair, one /map parser: any other place that
+    writes one fails here (the allowed places say why)."""
+    import re
+
+    found: dict[str, set[str]] = {name: set() for name in ONE_DEFINITION}
+    for py in sorted(SRC.glob("*/*/**/*.py")):
+        rel = py.relative_to(SRC).as_posix()
+        if "/test/" in rel or rel.split("/")[1] == "test":
+            continue
+        text = py.read_text()
+        for name, (pattern, _allowed) in ONE_DEFINITION.items():
+            if re.search(pattern, text):
+                found[name].add(rel)
+    extra = {name: sorted(found[name] - set(allowed)) for name, (_p, allowed) in ONE_DEFINITION.items()}
+    assert not any(extra.values()), extra
+    # the allowed places still hold what they are allowed for (a stale entry is an error too)
+    assert found["angle wrap"] >= {"subgoal_common/subgoal_common/geometry.py"}
+    assert found["latched QoS"] >= {"subgoal_ros/subgoal_ros/qos.py"}
+    assert found["yaw <-> quaternion"] == set(ONE_DEFINITION["yaw <-> quaternion"][1])
+    assert found["/map parsing"] == {"subgoal_ros/subgoal_ros/conversions.py"}

@@ -31,7 +31,7 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from subgoal_common.geometry import compose, point_rect_distance, rect_corners
+from subgoal_common.geometry import compose, point_rect_distance, rect_corners, wrap_angle
 from subgoal_common.occupancy import MapGrid
 from subgoal_common.statefile import StateError, finite_floats
 from subgoal_common.world import World
@@ -177,7 +177,7 @@ def _path_samples(poses: FloatArray, step: float) -> FloatArray:
     for a, b in itertools.pairwise(poses):
         n = max(1, math.ceil(math.hypot(b[0] - a[0], b[1] - a[1]) / step))
         f = np.arange(1, n + 1)[:, None] / n
-        turn = math.remainder(float(b[2] - a[2]), 2 * math.pi)
+        turn = wrap_angle(float(b[2] - a[2]))
         out.append(np.column_stack([a[0] + f[:, 0] * (b[0] - a[0]), a[1] + f[:, 0] * (b[1] - a[1]),
                                     a[2] + f[:, 0] * turn]))
     return np.vstack(out)
@@ -687,7 +687,7 @@ class DriverCore:
         if cmd.phase is Phase.REACHED:
             g = act.goal.pose
             d = math.hypot(g[0] - pose[0], g[1] - pose[1])
-            yaw = abs(math.remainder(float(g[2] - pose[2]), 2 * math.pi))
+            yaw = abs(wrap_angle(float(g[2] - pose[2])))
             return out.merge(self._finish(GoalState.REACHED, f"reached within {d:.3f} m and "
                                           f"{math.degrees(yaw):.2f} deg", remaining=d))
         stall = act.stall

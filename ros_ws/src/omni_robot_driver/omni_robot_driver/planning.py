@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 from subgoal_common.cspace import GridSpec
-from subgoal_common.geometry import compose, inverse, point_rect_distance, rect_corners, rect_rect_distance
+from subgoal_common.geometry import compose, inverse, point_rect_distance, rect_corners, rect_rect_distance, wrap_angle
 from subgoal_common.occupancy import MapGrid
 from subgoal_common.statefile import StateError, finite_floats
 from subgoal_common.world import Obstacles, PlanStatus, World
@@ -416,7 +416,7 @@ def moved_objects(before: Mapping[str, KnownObject], after: Mapping[str, KnownOb
         if oid == skip:
             continue
         a, b = before[oid].pose, after[oid].pose
-        turn = abs((float(a[2] - b[2]) + math.pi) % (2 * math.pi) - math.pi)
+        turn = abs(wrap_angle(float(a[2] - b[2])))
         if math.hypot(a[0] - b[0], a[1] - b[1]) > dist or turn > 0.05:
             out.append(oid)
     return sorted(out)

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 from numpy.typing import NDArray
+from subgoal_common.geometry import wrap_angle
 
 from .geometry import R_BASE_OPTICAL, Pose2D, face_pose, object_from_face
 from .reflectors import fit_face_line
@@ -394,7 +395,7 @@ def fuse_with_scan(
     if fit is None:
         return FusedFace(face_map, False)
     pose, _span, _n = fit
-    if abs(math.remainder(pose.yaw - face_map.yaw, 2.0 * math.pi)) > max_angle:
+    if abs(wrap_angle(pose.yaw - face_map.yaw)) > max_angle:
         return FusedFace(face_map, False)
     return FusedFace(pose, True)
 

@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 from subgoal_common.cliargs import positive_float
 from subgoal_common.frames import BASE_FRAME, MAP_FRAME, ODOM_FRAME, Pose2D, StampedPoses, compose
+from subgoal_common.geometry import wrap_angle
 
 from .errors import BagError
 from .tf import TF_TOPIC
@@ -93,7 +94,7 @@ def check_bag_tf(bag: Path) -> TfCheck:
             continue
         est = compose(mo, ob)
         errors.append(math.hypot(est[0] - true_pose[0], est[1] - true_pose[1]))
-        yaw_errors.append(abs(math.degrees((est[2] - true_pose[2] + math.pi) % (2 * math.pi) - math.pi)))
+        yaw_errors.append(abs(math.degrees(wrap_angle(est[2] - true_pose[2]))))
     if not errors:
         raise BagError(f"{bag}: no {GROUND_TRUTH_TOPIC} sample inside the time range of {TF_TOPIC}")
     e = np.asarray(errors)

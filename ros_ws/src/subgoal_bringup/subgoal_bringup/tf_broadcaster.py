@@ -34,8 +34,9 @@ class TfBroadcaster:
     def __init__(self, node: Any, tf_msg_type: Any) -> None:
         from geometry_msgs.msg import PoseStamped
         from nav_msgs.msg import Odometry
-        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+        from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
         from subgoal_bag.tf import LOCALISED_TOPIC, ODOM_TOPIC, TF_STATIC_TOPIC, TF_TOPIC, TfCodecError, TfFeed
+        from subgoal_ros.qos import LATCHED
 
         self.node = node
         self.feed = TfFeed.create()
@@ -43,8 +44,7 @@ class TfBroadcaster:
         self.bad = 0
         self.pub = node.create_publisher(tf_msg_type, TF_TOPIC, QoSProfile(depth=100,
                                                                             reliability=ReliabilityPolicy.RELIABLE))
-        self.static_pub = node.create_publisher(tf_msg_type, TF_STATIC_TOPIC, QoSProfile(
-            depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        self.static_pub = node.create_publisher(tf_msg_type, TF_STATIC_TOPIC, LATCHED)
         self.static_pub.publish(TfFeed.static_message(node.get_clock().now().nanoseconds))
         node.create_subscription(Odometry, ODOM_TOPIC, lambda data: self._on(ODOM_TOPIC, data),
                                  qos_profile_sensor_data, raw=True)

@@ -19,6 +19,8 @@ import math
 from collections import deque
 from dataclasses import dataclass
 
+from .geometry import wrap_angle
+
 MAP_FRAME = "map"
 ODOM_FRAME = "odom"
 BASE_FRAME = "base_link"
@@ -61,21 +63,16 @@ class Transform:
         return (self.translation[0], self.translation[1], self.yaw())
 
 
-def wrap(a: float) -> float:
-    """Angle in [-pi, pi)."""
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
-
-
 def compose(a: Pose2D, b: Pose2D) -> Pose2D:
     """a followed by b (b given in a's frame)."""
     c, s = math.cos(a[2]), math.sin(a[2])
-    return (a[0] + c * b[0] - s * b[1], a[1] + s * b[0] + c * b[1], wrap(a[2] + b[2]))
+    return (a[0] + c * b[0] - s * b[1], a[1] + s * b[0] + c * b[1], wrap_angle(a[2] + b[2]))
 
 
 def inverse(a: Pose2D) -> Pose2D:
     """compose(a, inverse(a)) is the identity."""
     c, s = math.cos(a[2]), math.sin(a[2])
-    return (-(c * a[0] + s * a[1]), -(-s * a[0] + c * a[1]), wrap(-a[2]))
+    return (-(c * a[0] + s * a[1]), -(-s * a[0] + c * a[1]), wrap_angle(-a[2]))
 
 
 def interpolate(t0: int, p0: Pose2D, t1: int, p1: Pose2D, t: int) -> Pose2D:
@@ -83,7 +80,7 @@ def interpolate(t0: int, p0: Pose2D, t1: int, p1: Pose2D, t: int) -> Pose2D:
     if t1 == t0:
         return p1
     f = (t - t0) / (t1 - t0)
-    return (p0[0] + f * (p1[0] - p0[0]), p0[1] + f * (p1[1] - p0[1]), wrap(p0[2] + f * wrap(p1[2] - p0[2])))
+    return (p0[0] + f * (p1[0] - p0[0]), p0[1] + f * (p1[1] - p0[1]), wrap_angle(p0[2] + f * wrap_angle(p1[2] - p0[2])))
 
 
 def static_transforms(stamp_ns: int = 0, laser_height: float = LASER_HEIGHT_M,
