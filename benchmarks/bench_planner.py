@@ -133,6 +133,10 @@ def bench_first(scenarios: list[str], budgets: list[float]) -> dict[str, Any]:
     """Per scenario and budget, from its start (anytime, `budget` s on one core): when the first plan
     came, its cost, and the plan at the end of the budget (the candidate set is part of the time)."""
     out: dict[str, Any] = {}
+    # untimed warm-up: the grid searches are compiled (numba) on their first use after a fresh checkout
+    warm = load_scenario("swap2")
+    plan_rearrangement(World.from_scenario(warm), warm.start_state(), np.array(warm.robot_start), warm.goal_state(),
+                       PlannerSettings(mode=Mode.ANYTIME, time_budget=5.0))
     for name in scenarios:
         scen = load_scenario(name)
         world = World.from_scenario(scen)
