@@ -34,7 +34,8 @@ from subgoal_planner.core.planner import Mode, PlannerSettings, PlanStatus, plan
 def bench_ratio(scenarios: list[str], states: int, seed: int, planned_evals: int, exact_evals: int,
                 png: Path | None, stop_after_s: float = math.inf) -> dict[str, Any]:
     """planned (anytime, evaluation budget) against optimal (exact) from fresh random start states;
-    past `stop_after_s` seconds no further state is started (the JSON says how many were measured)."""
+    past `stop_after_s` seconds per scenario no further state of it is started (the JSON says how
+    many were measured)."""
     from tqdm import tqdm
 
     t_start = time.perf_counter()
@@ -44,6 +45,7 @@ def bench_ratio(scenarios: list[str], states: int, seed: int, planned_evals: int
         world = World.from_scenario(scen)
         goal = scen.goal_state()
         rows = []
+        t_start = time.perf_counter()
         for state, robot in tqdm(fresh_initial_states(world, scen, None, seed, states), desc=name, file=sys.stderr):
             if time.perf_counter() - t_start > stop_after_s:
                 break
@@ -169,7 +171,8 @@ def main() -> int:
     ap.add_argument("--budgets", default="2,20", help="s, first: the anytime budgets (comma-separated)")
     ap.add_argument("--planned-evals", type=int, default=20_000)
     ap.add_argument("--exact-evals", type=int, default=100_000)
-    ap.add_argument("--stop-after-s", type=float, default=math.inf, help="ratio: start no state after this")
+    ap.add_argument("--stop-after-s", type=float, default=math.inf,
+                    help="ratio: per scenario, start no state after this")
     ap.add_argument("--json", type=Path)
     ap.add_argument("--png", type=Path)
     ns = ap.parse_args()
