@@ -38,7 +38,6 @@ def bench_ratio(scenarios: list[str], states: int, seed: int, planned_evals: int
     many were measured)."""
     from tqdm import tqdm
 
-    t_start = time.perf_counter()
     out: dict[str, Any] = {}
     for name in scenarios:
         scen = load_scenario(name)
