@@ -312,3 +312,17 @@ def test_construction_gives_up_where_no_plan_exists_and_the_search_says_why() ->
     w, start, robot, goal = setup(CORRIDOR)
     plan = plan_rearrangement(w, start, robot, goal, PlannerSettings(spacing=0.25))
     assert plan.status is PlanStatus.NO_PLAN and plan.reason in (NoPlanReason.EXHAUSTED, NoPlanReason.NO_FIRST_MOVE)
+
+
+def test_recost_accepts_only_feasible_plans_that_end_at_the_goal() -> None:
+    """The local search's judge: the construction's own plan costs what it did; the same plan with
+    its last move dropped (B left on its temporary) or with a move to where the object already is
+    is no plan."""
+    _, _, _, _, fp = first_plan(SWAP)
+    steps = fp.run()
+    assert steps is not None
+    again = fp.recost(steps)
+    assert again is not None and sum(c for *_, c in again) == pytest.approx(sum(c for *_, c in steps))
+    assert fp.recost(steps[:-1]) is None
+    i, to, c = steps[0]
+    assert fp.recost([(i, to, c), (i, to, c), *steps[1:]]) is None

@@ -977,7 +977,8 @@ class _FirstPlan:
         return 0
 
     def recost(self, steps: Sequence[Step]) -> list[Step] | None:
-        """The steps costed again from the start (memoised); None if one is infeasible."""
+        """The steps costed again from the start (memoised); None if one is infeasible or they do not
+        end at the goal."""
         idx, last = tuple(0 for _ in range(self.n)), -1
         out: list[Step] = []
         for i, to, _ in steps:
@@ -988,7 +989,7 @@ class _FirstPlan:
                 return None
             out.append((i, to, c))
             idx, last = (*idx[:i], to, *idx[i + 1:]), i
-        return out
+        return out if idx == tuple(self.cands.goal_index) else None
 
 
 def _quick_no_plan(world: World, start: FloatArray, robot: FloatArray, goal: FloatArray,
