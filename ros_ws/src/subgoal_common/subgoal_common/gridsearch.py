@@ -325,35 +325,47 @@ def connected(
     a: NDArray[np.int64],
     b: NDArray[np.int64],
 ) -> bool:
-    """Whether configurations a and b are connected: two floods grown in lockstep, so the answer
-    costs about twice the smaller of the two components (a goal in a small pocket is cheap)."""
+    """Whether configurations a and b are connected: two searches grown in lockstep, one node each
+    in turn, so a goal in a small pocket is proven unreachable for about twice the pocket's size.
+
+    Each search is a depth-first traversal that expands the neighbour nearest to the other
+    search's start first (Chebyshev cells plus heading layers): in open space the two run nearly
+    straight at each other and meet after a few times the distance, where breadth-first floods
+    cover two discs. The answer is the same (either traversal visits its whole component before
+    giving up); only the cost differs (issue 19: 9x less per call on the library build's calls).
+    """
     K, H, W = free.shape
     n = K * H * W
-    mark = np.zeros(n, dtype=np.int8)
-    qa = np.empty(n, dtype=np.int64)
-    qb = np.empty(n, dtype=np.int64)
+    mark = np.zeros(n, dtype=np.int8)  # 1: reached from a, 2: from b (marked when pushed)
+    stack_a = np.empty(n, dtype=np.int64)
+    stack_b = np.empty(n, dtype=np.int64)
     sa = (a[0] * H + a[1]) * W + a[2]
     sb = (b[0] * H + b[1]) * W + b[2]
     if sa == sb:
         return True
     mark[sa] = 1
     mark[sb] = 2
-    qa[0] = sa
-    qb[0] = sb
-    ha, ta, hb, tb = 0, 1, 0, 1
-    while ha < ta and hb < tb:
+    stack_a[0] = sa
+    stack_b[0] = sb
+    ta, tb = 1, 1
+    cand = np.empty(10, dtype=np.int64)
+    cost = np.empty(10, dtype=np.int64)
+    while True:
         for side in range(2):
             if side == 0:
-                node = qa[ha]
-                ha += 1
+                ta -= 1
+                node = stack_a[ta]
                 me, other = 1, 2
+                tk, tr, tq = b[0], b[1], b[2]
             else:
-                node = qb[hb]
-                hb += 1
+                tb -= 1
+                node = stack_b[tb]
                 me, other = 2, 1
+                tk, tr, tq = a[0], a[1], a[2]
             q = node % W
             r = (node // W) % H
             k = node // (W * H)
+            nc = 0
             for m in range(10):
                 if m < 8:
                     nr = r + _DR[m]
@@ -384,15 +396,29 @@ def connected(
                 if mk == me:
                     continue
                 mark[nb_node] = me
-                if me == 1:
-                    qa[ta] = nb_node
-                    ta += 1
-                else:
-                    qb[tb] = nb_node
-                    tb += 1
-            if (side == 0 and ha >= ta) or (side == 1 and hb >= tb):
-                return False
-    return False
+                dk = abs(nk - tk)
+                if K - dk < dk:
+                    dk = K - dk
+                c = max(abs(nr - tr), abs(nq - tq)) + dk
+                # insertion into cand, farthest first: the nearest is pushed last and popped next
+                j = nc
+                while j > 0 and cost[j - 1] < c:
+                    cost[j] = cost[j - 1]
+                    cand[j] = cand[j - 1]
+                    j -= 1
+                cost[j] = c
+                cand[j] = nb_node
+                nc += 1
+            if side == 0:
+                stack_a[ta : ta + nc] = cand[:nc]
+                ta += nc
+                if ta == 0:
+                    return False
+            else:
+                stack_b[tb : tb + nc] = cand[:nc]
+                tb += nc
+                if tb == 0:
+                    return False
 
 
 @nb.njit(cache=True, nogil=True)

@@ -263,3 +263,26 @@ def test_a_transfer_plans_around_extra_obstacles_and_refuses_a_target_they_take(
     known = both.transfer(np.array([a.start, b.start]), robot, 0, target)
     assert known.status is TransferStatus.DONE
     assert tr.distance == pytest.approx(known.distance, rel=1e-6)  # B as an extra rectangle = B known
+
+
+@pytest.mark.parametrize("layers", [1, 4])
+def test_connected_agrees_with_a_breadth_first_flood_on_random_grids(layers: int) -> None:
+    """The directed lockstep search gives the same answer as a plain flood from a (issue 19: it
+    replaced a breadth-first lockstep flood for speed; the answers must not change)."""
+    from subgoal_common.gridsearch import FLOOD_DISCONNECTED, FLOOD_REACHED, bounded_flood, connected
+
+    rng = np.random.default_rng(19)
+    seen = {True: 0, False: 0}
+    for trial in range(300):
+        density = (0.3, 0.55, 0.7)[trial % 3]  # open to beyond the percolation threshold
+        free = rng.random((layers, 24, 31)) > density
+        rot = free & np.roll(free, -1, axis=0) & (rng.random(free.shape) > 0.7)
+        cells = np.argwhere(free)
+        a, b = cells[rng.integers(len(cells), size=2)].astype(np.int64)
+        expect = bounded_flood(free, rot, a, b, free.size + 16)
+        assert expect in (FLOOD_REACHED, FLOOD_DISCONNECTED)
+        got = connected(free, rot, a, b)
+        assert got == (expect == FLOOD_REACHED), (trial, a, b)
+        assert connected(free, rot, b, a) == got
+        seen[bool(got)] += 1
+    assert min(seen.values()) > 30, seen  # both answers well represented
