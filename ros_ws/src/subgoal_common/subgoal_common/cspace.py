@@ -24,12 +24,14 @@ from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
+from numpy.typing import NDArray
 from scipy.signal import fftconvolve
 
 from .geometry import BoolArray, FloatArray, point_rect_distance, rect_corners
-from .gridsearch import SearchWorkspace, inside_any_polygon
+from .gridsearch import SearchWorkspace, inside_any_polygon, stamp_runs
 
 TEMPLATE_CACHE_SIZE = 4096
+IntArray = NDArray[np.int64]
 
 
 @dataclass(frozen=True)
@@ -155,6 +157,21 @@ def footprint_hits_any(
     return False
 
 
+def template_runs(blocked: BoolArray) -> IntArray:
+    """The blocked cells of a template (2, K, h, w) as runs (R, 5): rows (l, k, r, a, b) for
+    blocked[l, k, r, a:b] all True. Stamping runs costs a few stores per row, where OR-ing the
+    template's slice into a mask paid numpy's per-row overhead on every one of its 2*K*h short
+    rows (issue 19: the largest share of mask building in the library build)."""
+    L, K, h, w = blocked.shape
+    padded = np.zeros((L * K * h, w + 2), dtype=np.int8)
+    padded[:, 1:-1] = blocked.reshape(-1, w)
+    step = np.diff(padded, axis=1)
+    rows, starts = np.nonzero(step == 1)
+    _, ends = np.nonzero(step == -1)  # row-major order: the end of every run pairs with its start
+    return np.ascontiguousarray(np.column_stack([rows // (K * h), (rows // h) % K, rows % h, starts, ends]),
+                                dtype=np.int64)
+
+
 class CSpace:
     """Free-configuration masks of one footprint on one static map, for any object placement."""
 
@@ -182,10 +199,10 @@ class CSpace:
         self._pad = math.ceil((reach + clearance) / grid.cell) + 1
         blocked_free, blocked_rot = self._static(occupied)
         self.static_blocked = np.stack([blocked_free, blocked_rot])  # (2, K, H, W)
-        self._templates: OrderedDict[tuple[float, ...], tuple[int, int, BoolArray]] = OrderedDict()
+        self._templates: OrderedDict[tuple[float, ...], tuple[int, int, IntArray]] = OrderedDict()
         # the placed templates by the exact pose and size bytes: most masks place objects that stood
         # there in the previous state too, and the rounded key below costs more than the lookup
-        self._placed: OrderedDict[tuple[bytes, bytes], tuple[int, int, BoolArray]] = OrderedDict()
+        self._placed: OrderedDict[tuple[bytes, bytes], tuple[int, int, IntArray]] = OrderedDict()
         self.workspace = SearchWorkspace(self.n_layers * grid.ny * grid.nx)
 
     # --- static part -------------------------------------------------------------------------
@@ -223,8 +240,9 @@ class CSpace:
         return out[0], out[1]
 
     # --- movable objects ----------------------------------------------------------------------
-    def _template(self, pose: FloatArray, size: FloatArray) -> tuple[int, int, BoolArray]:
-        """(row0, col0, blocked (2, K, h, w)) of a rectangle at pose, placed on the grid."""
+    def _template(self, pose: FloatArray, size: FloatArray) -> tuple[int, int, IntArray]:
+        """(row0, col0, runs) of a rectangle at pose, placed on the grid: `template_runs` of its
+        blocked template (2, K, h, w) whose cell (0, 0) lies at grid cell (row0, col0)."""
         exact = (np.asarray(pose, dtype=np.float64).tobytes(), np.asarray(size, dtype=np.float64).tobytes())
         placed = self._placed.get(exact)
         if placed is None:
@@ -233,7 +251,7 @@ class CSpace:
                 self._placed.popitem(last=False)
         return placed
 
-    def _place_template(self, pose: FloatArray, size: FloatArray) -> tuple[int, int, BoolArray]:
+    def _place_template(self, pose: FloatArray, size: FloatArray) -> tuple[int, int, IntArray]:
         """_template without the exact-pose cache: the template by rounded key, placed."""
         c = self.grid.cell
         fx, fy = pose[0] / c, pose[1] / c
@@ -245,8 +263,8 @@ class CSpace:
         hit = self._templates.get(key)
         if hit is not None:
             self._templates.move_to_end(key)
-            r0, q0, blocked = hit
-            return br + r0, bq + q0, blocked
+            r0, q0, runs = hit
+            return br + r0, bq + q0, runs
         extent = 0.5 * math.hypot(float(size[0]), float(size[1]))
         p = math.ceil((self.footprint.reach + extent + self.clearance) / c) + 1
         off = np.arange(-p, p + 1)
@@ -261,22 +279,17 @@ class CSpace:
                                                 self.clearance).reshape(dq.shape)
             blocked[1, k] = footprint_hits_rect(pts, self.footprint, self._sweeps[k], corners,
                                                 self.clearance).reshape(dq.shape)
-        self._templates[key] = (-p, -p, blocked)
+        runs = template_runs(blocked)
+        self._templates[key] = (-p, -p, runs)
         if len(self._templates) > TEMPLATE_CACHE_SIZE:
             self._templates.popitem(last=False)
-        return br - p, bq - p, blocked
+        return br - p, bq - p, runs
 
     def masks(self, poses: FloatArray, sizes: FloatArray) -> tuple[BoolArray, BoolArray]:
         """Free masks (K, H, W) for translation and for rotation sweeps, with these objects placed."""
         blocked = self.static_blocked.copy()
-        H, W = self.grid.ny, self.grid.nx
         for pose, size in zip(poses, sizes, strict=True):
-            r0, q0, tmpl = self._template(pose, size)
-            h, w = tmpl.shape[2], tmpl.shape[3]
-            ra, qa = max(r0, 0), max(q0, 0)
-            rb, qb = min(r0 + h, H), min(q0 + w, W)
-            if ra >= rb or qa >= qb:
-                continue
-            blocked[:, :, ra:rb, qa:qb] |= tmpl[:, :, ra - r0 : rb - r0, qa - q0 : qb - q0]
+            r0, q0, runs = self._template(pose, size)
+            stamp_runs(blocked, runs, r0, q0)  # blocked |= the template, clipped to the grid
         free = ~blocked
         return free[0], free[1]

@@ -422,6 +422,24 @@ def connected(
 
 
 @nb.njit(cache=True, nogil=True)
+def stamp_runs(blocked: NDArray[np.bool_], runs: NDArray[np.int64], r0: int, q0: int) -> None:
+    """blocked[l, k, r0 + r, q0 + a : q0 + b] = True for every run (l, k, r, a, b) of a template
+    (cspace.template_runs), clipped to the grid: OR-ing the template in at (r0, q0)."""
+    H = blocked.shape[2]
+    W = blocked.shape[3]
+    for i in range(runs.shape[0]):
+        r = r0 + runs[i, 2]
+        if r < 0 or r >= H:
+            continue
+        a = max(q0 + runs[i, 3], 0)
+        b = min(q0 + runs[i, 4], W)
+        l = runs[i, 0]
+        k = runs[i, 1]
+        for q in range(a, b):
+            blocked[l, k, r, q] = True
+
+
+@nb.njit(cache=True, nogil=True)
 def inside_any_polygon(points: NDArray[np.float64], normals: NDArray[np.float64],
                        limits: NDArray[np.float64]) -> NDArray[np.bool_]:
     """(M,) whether point m satisfies normals[h, a] . p < limits[h, a] on every axis a for at least

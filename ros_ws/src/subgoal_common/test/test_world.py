@@ -286,3 +286,25 @@ def test_connected_agrees_with_a_breadth_first_flood_on_random_grids(layers: int
         assert connected(free, rot, b, a) == got
         seen[bool(got)] += 1
     assert min(seen.values()) > 30, seen  # both answers well represented
+
+
+def test_stamping_a_templates_runs_equals_or_ing_the_template_clipped_to_the_grid() -> None:
+    """Masks stamp templates as runs (issue 19, for speed); the cells set must be exactly those of
+    the clipped slice-OR they replaced, at offsets inside, across and outside the grid edges."""
+    from subgoal_common.cspace import template_runs
+    from subgoal_common.gridsearch import stamp_runs
+
+    rng = np.random.default_rng(7)
+    H, W = 30, 40
+    for trial in range(200):
+        h, w = (int(v) for v in rng.integers(1, 25, size=2))
+        tmpl = rng.random((2, 3, h, w)) < (0.2, 0.5, 0.9)[trial % 3]
+        base = rng.random((2, 3, H, W)) < 0.1
+        r0, q0 = int(rng.integers(-h - 2, H + 2)), int(rng.integers(-w - 2, W + 2))
+        expect = base.copy()
+        ra, qa, rb, qb = max(r0, 0), max(q0, 0), min(r0 + h, H), min(q0 + w, W)
+        if ra < rb and qa < qb:
+            expect[:, :, ra:rb, qa:qb] |= tmpl[:, :, ra - r0 : rb - r0, qa - q0 : qb - q0]
+        got = base.copy()
+        stamp_runs(got, template_runs(tmpl), r0, q0)
+        assert (got == expect).all(), trial
