@@ -6,9 +6,10 @@
 
 What it measures (field3, --states series per goal set, 4 goal sets: 8,000 series by default):
   local     `build_library` as `subgoal-library build` runs it: a local cluster sized to the machine,
-            its start-up included; the data digest
+            its start-up included; the data digest, and the digest without the `source` arrays
   today     the same build by the code of git revision --today (before Dask: a process pool), run
-            from `git archive` in a subprocess; its data digest must equal the Dask build's
+            from `git archive` in a subprocess; its series digest (it has no `source` arrays, the
+            rest is the same set of arrays) must equal the Dask build's
   scaling   the same build on a running local cluster of 1 and of 2 workers (start-up excluded)
   overhead  no-op tasks shaped like a chunk's (same arguments) on 2 workers: scheduling cost per
             task, and per series at the default chunk size
@@ -41,16 +42,18 @@ for pkg in ("subgoal_common", "subgoal_evaluation", "subgoal_planner"):
 from subgoal_common.scenario import load_scenario  # noqa: E402
 from subgoal_common.world import PlannerConfig  # noqa: E402
 from subgoal_planner.core.distributed import ClusterConfig, open_cluster, run_units  # noqa: E402
-from subgoal_planner.core.library import _build_chunk, build_library, goal_sets  # noqa: E402
+from subgoal_planner.core.library import Library, _build_chunk, build_library, data_digest, goal_sets  # noqa: E402
 
 CHUNK = 25
 TODAY = """
 import json, sys, time
 from subgoal_common.scenario import load_scenario
-from subgoal_planner.core.library import build_library
+from subgoal_planner.core.library import build_library, data_digest
 t0 = time.perf_counter()
 lib = build_library(load_scenario("field3"), {states}, {seed})
-print(json.dumps({{"wall_s": time.perf_counter() - t0, "data_sha256": lib.header["data_sha256"]}}))
+arrays = {{k: v for k, v in lib.arrays().items() if not k.endswith("_source")}}
+print(json.dumps({{"wall_s": time.perf_counter() - t0, "data_sha256": lib.header["data_sha256"],
+                  "series_sha256": data_digest(arrays)}}))
 """
 
 
@@ -86,17 +89,24 @@ def _run_old(rev: str, code: str) -> dict[str, Any]:
     return doc
 
 
+def series_digest(lib: Library) -> str:
+    """data_sha256 without the `source` arrays (added after --today's revision, all "random" here):
+    the digest both revisions can compute over the same arrays."""
+    return data_digest({k: v for k, v in lib.arrays().items() if not k.endswith("_source")})
+
+
 def bench_local(states: int, seed: int) -> dict[str, Any]:
     t0 = time.perf_counter()
     lib = build_library(load_scenario("field3"), states, seed, cluster=ClusterConfig())
     wall = time.perf_counter() - t0
     return {"workers": ClusterConfig().local_workers(), "wall_s": round(wall, 1), "series": lib.header["series"],
-            "data_sha256": lib.header["data_sha256"]}
+            "data_sha256": lib.header["data_sha256"], "series_sha256": series_digest(lib)}
 
 
 def bench_today(rev: str, states: int, seed: int) -> dict[str, Any]:
     doc = _run_old(rev, TODAY.format(states=states, seed=seed))
-    return {"rev": rev, "wall_s": round(doc["wall_s"], 1), "data_sha256": doc["data_sha256"]}
+    return {"rev": rev, "wall_s": round(doc["wall_s"], 1), "data_sha256": doc["data_sha256"],
+            "series_sha256": doc["series_sha256"]}
 
 
 def bench_scaling(states: int, seed: int) -> dict[str, Any]:
@@ -187,8 +197,8 @@ def main() -> int:
     out["load_average_at_end"] = os.getloadavg()[0]
     print(f"load average: {out['load_average_at_start']:.1f} at the start, {out['load_average_at_end']:.1f} at the end")
     if "local" in out and "today" in out:
-        out["same_data_as_today"] = out["local"]["data_sha256"] == out["today"]["data_sha256"]
-        print(f"same data as {ns.today}: {out['same_data_as_today']}")
+        out["same_series_as_today"] = out["local"]["series_sha256"] == out["today"]["series_sha256"]
+        print(f"same series arrays as {ns.today}: {out['same_series_as_today']}")
     return 0
 
 
