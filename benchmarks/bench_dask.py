@@ -13,6 +13,9 @@ What it measures (field3, --states series per goal set, 4 goal sets: 8,000 serie
   scaling   the same build on a running local cluster of 1 and of 2 workers (start-up excluded)
   overhead  no-op tasks shaped like a chunk's (same arguments) on 2 workers: scheduling cost per
             task, and per series at the default chunk size
+  jit       a fresh process building one series, twice on an empty numba cache directory
+            (NUMBA_CACHE_DIR): the first compiles the kernels and writes the cache, the second loads
+            them; what every worker of a fresh machine pays once, and every later one not
   profile   --profile-series series in this process: wall and CPU ms per series (CPU time does not
             depend on what else runs on the machine), the CPU ms per series of --today's code, then
             under cProfile: the top functions
@@ -95,6 +98,34 @@ def series_digest(lib: Library) -> str:
     return data_digest({k: v for k, v in lib.arrays().items() if not k.endswith("_source")})
 
 
+FIRST_SERIES = """
+import json, sys, time
+t0 = time.perf_counter()
+sys.path[:0] = {paths!r}
+from subgoal_common.scenario import load_scenario
+from subgoal_common.world import PlannerConfig
+from subgoal_planner.core.library import _build_chunk, goal_sets
+t1 = time.perf_counter()
+scen = load_scenario("field3")
+sj = json.dumps(scen.to_dict(), sort_keys=True)
+_build_chunk((sj, PlannerConfig(paths=False), 1, 3, goal_sets(scen)[3], [0], 20_000))
+t2 = time.perf_counter()
+print(json.dumps({{"import_s": t1 - t0, "first_series_s": t2 - t1}}))
+"""
+
+
+def bench_jit() -> dict[str, Any]:
+    paths = [str(ROOT / "ros_ws" / "src" / p) for p in ("subgoal_common", "subgoal_planner")]
+    out: dict[str, Any] = {}
+    with tempfile.TemporaryDirectory() as cache:
+        for run in ("cold_cache", "warm_cache"):
+            doc = subprocess.run([sys.executable, "-c", FIRST_SERIES.format(paths=paths)], capture_output=True,
+                                 text=True, check=True, env={**os.environ, "NUMBA_CACHE_DIR": cache}).stdout
+            res = json.loads(doc.strip().splitlines()[-1])
+            out[run] = {k: round(v, 2) for k, v in res.items()}
+    return out
+
+
 def bench_local(states: int, seed: int) -> dict[str, Any]:
     t0 = time.perf_counter()
     lib = build_library(load_scenario("field3"), states, seed, cluster=ClusterConfig())
@@ -172,7 +203,7 @@ def bench_profile(series: int, seed: int, rev: str) -> dict[str, Any]:
 
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("what", nargs="+", choices=["local", "today", "scaling", "overhead", "profile", "all"])
+    p.add_argument("what", nargs="+", choices=["local", "today", "scaling", "overhead", "jit", "profile", "all"])
     p.add_argument("--states", type=int, default=2000, help="initial states per goal set (4 goal sets)")
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--today", default="b5f7114", help="git revision of the build before Dask")
@@ -181,7 +212,7 @@ def main() -> int:
     ns = p.parse_args()
     out: dict[str, Any] = {"cpus": ClusterConfig().local_workers(), "series": 4 * ns.states, "seed": ns.seed,
                            "load_average_at_start": os.getloadavg()[0]}
-    steps = ["local", "today", "scaling", "overhead", "profile"] if "all" in ns.what else ns.what
+    steps = ["local", "today", "scaling", "overhead", "jit", "profile"] if "all" in ns.what else ns.what
     for step in steps:
         if step == "local":
             out["local"] = bench_local(ns.states, ns.seed)
@@ -191,6 +222,8 @@ def main() -> int:
             out["scaling"] = bench_scaling(ns.states, ns.seed)
         elif step == "overhead":
             out["overhead"] = bench_overhead(ns.tasks)
+        elif step == "jit":
+            out["jit"] = bench_jit()
         else:
             out["profile"] = bench_profile(ns.profile_series, ns.seed, ns.today)
         print(json.dumps({step: out[step]}, indent=2), flush=True)
