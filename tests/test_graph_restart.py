@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import shutil
 import signal
 import subprocess
@@ -191,9 +192,13 @@ def test_a_node_killed_mid_run_and_started_again_loses_nothing(tmp_path: Path, n
     if node == "perception":
         assert f"restarted: {len(before)} recognized object(s) back" in log, log[-2000:]
         assert all(oid in log.split("restarted:")[1].splitlines()[0] for oid in before)
-        # not recognized anew: each object was discovered once in the run
-        kinds = [(e["type"], e.get("id")) for e in summary["timeline"] if e["type"] == "discovered"]
-        assert sorted(i for _, i in kinds) == sorted(o.id for o in scen.objects), kinds
+        # not recognized anew: the executive discovered each object once in the run. Read from its log:
+        # the runner's timeline can miss an event sent before its (volatile) subscription matched (a
+        # run here lost "discovered B", sent 2 s after the executive started)
+        found = re.findall(r"discovered object (\S+) at", (out / "logs" / "executive.log").read_text())
+        assert sorted(found) == sorted(o.id for o in scen.objects), found
+        timeline = [e.get("id") for e in summary["timeline"] if e["type"] == "discovered"]
+        assert len(timeline) == len(set(timeline)), timeline
     elif node == "driver":
         assert carried and f"restarted carrying object {carried}" in log, log[-2000:]
         assert "in flight: driving on to it" in log
