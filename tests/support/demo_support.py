@@ -54,8 +54,12 @@ class Runner:
         try:
             rc = self.proc.wait(timeout)
         except subprocess.TimeoutExpired:
-            self.proc.send_signal(signal.SIGINT)
-            self.proc.wait(120)
+            self.proc.send_signal(signal.SIGINT)  # subgoal-demo stops its nodes on SIGINT
+            try:
+                self.proc.wait(120)
+            except subprocess.TimeoutExpired:  # fail the test, never hang it
+                self.proc.kill()
+                self.proc.wait(10)
             raise AssertionError(f"subgoal-demo did not end in {timeout} s: {self.err[-10:]}") from None
         for t in self._threads:
             t.join(5)
