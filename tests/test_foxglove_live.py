@@ -2,8 +2,10 @@
 /scan, /map, /tf and /objects and receives messages on each within 60 s of the start; the run's bag
 carries /tf whose map->base_link matches the ground truth /sim/robot_pose within 5 cm (p95).
 
-A short field3 run (75 s wall, the executive left out so no library is needed; it ends by its timeout,
-exit 1). Every wait is bounded, so a broken bridge or graph fails the test instead of hanging it: the
+A short field3 run (at most 75 s wall, the executive left out so no library is needed): it ends by its
+timeout, or earlier when the explorer has covered the field and is back at its start (on a quiet
+machine 4x real time gets there in about 60 s), either way with exit 1 (no object moved) and never by
+a node dying. Every wait is bounded, so a broken bridge or graph fails the test instead of hanging it: the
 client gives up connecting after 55 s and listening 60 s after it connected, the run ends by its own
 timeout, and a run not ended 300 s after the client is stopped (SIGINT, then SIGKILL) with the
 runner's last lines in the failure. Run it under the machine's heavy lock, as every whole-graph job.
@@ -55,9 +57,10 @@ def test_foxglove_client_sees_the_run_and_the_bag_places_the_robot(tmp_path: Pat
     assert not late, (late, obs.first_message_s, obs.counts)
     assert obs.advertised["/tf"] == "tf2_msgs/msg/TFMessage" and obs.advertised["/map"] == "nav_msgs/msg/OccupancyGrid"
     print(f"connected after {obs.connected_s:.1f} s; first messages (s after start): {obs.first_message_s}")
-    assert rc == 1, runner.err[-20:]  # the timeout: no executive
+    assert rc == 1, runner.err[-20:]  # no executive: no object at its goal
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["stopped_by"].startswith("timeout"), (summary["stopped_by"], runner.err[-20:])  # no node died
+    stopped_by = summary["stopped_by"]  # a node that died is named here
+    assert stopped_by == "finished" or stopped_by.startswith("timeout"), (stopped_by, runner.err[-20:])
     result = check_bag_tf(out / "bag")
     print(f"bag /tf vs /sim/robot_pose: {result}")
     assert result.samples > 500 and result.p95_m <= 0.05, result
