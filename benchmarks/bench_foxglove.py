@@ -6,8 +6,11 @@ case of a user with every panel open. Runs alternate (without, with, without, ..
 from other jobs on the machine falls on both sides alike. Prints one line per run, the mean wall
 times and the overhead, and writes the runs as JSON.
 
-    flock /tmp/heavy.lock .venv/bin/python benchmarks/bench_foxglove.py --scenario field3 --seed 1 --pairs 1
+    .venv/bin/python benchmarks/bench_foxglove.py --lock /tmp/heavy.lock --scenario field3 --seed 1 --pairs 2
         [--real-time-factor 4] [--bag] [--json out.json]
+
+`--lock FILE` takes an exclusive flock on FILE around each run and releases it in between (one
+whole-graph run per hold on a shared machine); without it, run the script under `flock` yourself.
 
 Every run claims its own ROS_DOMAIN_ID over loopback only; the bridge listens on 127.0.0.1.
 """
@@ -16,6 +19,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import contextlib
+import fcntl
 import json
 import socket
 import subprocess
@@ -23,6 +27,7 @@ import sys
 import tempfile
 import threading
 import time
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -35,6 +40,20 @@ def free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return int(s.getsockname()[1])
+
+
+@contextlib.contextmanager
+def held(lock: Path | None) -> Iterator[None]:
+    """An exclusive flock on `lock` (as `flock FILE` takes it) for one run; nothing when None."""
+    if lock is None:
+        yield
+        return
+    with lock.open("a") as f:
+        fcntl.flock(f, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(f, fcntl.LOCK_UN)
 
 
 def run_once(args: argparse.Namespace, out: Path, bridge: bool) -> dict[str, Any]:
@@ -89,13 +108,15 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--timeout-s", type=float, default=900.0)
     p.add_argument("--bag", action="store_true", help="record the bag as `make demo` does (default: no bag)")
     p.add_argument("--json", type=Path)
+    p.add_argument("--lock", type=Path, help="flock this file around each run (e.g. /tmp/heavy.lock)")
     args = p.parse_args(argv)
     rows: list[dict[str, Any]] = []
     with tempfile.TemporaryDirectory(prefix="bench_foxglove_") as tmp:
         for i in range(args.pairs):
             for bridge in (False, True):
-                t0 = time.monotonic()
-                row = run_once(args, Path(tmp) / f"run{i}-{'with' if bridge else 'without'}", bridge)
+                with held(args.lock):
+                    t0 = time.monotonic()
+                    row = run_once(args, Path(tmp) / f"run{i}-{'with' if bridge else 'without'}", bridge)
                 rows.append(row)
                 print(f"pair {i + 1} {'with   ' if bridge else 'without'} bridge: "
                       f"{'SUCCESS' if row['success'] else 'FAILED'} wall {row.get('wall_time_s')} s "
