@@ -108,6 +108,9 @@ def test_dockerfile_copies_what_exists_and_calls_what_it_installs() -> None:
     entry = (ROOT / "docker" / "entrypoint.sh").read_text()
     for pkg in ("subgoal_bringup", "subgoal_bag"):
         assert pkg in entry  # their executables on PATH
+    on_path = next(line for line in entry.splitlines() if line.startswith("for pkg in ")).split(" in ")[1]
+    for pkg in on_path.removesuffix("; do").split():  # each a package of ours with executables
+        assert pkg in PACKAGES and console_scripts(pkg), pkg
     # the documented runs call what exists
     for line in text.splitlines():
         if line.startswith("#   docker run"):
