@@ -8,6 +8,7 @@ times and the overhead, and writes the runs as JSON.
 
     .venv/bin/python benchmarks/bench_foxglove.py --lock /tmp/heavy.lock --scenario field3 --seed 1 --pairs 2
         [--real-time-factor 4] [--bag] [--json out.json]
+    .venv/bin/python benchmarks/bench_foxglove.py --summarize out.json      # the summary of runs again
 
 `--lock FILE` takes an exclusive flock on FILE around each run and releases it in between (one
 whole-graph run per hold on a shared machine); without it, run the script under `flock` yourself.
@@ -109,7 +110,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--bag", action="store_true", help="record the bag as `make demo` does (default: no bag)")
     p.add_argument("--json", type=Path)
     p.add_argument("--lock", type=Path, help="flock this file around each run (e.g. /tmp/heavy.lock)")
+    p.add_argument("--summarize", type=Path, metavar="JSON", help="print the summary of runs written by --json")
     args = p.parse_args(argv)
+    if args.summarize:
+        summarize(json.loads(args.summarize.read_text()))
+        return 0
     rows: list[dict[str, Any]] = []
     with tempfile.TemporaryDirectory(prefix="bench_foxglove_") as tmp:
         for i in range(args.pairs):
@@ -126,14 +131,26 @@ def main(argv: list[str] | None = None) -> int:
                          f"topics, {row.get('client_mb')} MB" if bridge else "")
                       + (f", bag {row['bag_mb']} MB, /tf p95 {row['tf_check']}" if "tf_check" in row else "")
                       + ("" if row["success"] else f" ({row.get('reason')})"), flush=True)
-    walls = {b: [r["wall_time_s"] for r in rows if r["bridge"] == b and r.get("wall_time_s")] for b in (False, True)}
-    if walls[False] and walls[True]:
-        without = sum(walls[False]) / len(walls[False])
-        with_ = sum(walls[True]) / len(walls[True])
-        print(f"mean wall: without {without:.1f} s, with {with_:.1f} s: overhead {100 * (with_ / without - 1):+.1f} %")
+    summarize(rows)
     if args.json:
         args.json.write_text(json.dumps(rows, indent=2) + "\n")
     return 0
+
+
+def summarize(rows: list[dict[str, Any]]) -> None:
+    """Mean wall time with and without the bridge, and the wall time per simulated second: runs of
+    one seed can still end at different sim times (a run that fails or takes another way), so the
+    second ratio is the cost on equal work."""
+    runs = {b: [r for r in rows if r["bridge"] == b and r.get("wall_time_s") and r.get("sim_time_s")]
+            for b in (False, True)}
+    if not (runs[False] and runs[True]):
+        return
+    wall = {b: sum(r["wall_time_s"] for r in runs[b]) / len(runs[b]) for b in runs}
+    per_sim = {b: sum(r["wall_time_s"] / r["sim_time_s"] for r in runs[b]) / len(runs[b]) for b in runs}
+    print(f"mean wall: without {wall[False]:.1f} s, with {wall[True]:.1f} s: overhead "
+          f"{100 * (wall[True] / wall[False] - 1):+.1f} %")
+    print(f"mean wall per sim s: without {per_sim[False]:.4f}, with {per_sim[True]:.4f}: overhead "
+          f"{100 * (per_sim[True] / per_sim[False] - 1):+.1f} %")
 
 
 if __name__ == "__main__":
