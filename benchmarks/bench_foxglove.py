@@ -1,13 +1,14 @@
 """What watching a run live costs: `subgoal-demo` with and without `--foxglove`, same scenario and seed.
 
-With the bridge, a Foxglove WebSocket client (subgoal_bringup.foxglove_client, on 127.0.0.1)
-subscribes to every channel the bridge advertises for the whole run, camera included: the worst
-case of a user with every panel open. Runs alternate (without, with, without, ...) so that load
-from other jobs on the machine falls on both sides alike. Prints one line per run, the mean wall
+With the bridge, a Foxglove WebSocket client (subgoal_bringup.foxglove_client, on 127.0.0.1, in this
+process) subscribes to every channel the bridge advertises for the whole run, camera included: the
+worst case of a user with every panel open. `--no-client`: the bridge serves and nobody connects.
+Runs alternate (without, with, without, ...) so that load from other jobs on the machine falls on
+both sides alike. Prints one line per run, the mean wall
 times and the overhead, and writes the runs as JSON.
 
     .venv/bin/python benchmarks/bench_foxglove.py --lock /tmp/heavy.lock --scenario field3 --seed 1 --pairs 2
-        [--real-time-factor 4] [--bag] [--json out.json]
+        [--real-time-factor 4] [--bag] [--no-client] [--json out.json]
     .venv/bin/python benchmarks/bench_foxglove.py --summarize out.json      # the summary of runs again
 
 `--lock FILE` takes an exclusive flock on FILE around each run and releases it in between (one
@@ -71,7 +72,7 @@ def run_once(args: argparse.Namespace, out: Path, bridge: bool) -> dict[str, Any
     obs = Observed()
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     client: threading.Thread | None = None
-    if bridge:
+    if bridge and not args.no_client:
         def watch_all() -> None:
             with contextlib.suppress(Exception):  # the bridge goes away with the run
                 asyncio.run(watch(f"ws://127.0.0.1:{port}", args.timeout_s + 60, None, connect_timeout_s=60,
@@ -93,7 +94,7 @@ def run_once(args: argparse.Namespace, out: Path, bridge: bool) -> dict[str, Any
                                capture_output=True, text=True, check=False)
         row["tf_check"] = json.loads(check.stdout) if check.stdout.strip().startswith("{") else check.stderr.strip()
         row["bag_mb"] = round(sum(f.stat().st_size for f in (out / "bag").rglob("*") if f.is_file()) / 1e6, 1)
-    if bridge:
+    if client is not None:
         row["client_messages"] = sum(obs.counts.values())
         row["client_mb"] = round(sum(obs.bytes.values()) / 1e6, 1)
         row["client_topics"] = len(obs.counts)
@@ -109,6 +110,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--timeout-s", type=float, default=900.0)
     p.add_argument("--bag", action="store_true", help="record the bag as `make demo` does (default: no bag)")
     p.add_argument("--json", type=Path)
+    p.add_argument("--no-client", action="store_true", help="the bridge serves, but no client connects")
     p.add_argument("--lock", type=Path, help="flock this file around each run (e.g. /tmp/heavy.lock)")
     p.add_argument("--summarize", type=Path, metavar="JSON", help="print the summary of runs written by --json")
     args = p.parse_args(argv)
@@ -123,12 +125,14 @@ def main(argv: list[str] | None = None) -> int:
                     t0 = time.monotonic()
                     row = run_once(args, Path(tmp) / f"run{i}-{'with' if bridge else 'without'}", bridge)
                 rows.append(row)
+                if args.json:  # after every run, so an interrupted benchmark keeps what it measured
+                    args.json.write_text(json.dumps(rows, indent=2) + "\n")
                 print(f"pair {i + 1} {'with   ' if bridge else 'without'} bridge: "
                       f"{'SUCCESS' if row['success'] else 'FAILED'} wall {row.get('wall_time_s')} s "
                       f"(runner {time.monotonic() - t0:.0f} s), sim {row.get('sim_time_s')} s, distance "
                       f"{row.get('moving_distance_m')} m"
                       + (f", client got {row.get('client_messages')} messages on {row.get('client_topics')} "
-                         f"topics, {row.get('client_mb')} MB" if bridge else "")
+                         f"topics, {row.get('client_mb')} MB" if "client_messages" in row else "")
                       + (f", bag {row['bag_mb']} MB, /tf p95 {row['tf_check']}" if "tf_check" in row else "")
                       + ("" if row["success"] else f" ({row.get('reason')})"), flush=True)
     summarize(rows)
