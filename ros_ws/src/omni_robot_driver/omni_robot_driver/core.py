@@ -439,7 +439,7 @@ class DriverCore:
         C the laser had seen made the first carry slower (89 s and 76 s blocked, against 63 s without
         the check) and `benchmarks/bench_graph.py --scenario field3 --runs 4` fell from 4 of 4 runs
         (39.7 m mean) to 1 of 4 (43.5 m). With it off a return in the way is handled at a stall, as
-        before. The ring tests switch it on.
+        before. The closed-loop test of an object not recognized yet on the ring switches it on.
         """
         act = self.active
         if (not self.cfg.unknown_ahead or act is None or act.plan is None or act.follower is None
