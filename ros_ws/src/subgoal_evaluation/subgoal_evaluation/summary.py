@@ -8,7 +8,8 @@ Times are seconds of simulated time. A record's `t` is the message's header stam
 one (poses, markers) and its receive time (on the sim clock) otherwise; executive events carry
 their own `t`, which is used. Success is judged on ground truth (`/sim/robot_pose`,
 `/sim/objects`): every object of the scenario within `AT_GOAL_POSITION_M` and
-`AT_GOAL_ANGLE_DEG` of its goal, and the robot within `RETURN_TOLERANCE_M` of where it started;
+`AT_GOAL_ANGLE_DEG` of its goal, and the robot within `RETURN_TOLERANCE_M` of where it started (the
+scenario's `robot.start`, where the simulator puts it);
 and the run must have ended as a finished one (the explorer `done`, the executive `done`; not
 stopped by a timeout, a dead node or a signal).
 """
@@ -349,7 +350,11 @@ def build_summary(records: RunRecords, scen: Scenario, wall_time_s: float | None
     """The `summary.json` mapping of a run (see the module docstring for the success rule)."""
     rec = records.sorted()
     robot = rec.robot or rec.localized
-    start = robot[0].pose if robot else None
+    # the start is the scenario's, where the simulator puts the robot: the first pose a watcher
+    # receives may come after the robot has moved (a late subscription on a loaded machine made
+    # a run that returned to within 3 mm of its start read "robot 0.22 m from its start")
+    sx, sy, sth = scen.robot_start
+    start: Pose | None = (float(sx), float(sy), float(sth)) if robot else None
     final = robot[-1].pose if robot else None
     poses, source = final_objects(rec)
     objects = object_errors(poses, {o.id: o.goal for o in scen.objects})

@@ -81,6 +81,21 @@ def test_summary_of_a_successful_run() -> None:
     assert discoveries(s["timeline"]) == {"A": 3.0, "B": 6.0}
 
 
+def test_the_start_is_the_scenarios_not_the_first_pose_received() -> None:
+    """A watcher that subscribes late first hears the robot after it has moved: the run that came back
+    to the scenario's start still succeeds, and one that stopped where it was first heard does not."""
+    rec = finished_run()
+    late = [r for r in rec.robot if r.t >= 5.0]
+    assert late[0].pose != tuple(SCEN.robot_start)
+    rec.robot[:] = late
+    s = build_summary(rec, SCEN)
+    assert s["success"], s["reason"]
+    assert s["robot_start"] == [0.4, 0.4, 0.0]
+    rec.robot.append(PoseRecord(rec.robot[-1].t + 1.0, late[0].pose))
+    s = build_summary(rec, SCEN)
+    assert not s["success"] and "from its start" in s["reason"], s["reason"]
+
+
 @pytest.mark.parametrize(("change", "expect"), [
     ("object_off", "object B 0.100 m / 0.0 deg from its goal"),
     ("robot_away", f"robot 0.50 m from its start (tolerance {RETURN_TOLERANCE_M:g} m)"),
