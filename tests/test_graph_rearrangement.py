@@ -26,6 +26,7 @@ from demo_support import Runner, analyse, assert_same_timeline, pids_gone
 from rosnodes import ROOT, NodeProcess, TopicProbe
 from subgoal_common.scenario import load_scenario
 from subgoal_planner.core.library import build_library
+from subgoal_ros.node import TEARDOWN_HUNG
 
 pytestmark = [pytest.mark.graph, pytest.mark.topic, pytest.mark.slow]
 
@@ -79,11 +80,16 @@ def test_the_whole_graph_rearranges_every_object(tmp_path: Path, name: str) -> N
     assert pids_gone(summary)
     expected = {"sim", "driver", "perception", "explorer", "executive"} | ({"recorder"} if record else set())
     assert set(summary["processes"]) == expected
-    # every node stopped on SIGINT within the grace period (none needed SIGKILL)
-    killed = {n: p["end"] for n, p in summary["processes"].items() if p["end"].startswith("killed")}
+    # every node stopped on SIGINT within the grace period with exit 0 (none needed SIGKILL); the one
+    # exception is rclpy's rare teardown hang, which run_node bounds (exit 1, faulthandler's stacks)
+    logs = {n: (tmp_path / "run" / "logs" / f"{n}.log").read_text(errors="replace") for n in summary["processes"]}
+    unclean = {n: p["end"] for n, p in summary["processes"].items()
+               if p["end"] != "exit 0" and not (p["end"] == "exit 1" and TEARDOWN_HUNG in logs[n])}
     # a straggler dumped its threads' stacks (SIGABRT, faulthandler) before SIGKILL: show where it hung
-    stacks = {n: (tmp_path / "run" / "logs" / f"{n}.log").read_text(errors="replace")[-4000:] for n in killed}
-    assert not killed, f"{killed}\n" + "\n".join(f"--- {n}.log (end) ---\n{t}" for n, t in stacks.items())
+    assert not unclean, f"{unclean}\n" + "\n".join(f"--- {n}.log (end) ---\n{logs[n][-4000:]}" for n in unclean)
+    for n, p in summary["processes"].items():
+        if p["end"] == "exit 1":
+            print(f"{n}: rclpy's teardown hung; ended by run_node's bound:\n{logs[n][-3000:]}")
 
     ids = [o.id for o in scen.objects]
     for oid in ids:

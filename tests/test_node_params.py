@@ -4,10 +4,13 @@ SIGTERM ends a running node cleanly with exit code 0."""
 from __future__ import annotations
 
 import signal
+import subprocess
+import sys
 import time
 from typing import Any
 
 import pytest
+from rosnodes import node_env
 
 pytestmark = pytest.mark.topic
 
@@ -45,3 +48,26 @@ def test_out_of_range_is_one_line_and_exit_2(launch: Any, pkg: str, exe: str, pa
     assert proc.proc.wait(START_TIMEOUT) == 2
     lines = [ln for ln in proc.log().splitlines() if ln.strip()]
     assert len(lines) == 1 and lines[0].startswith(line), lines
+
+
+STUCK_NODE = """
+import os, signal, sys, threading
+import subgoal_ros.node as n
+from rclpy.node import Node
+n.TEARDOWN_S = 1.0
+class Stuck(Node):
+    def __init__(self):
+        super().__init__("stuck_teardown")
+        self.create_timer(0.2, lambda: os.kill(os.getpid(), signal.SIGINT))
+    def destroy_node(self):
+        threading.Event().wait()  # a teardown that never returns
+sys.exit(n.run_node(Stuck, [], "stuck"))
+"""
+
+
+def test_a_teardown_that_hangs_ends_the_process_with_its_stacks(ros_domain: int) -> None:
+    # once in CI the executive hung in rclpy's destroy_node after SIGINT until it was killed
+    done = subprocess.run([sys.executable, "-c", STUCK_NODE], env=node_env(ros_domain), capture_output=True,
+                          text=True, timeout=START_TIMEOUT)
+    assert done.returncode == 1, (done.returncode, done.stderr)
+    assert "Timeout (0:00:01)!" in done.stderr and "in destroy_node" in done.stderr, done.stderr

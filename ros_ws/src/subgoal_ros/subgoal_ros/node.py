@@ -3,6 +3,10 @@
 init, build the node, spin; Ctrl-C / SIGTERM (rclpy's signal handlers shut the context down)
 end it cleanly with exit code 0; an `InputError` while the node is built (a bad parameter,
 scenario, file) prints one line `<name>: error: <reason>` and returns 2, never a traceback.
+The middleware's teardown is bounded: if `destroy_node` and the context's shutdown have not
+returned `TEARDOWN_S` after the spin ended, the process writes faulthandler's "Timeout (0:00:08)!"
+and every thread's Python stack to stderr and exits 1 (a rare hang inside rclpy's `destroy_node`,
+seen once in CI, would otherwise keep the process until its launcher kills it).
 Each executable's main is then
 
     def main(args: list[str] | None = None) -> int:
@@ -10,6 +14,7 @@ Each executable's main is then
 """
 from __future__ import annotations
 
+import faulthandler
 import signal
 import sys
 import threading
@@ -23,6 +28,8 @@ from rclpy.node import Node
 from subgoal_common.errors import InputError
 
 EXIT_USAGE = 2
+TEARDOWN_S = 8.0  # wall s for destroy_node + shutdown; the demo runner waits 15 s before SIGABRT
+TEARDOWN_HUNG = f"Timeout (0:00:{int(TEARDOWN_S):02d})!"  # faulthandler's first line when the teardown hangs
 
 
 def _terminate(signum: int, frame: FrameType | None) -> None:
@@ -59,7 +66,21 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None, nam
             raise
         # a signal shut the context down under the executor (it then fails to build its wait set)
     finally:
+        _teardown(node)
+    return 0
+
+
+def _teardown(node: Node | None) -> None:
+    """Destroy the node and shut rclpy down, or exit 1 after `TEARDOWN_S`.
+
+    The hang (once in CI, in `destroy_when_not_in_use`, inside rcl's node finalisation; cause not
+    found) happens in a binding that does not release the GIL, so a Python thread or a signal
+    handler could not end it: faulthandler's watchdog is a C thread that needs no GIL; it writes
+    every thread's stack and calls _exit(1)."""
+    faulthandler.dump_traceback_later(TEARDOWN_S, exit=True, file=sys.stderr)
+    try:
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
-    return 0
+    finally:
+        faulthandler.cancel_dump_traceback_later()
