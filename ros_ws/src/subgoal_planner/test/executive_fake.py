@@ -62,7 +62,8 @@ class FakeRobot:
     """Driver + perception double for `Executive`."""
 
     def __init__(self, scenario: str, known: list[str], library: Path | None, lagging: bool = False,
-                 late: bool = False, overshoot: float = 0.0, ack: bool = True, **params: Any) -> None:
+                 late: bool = False, overshoot: float = 0.0, ack: bool = True, slow_carry: bool = False,
+                 **params: Any) -> None:
         self.scen = load_scenario(scenario)
         self.library = library
         self.params = params_from({"scenario": scenario, "library": str(library or ""), **params})
@@ -71,6 +72,10 @@ class FakeRobot:
         # reaches the executive only after the set-down, objects at goals are seen AT_GOAL_ERROR off;
         # overshoot: the first carry ends this far past its goal (along x) and is reported "reached"
         self.lagging, self.late, self.overshoot, self.ack = lagging, late, overshoot, ack
+        # slow_carry: carrying, the robot stays where it is until the goal is "reached" (CARRY_S later),
+        # and a goal sent before then pre-empts it there (the executive sees the carry under way)
+        self.slow_carry = slow_carry
+        self.carry_to: FloatArray | None = None
         self.t = 0.0
         self.robot = np.array(self.scen.robot_start, dtype=np.float64)
         self.poses = {o.id: np.array(o.start, dtype=np.float64) for o in self.scen.objects}
@@ -158,6 +163,15 @@ class FakeRobot:
 
     # --- the driver ---------------------------------------------------------------------------------
     def on_goal(self, goal: SendGoal) -> None:
+        if self.slow_carry and self.carrying is not None:
+            self.carry_to = np.array(goal.pose, dtype=np.float64)
+            if self.ack:
+                self.pending_status = (goal_key(goal.stamp_ns), self.t + CARRY_S)
+            return
+        self.carry_to = None
+        self.move_to(goal)
+
+    def move_to(self, goal: SendGoal) -> None:
         pose = goal.pose
         drives_off = math.hypot(*(pose[:2] - self.robot[:2])) > 0.01 or abs(
             math.remainder(float(pose[2] - self.robot[2]), 2 * math.pi)) > 0.01
@@ -238,6 +252,10 @@ class FakeRobot:
         if self.pending_status is not None and self.t >= self.pending_status[1]:
             key, _ = self.pending_status
             self.pending_status = None
+            if self.carry_to is not None:
+                self.move_to(SendGoal(self.carry_to, 0))
+                self.pending_status = None
+                self.carry_to = None
             state = "blocked" if self.block_next_goal else "reached"
             message = "blocked: no progress" if self.block_next_goal else ""
             self.block_next_goal = False

@@ -171,6 +171,36 @@ def test_a_reflector_seen_while_carrying_interrupts_an_unfinished_rearrangement_
     assert any(e["t"] >= disc["t"] and e["goal_set"] == ["A", "B", "C"] for e in fake.rec.of("selected"))
 
 
+def test_an_unrecognized_object_at_the_carrys_target_sends_the_load_back_and_is_read_first(
+        library: Path) -> None:
+    # ring4, whole graph: D carried to its goal, where an object not recognized yet stood; the carry
+    # ended blocked against it, twice. Here a reflector shows up at B's goal while B is on its way
+    fake = FakeRobot("field3", ["B"], library, slow_carry=True)
+    fake.run_until(lambda: fake.carrying == "B", 300, "B lifted")
+    source = fake.poses["B"].copy()
+    fake.candidates = [(1.75, 3.175, math.pi, "C")]  # the -x face of something standing at B's goal
+    fake.run_until(lambda: "C" in fake.known, 300, "the executive to carry B back and read the code")
+    interrupted = fake.rec.of("interrupted")
+    assert [e["reason"] for e in interrupted] == ["unrecognized object at the target: carried back"], interrupted
+    back = fake.rec.of("task_done")[0]
+    assert back["id"] == "B" and back["to"][:2] == pytest.approx(list(source[:2]), abs=1e-6)  # where lifted
+    assert fake.poses["B"][:2] == pytest.approx(source[:2], abs=1e-6)  # never reached the occupied target
+    assert abs(math.remainder(float(fake.poses["B"][2] - source[2]), 2 * math.pi)) < 1e-6
+    disc = next(e for e in fake.rec.of("discovered") if e["id"] == "C")
+    assert not [e for e in fake.rec.of("task_started") if back["t"] < e["t"] < disc["t"]]
+    fake.run_until(lambda: fake.all_at_goal("BC"), 600, "B and C at their goals")
+
+
+def test_a_reflector_away_from_the_target_does_not_send_the_load_back(library: Path) -> None:
+    fake = FakeRobot("field3", ["B"], library, slow_carry=True)
+    fake.run_until(lambda: fake.carrying == "B", 300, "B lifted")
+    fake.candidates = [(1.65, 2.3, 0.0, "C")]  # C's +x face, 0.75 m from B's target
+    fake.run_until(lambda: "C" in fake.known, 300, "the executive to read C's code")
+    assert not fake.rec.of("interrupted")
+    first = fake.rec.of("task_done")[0]
+    assert first["id"] == "B" and first["purpose"] == "goal" and first["to"] == pytest.approx([1.95, 3.175, 0.0])
+
+
 def test_a_new_object_while_carrying_interrupts_and_reselects(library: Path) -> None:
     fake = FakeRobot("field3", ["A"], library)
     fake.run_until(lambda: fake.carrying == "A", 300, "A lifted")

@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 from subgoal_common.cspace import GridSpec
-from subgoal_common.geometry import FloatArray, compose, inverse, wrap_angle
+from subgoal_common.geometry import FloatArray, compose, inverse, point_rect_distance, rect_corners, wrap_angle
 from subgoal_common.objects import RecognizedObject
 from subgoal_common.scenario import Scenario
 from subgoal_common.world import CSpacePool, World, same_configs
@@ -586,10 +586,15 @@ class Executive:
                 self.pending_identify = cand
                 # before lifting, if the robot can stand in front of it; a load is not set down for it:
                 # where it would stand, with objects not recognized yet around, is unknown (set down
-                # mid-way, it broke every library series in two demo runs), so it is read after the transfer
+                # mid-way, it broke every library series in two demo runs), so it is read after the
+                # transfer, unless the object stands at the transfer's target
+                blocks = self.phase is Phase.GO_TARGET and not task.failed and self._at_target(cand, task)
                 self.identify_now = self.phase is not Phase.GO_TARGET and bool(self._approach_poses(cand))
-                self.identify_after_carry = self.phase is Phase.GO_TARGET
+                self.identify_after_carry = self.phase is Phase.GO_TARGET and not blocks
                 where = f"a reflector of an unrecognized object at ({cand[0]:.2f}, {cand[1]:.2f})"
+                if blocks:
+                    self._carry_back(task, where)
+                    return
                 self.info(f"{where}: interrupting to read its code" if self.identify_now else
                           f"{where}: reading its code after this transfer")
         identify = self.pending_identify is not None and self.identify_now
@@ -633,6 +638,23 @@ class Executive:
             self.event("interrupted", id=task.oid, reason="unrecognized reflector before lifting", dropped_at=None)
             self.task = None
             self.phase = Phase.IDLE
+
+    def _at_target(self, cand: FloatArray, task: Task) -> bool:
+        """The candidate's strip lies within the margin of the carried object's footprint at the target."""
+        corners = rect_corners(np.array([task.move.target]), np.array([self.known[task.oid].size]))
+        return bool((point_rect_distance(cand[None, :2], corners) <= self.params.candidate_margin_m).any())
+
+    def _carry_back(self, task: Task, where: str) -> None:
+        """An object not recognized yet stands at the carry's target (on ring4 every goal is another
+        object's start), so the carry would end blocked against it (a ring4 run tried it twice and
+        failed twice). The object goes back where it was lifted (free, and the way is the way it
+        came), and the code is read once it is down; the selection after that is for the grown set."""
+        self.info(f"{where}, at {task.oid}'s target: carrying {task.oid} back to read its code first")
+        self.event("interrupted", id=task.oid, reason="unrecognized object at the target: carried back",
+                   dropped_at=[float(v) for v in task.source])
+        task.failed = True  # the set-down does not clear earlier failures: the state is the one before
+        task.move = Move(task.move.obj, task.source.copy(), Purpose.TEMPORARY)
+        self._go(self._holding(task.oid, task.move.target), Phase.GO_TARGET)
 
     def _check_before_lifting(self, task: Task) -> None:
         """At the holding pose the camera sees the object from close by: when that estimate differs
