@@ -11,7 +11,7 @@ robot back at its start), the objects' final position and angle errors against t
 
     .venv/bin/python benchmarks/bench_noise.py [--scenario field3] [--scales 1 2 4] [--seeds 5]
         [--first-seed 1] [--real-time-factor 4] [--timeout-s 600] [--lock /tmp/heavy.lock]
-        [--json runs/bench_noise.json] [--png docs/images/bench_noise.png] [--library FILE]
+        [--json runs/bench_noise.json] [--png docs/img/bench_noise.png] [--library FILE]
 
 `--from-json FILE` makes the table and the figure from the runs a (possibly interrupted) benchmark
 wrote, without running anything. With `--lock FILE` every run holds an exclusive flock on FILE

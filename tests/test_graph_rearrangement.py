@@ -33,11 +33,9 @@ pytestmark = [pytest.mark.graph, pytest.mark.topic, pytest.mark.slow]
 FIXTURES = ROOT / "tests" / "fixtures" / "scenarios"
 # scenario -> initial states per goal set of the test's library (None: the repository's library,
 # made by the runner on first use as `make demo` does: 2000 random runs per goal set up to 4 objects,
-# the full set planned beyond). The suite's ring4 and bay6 do not
-# pass yet (a ring4 run: online plans for 3 of the 4 objects not found within the executive's 2 s,
-# carries blocked by objects not recognized yet; see docs/results.md): `benchmarks/bench_graph.py
-# --scenario ring4` measures them; they join CASES when they pass.
-CASES: dict[str, int | None] = {"field3": None, "field2": 500, "field4": 100}
+# the full set planned beyond). ring4 (every goal another object's start) and bay6 (6 objects, the
+# full set planned before the run, the sets met on the way planned online) are from the suite.
+CASES: dict[str, int | None] = {"field3": None, "field2": 500, "field4": 100, "ring4": 200, "bay6": None}
 # The run gives up at RUN_TIMEOUT_S wall seconds with a summary naming why; pytest's own limit
 # (TEST_TIMEOUT_S, above the default 900 s) leaves room for the library build and the shutdown, so a
 # slow machine fails with that summary rather than a bare pytest-timeout.

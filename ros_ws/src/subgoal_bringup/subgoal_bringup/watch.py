@@ -17,7 +17,6 @@ from typing import Any
 from subgoal_evaluation.messages import RUN_INFO_TOPIC, WATCHED, add_message, json_record
 from subgoal_evaluation.summary import RunRecords
 
-EVENTS_DEPTH = 100
 POSE_DEPTH = 100
 LATCHED_DEPTH = 10  # keeps a burst of state changes while the callback thread is busy
 
@@ -51,8 +50,6 @@ class Watcher:
                                   reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL),
             "reliable": QoSProfile(depth=POSE_DEPTH, history=HistoryPolicy.KEEP_LAST,
                                    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE),
-            "events": QoSProfile(depth=EVENTS_DEPTH, history=HistoryPolicy.KEEP_LAST,
-                                 reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE),
             "latched_events": EVENTS,
         }
         for w in WATCHED:

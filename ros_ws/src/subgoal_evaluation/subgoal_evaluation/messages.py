@@ -27,8 +27,8 @@ the run says which scenario it was."""
 
 @dataclass(frozen=True)
 class Watched:
-    """A topic the evaluation reads: its type, QoS kind ("latched", "reliable", "events",
-    "latched_events") and the `RunRecords` list its messages go to."""
+    """A topic the evaluation reads: its type, QoS kind ("latched", "reliable", "latched_events")
+    and the `RunRecords` list its messages go to."""
 
     topic: str
     msgtype: str
@@ -41,7 +41,8 @@ WATCHED: tuple[Watched, ...] = (
     Watched("/robot_pose", "geometry_msgs/msg/PoseStamped", "reliable", "localized"),
     Watched("/sim/objects", "visualization_msgs/msg/MarkerArray", "latched", "sim_objects"),
     Watched("/objects", "visualization_msgs/msg/MarkerArray", "latched", "recognized"),
-    Watched("/executive/events", "std_msgs/msg/String", "events", "events"),
+    # transient local as the executive publishes it: a watcher that matched late still gets the first events
+    Watched("/executive/events", "std_msgs/msg/String", "latched_events", "events"),
     Watched("/executive/state", "std_msgs/msg/String", "latched", "executive"),
     Watched("/exploration/state", "std_msgs/msg/String", "latched", "exploration"),
     Watched("/exploration/events", "std_msgs/msg/String", "latched_events", "exploration_events"),
