@@ -50,8 +50,10 @@ PARAM_DOCS: dict[str, str] = {
     "moved_tolerance_m": "m, perceived displacement of an object we placed that counts as moved by someone else",
     "object_settle_s": "s (ROS time) a newly recognized object's estimate settles before it is used",
     "interrupt_on_candidates": "a reflector candidate of an unrecognized object seen during a transfer: the robot "
-                               "goes to read its code (before lifting: at once; while carrying: after the transfer)",
-    "candidate_margin_m": "m, a candidate this close to a recognized (or the carried) object belongs to it",
+                               "goes to read its code (before lifting: at once; while carrying: after the transfer, or "
+                               "at once with the load carried back when it stands at the target)",
+    "candidate_margin_m": ("m, a candidate this close to a recognized (or the carried) object belongs to it; "
+                           "one this close to the carried object at its target sends the load back"),
     "identify_timeout_s": "s (ROS time) to read a candidate's code before it is given up",
     "at_goal_tolerance_m": "m, an object perceived this close to its goal (and within at_goal_tolerance_deg) counts as "
                            "there: a perceived pose is never exact, and re-placing it would cost travel, or be "
