@@ -133,3 +133,21 @@ def test_the_graph_condition_of_the_experiment_runs_only_when_asked_and_changes_
         assert g.success and 0 < g.distance < 100 and g.transfers >= 3
     doc = summary(scen, with_graph, b)
     assert "graph" in doc["conditions"] and doc["conditions"]["graph"]["success_rate"] == 1.0
+
+
+def test_a_series_whose_first_goal_covers_the_robots_start_still_gives_edges() -> None:
+    # bay8 and bay10 (bench_scale): the planner's series parks a temporary over the robot's start, so
+    # from the start pose no transition out of that first goal was feasible and the graph lost every
+    # edge of the series (3 edges for 15 nodes; following it failed)
+    world, _, robot, goal, _ = _setup()
+    first = goal.copy()
+    first[0] = (0.5, 0.45, np.pi)  # A over the robot's start (0.4, 0.4); lifted from (0.95, 0.45)
+    assert planned_transition(world, first, robot, goal) is None  # the robot stands inside A
+    g = build_graph(world, goal, [np.stack([first, goal])], robot)
+    u = 1 - g.goal
+    edges = {(int(a), int(b)): float(w) for a, b, w in zip(g.src, g.dst, g.weight, strict=True)}
+    assert g.n_nodes == 2 and (u, g.goal) in edges
+    assert g.robots[u][:2] == pytest.approx([0.95, 0.45])
+    t = planned_transition(world, g.nodes[u], g.robots[u], goal)
+    assert t is not None and t.distance == pytest.approx(edges[(u, g.goal)])
+    assert g.path_from(u) == [u, g.goal]

@@ -10,8 +10,10 @@ up to `lookahead` goals along a series, and each node's `neighbours` nearest nod
 (the library's selection metric), where at most `max_moves` objects differ.
 
 A transition's travel depends on where the robot stands. A node keeps one robot pose: where the
-first planned transition into it (along its series) left the robot; the weights of the edges out
-of it are measured from there. Following a route re-plans every transition from the real pose.
+first planned transition into it (along its series) left the robot (at a series' first goal: the
+given robot pose, or, where no transition out is feasible from there, the holding pose of the
+first object carried out of it); the weights of the edges out of it are measured from there.
+Following a route re-plans every transition from the real pose.
 
 Use: from the current state, planned transitions into the `entries` nodes nearest to it; the route
 is the entry minimising transition + shortest path to the goal (scipy.sparse.csgraph.dijkstra on
@@ -198,6 +200,7 @@ def build_graph(
                 chain.append(v)
         chains.append(chain)
     edges: dict[tuple[int, int], float] = {}
+    assumed: set[int] = set()  # nodes whose robot pose is `robot`, assumed, not where a transition left it
 
     def plan(u: int, v: int, first: bool) -> None:
         if (u, v) in edges or u == v:
@@ -205,6 +208,16 @@ def build_graph(
         r = robots[u]
         assert r is not None
         t = planned_transition(world, nodes[u], r, nodes[v], first=first)
+        if t is None and u in assumed:
+            # the assumed pose may be inside an object of this state (a temporary placed over the
+            # robot's start: bay8 and bay10 lost every edge of the planner's series so): stand where
+            # the first object to carry is lifted instead
+            for i in np.nonzero(~same_configs(nodes[u], nodes[v]))[0].tolist():
+                t = planned_transition(world, nodes[u], world.holding_pose(i, nodes[u][i]), nodes[v], first=first)
+                if t is not None:
+                    robots[u] = world.holding_pose(i, nodes[u][i])
+                    assumed.discard(u)
+                    break
         if t is None:
             return
         edges[(u, v)] = t.distance
@@ -215,9 +228,11 @@ def build_graph(
     for chain in chains:
         if robots[chain[0]] is None:
             robots[chain[0]] = np.asarray(robot, dtype=np.float64)
+            assumed.add(chain[0])
         for a, b in itertools.pairwise(chain):
             if robots[a] is None:
                 robots[a] = np.asarray(robot, dtype=np.float64)
+                assumed.add(a)
             n_diff = int((~same_configs(nodes[a], nodes[b])).sum())
             plan(a, b, first=n_diff > max_moves)
         if progress:
