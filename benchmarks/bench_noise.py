@@ -34,6 +34,8 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 DEMO = ROOT / ".venv" / "bin" / "subgoal-demo"
+for _pkg in ("subgoal_common", "omni_robot_sim"):  # the simulator's defaults, read from its sources
+    sys.path.insert(0, str(ROOT / "ros_ws" / "src" / _pkg))
 # the simulator's noise and drift parameters scaled together (names of omni_robot_sim.config.SimConfig)
 NOISE_PARAMS = ("laser_noise", "odom_linear_scale_error", "odom_angular_scale_error", "odom_heading_noise",
                 "odom_position_noise")
