@@ -1,5 +1,7 @@
 """`subgoal-foxglove` as a process: channels in the topics' ROS types, ROS subscriptions only while a
-client subscribes, latched topics for late clients, /tf made from /odom and /robot_pose, loopback only."""
+client subscribes, latched topics for late clients, /tf made from /odom and /robot_pose, the camera as
+JPEG on `/camera/image_raw/compressed`, rate-limited topics sampled by the bridge's second node, log
+times from /clock with --use-sim-time, loopback only."""
 from __future__ import annotations
 
 import asyncio
@@ -12,7 +14,10 @@ from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import OccupancyGrid, Odometry
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rosbags.typesys import Stores, get_typestore
-from sensor_msgs.msg import LaserScan
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import Image, LaserScan
+from subgoal_bag.images import decode_compressed
+from subgoal_bringup.foxglove_bridge import SAMPLER_NODE_NAME
 from subgoal_bringup.foxglove_bridge import main as bridge_main
 from subgoal_bringup.foxglove_client import watch
 
@@ -40,8 +45,14 @@ def test_serves_topics_latched_map_and_tf_to_clients(launch: Any, probe: Any) ->
     scan = node.create_publisher(LaserScan, "/scan", qos_profile_sensor_data)
     odom = node.create_publisher(Odometry, "/odom", qos_profile_sensor_data)
     pose = node.create_publisher(PoseStamped, "/robot_pose", 10)
+    camera = node.create_publisher(Image, "/camera/image_raw", qos_profile_sensor_data)
+    clock = node.create_publisher(Clock, "/clock", 10)
+    frame = Image()
+    frame.header.frame_id, frame.width, frame.height, frame.encoding, frame.step = "camera", 32, 24, "rgb8", 96
+    frame.data = bytes((3 * i) % 256 for i in range(32 * 24 * 3))
     port = free_port()
-    bridge = launch("subgoal_bringup", "subgoal-foxglove", args=["--port", str(port), "--rescan-s", "0.2"])
+    bridge = launch("subgoal_bringup", "subgoal-foxglove",
+                    args=["--port", str(port), "--rescan-s", "0.2", "--use-sim-time"])
     url = f"ws://127.0.0.1:{port}"
     probe.wait_for(lambda: "serving ws://127.0.0.1" in bridge.log(), 30, "the bridge to listen")
     time.sleep(1.0)  # a graph scan
@@ -50,7 +61,7 @@ def test_serves_topics_latched_map_and_tf_to_clients(launch: Any, probe: Any) ->
 
     async def client() -> Any:
         async def publish() -> None:
-            for i in range(1, 200):
+            for i in range(1, 400):
                 s = LaserScan()
                 s.header.frame_id = "laser"
                 s.ranges = [1.0] * 10
@@ -66,20 +77,40 @@ def test_serves_topics_latched_map_and_tf_to_clients(launch: Any, probe: Any) ->
                 p.pose.position.x = 1.0
                 p.pose.orientation.w = 1.0
                 pose.publish(p)
+                camera.publish(frame)
+                c = Clock()
+                c.clock.sec = 1000  # the sim time the bridge stamps with
+                clock.publish(c)
                 await asyncio.sleep(0.02)
 
-        task = asyncio.create_task(publish())
-        obs = await watch(url, 12.0, ["/map", "/scan", "/tf", "/tf_static"], connect_timeout_s=10,
-                          until_all=["/map", "/scan", "/tf", "/tf_static"])
-        task.cancel()
-        return obs
+        # the rate-limited topics (/scan, the camera, /odom and /robot_pose for /tf) are taken by the
+        # bridge's second node, not by the one its executor spins: seen while the client is connected
+        sampled: dict[str, list[str]] = {}
 
-    obs = asyncio.run(client())
+        def bridge_subscribers(_obs: Any) -> bool:
+            for t in ("/scan", "/camera/image_raw", "/odom", "/robot_pose"):
+                sampled[t] = sorted(i.node_name for i in node.get_subscriptions_info_by_topic(t)
+                                    if i.node_name.startswith("foxglove_bridge"))
+            return all(sampled.values())
+
+        task = asyncio.create_task(publish())
+        wanted = ["/map", "/scan", "/tf", "/tf_static", "/camera/image_raw/compressed"]
+        obs = await watch(url, 12.0, wanted, connect_timeout_s=10, until_all=wanted, until=bridge_subscribers)
+        task.cancel()
+        return obs, sampled
+
+    obs, sampled = asyncio.run(client())
     assert obs.advertised["/scan"] == "sensor_msgs/msg/LaserScan"
     assert obs.advertised["/tf"] == "tf2_msgs/msg/TFMessage"
-    assert {"/map", "/scan", "/tf", "/tf_static", "/odom", "/robot_pose"} <= set(obs.advertised)
-    for topic in ("/map", "/scan", "/tf", "/tf_static"):
+    assert obs.advertised["/camera/image_raw/compressed"] == "sensor_msgs/msg/CompressedImage"
+    assert {"/map", "/scan", "/tf", "/tf_static", "/odom", "/robot_pose", "/camera/image_raw"} <= set(obs.advertised)
+    for topic in ("/map", "/scan", "/tf", "/tf_static", "/camera/image_raw/compressed"):
         assert obs.counts.get(topic, 0) >= 1, (topic, obs.counts, bridge.log())
+    assert all(names == [SAMPLER_NODE_NAME] for names in sampled.values()), sampled
+    jpeg: Any = STORE.deserialize_cdr(obs.last["/camera/image_raw/compressed"], "sensor_msgs/msg/CompressedImage")
+    assert jpeg.format == "rgb8; jpeg compressed bgr8" and jpeg.header.frame_id == "camera"
+    assert decode_compressed(jpeg.format, jpeg.data).shape == (24, 32, 3)
+    assert obs.last_log_time["/scan"] == 1000 * 10**9, obs.last_log_time  # /clock's time, not the wall's
     # a second client, later: still gets the latched map and the static transforms
     late = asyncio.run(watch(url, 5.0, ["/map", "/tf_static"], until_all=["/map", "/tf_static"]))
     assert late.counts.get("/map") == 1 and late.counts.get("/tf_static") == 1, late.counts

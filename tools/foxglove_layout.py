@@ -7,7 +7,8 @@
 
 Left: the 3D view in `map` (map, coverage, scan, robot poses, objects with their id labels - not the
 payload JSON namespace -, the executive's markers, the driver's and the explorer's paths, the tf
-tree). Right: the camera, and the explorer's and executive's states as they change.
+tree). Right: the camera (`/camera/image_raw/compressed`: the JPEG frames the bridge makes at a few Hz,
+not the 0.9 MB raw ones), and the explorer's and executive's states as they change.
 """
 from __future__ import annotations
 
@@ -42,7 +43,7 @@ def build() -> str:
     three_d = fl.ThreeDeePanel(title="map", config=fl.ThreeDeeConfig(
         follow_tf="map", fixed_frame="map", follow_mode="follow-none", topics=topics))  # type: ignore[arg-type]
     camera = fl.ImagePanel(title="camera", config=fl.ImageConfig(
-        image_mode=fl.ImageModeConfig(image_topic="/camera/image_raw")))
+        image_mode=fl.ImageModeConfig(image_topic="/camera/image_raw/compressed")))  # JPEG made by the bridge
     states = fl.StateTransitionsPanel(title="state", config=fl.StateTransitionsConfig(paths=[
         fl.StateTransitionsSeries(value="/exploration/state.data", label="explorer"),
         fl.StateTransitionsSeries(value="/executive/state.data", label="executive"),

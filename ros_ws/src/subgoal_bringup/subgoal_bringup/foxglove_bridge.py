@@ -1,6 +1,7 @@
 """`subgoal-foxglove`: the ROS graph over the Foxglove WebSocket protocol (foxglove-sdk), no ROS install needed.
 
     subgoal-foxglove [--port 8765] [--host 127.0.0.1] [--use-sim-time] [--exclude REGEX]
+                     [--max-rate TOPIC_REGEX=HZ ...]
 
 Every topic with a publisher (map, scan, robot poses, objects, the executive's markers, the
 exploration coverage, the camera, ...) is advertised as a channel in the topic's own ROS 2 type
@@ -12,64 +13,243 @@ sent to each client when it subscribes. /tf and /tf_static are made here from /o
 (`subgoal_bag.tf`, the same transforms the bag recorder writes; tf2_msgs is not in the PyPI wheels),
 so the 3D panel places everything in `map`.
 
+What a viewer costs the run: at 4x real time the simulator's camera sends 20 raw 640x480 rgb8 frames
+(0.92 MB each) a wall second, /clock 400 messages and the pose topics 200 each, and each message a
+Python callback here takes is executor work on a 2-core machine the simulator needs. So every
+channel but the latched ones may have a wall-clock rate limit (`--max-rate TOPIC_REGEX=HZ`, the first
+rule whose regex matches the channel's name wins, yours before `DEFAULT_MAX_RATES`; 0 = unlimited,
+`--max-rate '.*=0'` turns them all off). A topic all of whose wanted channels are limited to at most
+`POLL_MAX_HZ` (the tick rate) is not received at its source's rate at all: its subscription, on a
+second node no executor spins, keeps only the newest sample, and a tick takes it when a channel is
+due (/odom and /robot_pose for /tf too, when /tf is limited: the transforms then pair each sampled
+pose with the odometry interpolated at its stamp). With `--use-sim-time` the log times come from
+/clock sampled the same way, not from rclpy's use_sim_time (a callback per /clock message).
+Each `sensor_msgs/msg/Image` topic T also gets a channel `T/compressed`
+(`sensor_msgs/msg/CompressedImage`, JPEG, image_transport's name and format string) made here from
+T's frames, which the shipped layout shows; when a ROS topic T/compressed has a publisher (a bag
+replayed with compressed images), that is forwarded instead.
+
 Listens on 127.0.0.1 unless `--host` says otherwise (the network rule: nothing served beyond the
 machine by default). Runs until SIGINT/SIGTERM.
 """
 from __future__ import annotations
 
 import argparse
+import contextlib
+import math
 import queue
 import re
+import struct
 import sys
 import threading
-from collections.abc import Sequence
+import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 from foxglove.websocket import ServerListener
+from subgoal_bag.tf import read_pose, tf_message
 
 PROG = "subgoal-foxglove"
 DEFAULT_PORT = 8765
 DEFAULT_HOST = "127.0.0.1"
 NODE_NAME = "foxglove_bridge"
+SAMPLER_NODE_NAME = "foxglove_bridge_sampler"
 DEFAULT_EXCLUDE = r"^/(rosout|parameter_events)$"
+IMAGE_TYPE = "sensor_msgs/msg/Image"
+COMPRESSED_TYPE = "sensor_msgs/msg/CompressedImage"
+JPEG_QUALITY = 80
+TICK_S = 0.05  # wall s between ticks: client (un)subscriptions applied, sampled topics taken
+POLL_MAX_HZ = 1.0 / TICK_S
+# Wall-clock limits per channel (after the user's --max-rate rules). Rates on a quiet machine at 4x
+# real time: camera 20 frames/s (0.92 MB raw, ~40 KB as JPEG at quality 80), /clock 400/s, /odom,
+# /robot_pose and /sim/robot_pose 200/s, /tf 400/s (one per /odom and /robot_pose message), /scan 40/s.
+DEFAULT_MAX_RATES = (
+    r"^/camera/image_raw$=2",  # the raw frames: a viewer wanting them gets 1.8 MB/s
+    r"/compressed$=5",  # the camera as JPEG (the layout's camera panel)
+    r"^/camera/camera_info$=2",
+    r"^/clock$=5",
+    r"^/tf$=20",  # per frame pair: map->odom and odom->base_link at 20 Hz each
+    r"^/(odom|robot_pose|sim/robot_pose)$=20",
+    r"^/(scan|cmd_vel|perception/candidates)$=10",
+)
 
 
 class UsageError(Exception):
     """Bad command line: one line, exit 2."""
 
 
+@dataclass(frozen=True)
+class RateRule:
+    """`--max-rate TOPIC_REGEX=HZ`: channels whose name the regex matches (re.search) get at most HZ
+    messages a wall second; 0 = unlimited."""
+
+    pattern: re.Pattern[str]
+    hz: float
+
+    @classmethod
+    def parse(cls, text: str) -> RateRule:
+        """`REGEX=HZ` (split at the last `=`); UsageError naming the problem."""
+        regex, sep, rate = text.rpartition("=")
+        if not sep or not regex:
+            raise UsageError(f"--max-rate {text!r}: expected TOPIC_REGEX=HZ")
+        try:
+            hz = float(rate)
+        except ValueError:
+            raise UsageError(f"--max-rate {text!r}: {rate!r} is not a rate in Hz") from None
+        if not math.isfinite(hz) or hz < 0:
+            raise UsageError(f"--max-rate {text!r}: the rate must be >= 0 Hz (0: unlimited)")
+        try:
+            pattern = re.compile(regex)
+        except re.error as exc:
+            raise UsageError(f"--max-rate {text!r}: bad regex: {exc}") from None
+        return cls(pattern, hz)
+
+
+def default_rules() -> list[RateRule]:
+    return [RateRule.parse(r) for r in DEFAULT_MAX_RATES]
+
+
+def rate_for(topic: str, rules: Sequence[RateRule]) -> float:
+    """The limit of the first rule matching `topic`; 0 (unlimited) when none does."""
+    for rule in rules:
+        if rule.pattern.search(topic):
+            return rule.hz
+    return 0.0
+
+
+def clock_ns(data: bytes) -> int:
+    """The time in a serialized `rosgraph_msgs/msg/Clock` (CDR: 4-byte encapsulation header, int32 sec,
+    uint32 nanosec); ValueError when too short."""
+    if len(data) < 12:
+        raise ValueError(f"a Clock message is 12 bytes, got {len(data)}")
+    sec, nanosec = struct.unpack_from("<iI" if data[1] == 1 else ">iI", data, 4)
+    return int(sec) * 1_000_000_000 + int(nanosec)
+
+
+class SampledSimTime:
+    """`--use-sim-time`: the newest /clock, taken at each tick from a subscription no executor spins.
+    Not rclpy's use_sim_time, whose TimeSource runs a Python callback for every /clock message (the
+    simulator sends 100 a simulated second: 400 a wall second at 4x real time), watched or not; the log
+    times are then at most a tick (50 ms wall) old, which a live view does not show."""
+
+    def __init__(self, sampler: Any) -> None:
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+        from rosgraph_msgs.msg import Clock
+
+        self.ns = 0
+        self.subscription = sampler.create_subscription(
+            Clock, "/clock", lambda _m: None, QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT), raw=True)
+
+    def update(self) -> None:
+        data = Bridge._take(self.subscription)
+        if data is not None:
+            with contextlib.suppress(ValueError):  # a malformed /clock: keep the last time
+                self.ns = clock_ns(data)
+
+    def __call__(self) -> int:
+        return self.ns
+
+
+SLACK_S = 1e-6  # a message this early still counts as due: ticks at exactly the limit's rate all pass
+
+
+class RateLimiter:
+    """At most `hz` messages a second on `clock` (0: every message). A message is let through when
+    it is due; the next one is due a period later, counted from the previous due time while messages
+    keep coming (so arrival jitter does not lower the rate), from now after a gap."""
+
+    def __init__(self, hz: float, clock: Callable[[], float] = time.monotonic) -> None:
+        self.hz = hz
+        self.period = 1.0 / hz if hz > 0 else 0.0
+        self.clock = clock
+        self.due = -math.inf
+
+    @property
+    def limited(self) -> bool:
+        return self.period > 0
+
+    def ready(self, now: float | None = None) -> bool:
+        """Whether a message now would be let through (does not count one)."""
+        return self.period == 0 or (self.clock() if now is None else now) >= self.due - SLACK_S
+
+    def allow(self, now: float | None = None) -> bool:
+        """Count a message: True to send it, False to drop it."""
+        if self.period == 0:
+            return True
+        t = self.clock() if now is None else now
+        if t < self.due - SLACK_S:
+            return False
+        self.due = self.due + self.period if t - self.due < self.period else t + self.period
+        return True
+
+
 @dataclass
 class _Topic:
+    """One channel the bridge serves."""
+
     topic: str
     msgtype: str
     channel: Any
+    limiter: RateLimiter
     latched: bool = False
     clients: set[int] = field(default_factory=set)
-    subscription: Any = None
     last: bytes | None = None  # latched topics: the newest message, for clients that come later
+    image_source: str | None = None  # a CompressedImage channel made from this Image topic's frames
+
+
+Convert = Callable[[bytes], bytes]
+
+
+@dataclass
+class _Source:
+    """One ROS subscription and the channels it feeds (`convert` None: the bytes as received)."""
+
+    topic: str
+    polled: bool
+    subscription: Any = None
+    latched: bool = False
+    outputs: list[tuple[_Topic, Convert | None]] = field(default_factory=list)
+    tf: bool = False  # feeds /tf
 
 
 class Bridge:
     """Channels for the graph's topics; ROS subscriptions follow the clients' subscriptions.
 
-    Everything touching rclpy runs on the executor thread (`tick`); the server's callbacks only queue."""
+    Everything touching rclpy runs on the executor thread (`tick`, `scan_graph`, the subscriptions'
+    callbacks); the server's callbacks only queue. `sampler`: the node no executor spins, for the
+    sampled subscriptions (None: every subscription has a callback)."""
 
-    def __init__(self, node: Any, context: Any, exclude: str | None = DEFAULT_EXCLUDE) -> None:
+    def __init__(self, node: Any, context: Any, exclude: str | None = DEFAULT_EXCLUDE,
+                 rules: Sequence[RateRule] | None = None, sampler: Any = None,
+                 clock: Callable[[], float] = time.monotonic, sim_time: SampledSimTime | None = None) -> None:
+        from subgoal_bag.images import ImageCompressor, ImageFormat
         from subgoal_bag.msgtypes import MessageDefinitions
         from subgoal_bag.tf import TfFeed
 
         self.node = node
+        self.sampler = sampler
         self.context = context
         self.exclude = re.compile(exclude) if exclude else None
+        self.rules = list(default_rules() if rules is None else rules)
+        self.clock = clock
+        self.sim_time = sim_time
         self.defs = MessageDefinitions()
         self.topics: dict[str, _Topic] = {}
+        self.sources: dict[str, _Source] = {}
         self.requests: queue.SimpleQueue[tuple[str, str, int]] = queue.SimpleQueue()
         self.feed = TfFeed.create()
-        self.lock = threading.Lock()
+        # Why rosbags' deserializer and not a hand-written CDR reader of the Image fields: it is the
+        # recorder's tested conversion (`subgoal-bag record --compress-images`), and the whole of it
+        # (deserialize, RGB -> BGR, JPEG, serialize) takes about 1 ms for a 640x480 frame on this machine
+        # (`bench_foxglove.py --wire`), at the 5 Hz the JPEG channel is limited to by default.
+        self.compress: Convert = ImageCompressor(ImageFormat.JPEG, jpeg_quality=JPEG_QUALITY)
         self.forwarded = 0
+        self.held_back = 0  # messages a rate limit did not send
         self._tf: _Topic | None = None
         self._tf_static: _Topic | None = None
+        self._tf_limiters: dict[str, RateLimiter] = {}  # per child frame
+        self._tf_hz = rate_for("/tf", self.rules)
         self._add_tf_channels()
 
     # -- channels ------------------------------------------------------------------------------
@@ -81,19 +261,24 @@ class Bridge:
         schema = foxglove.Schema(name=msgtype, encoding="ros2msg", data=msgdef.encode())
         return foxglove.Channel(topic, schema=schema, message_encoding="cdr", context=self.context)
 
+    def _limiter(self, topic: str) -> RateLimiter:
+        return RateLimiter(rate_for(topic, self.rules), self.clock)
+
+    def _add(self, topic: str, msgtype: str, **kw: Any) -> _Topic:
+        entry = self.topics[topic] = _Topic(topic, msgtype, self._channel(topic, msgtype), self._limiter(topic), **kw)
+        return entry
+
     def _add_tf_channels(self) -> None:
         from subgoal_bag.tf import TF_STATIC_TOPIC, TF_TOPIC, TF_TYPE, TfFeed
 
-        self._tf = self.topics[TF_TOPIC] = _Topic(TF_TOPIC, TF_TYPE, self._channel(TF_TOPIC, TF_TYPE))
-        self._tf_static = self.topics[TF_STATIC_TOPIC] = _Topic(
-            TF_STATIC_TOPIC, TF_TYPE, self._channel(TF_STATIC_TOPIC, TF_TYPE), latched=True,
-            last=TfFeed.static_message())
+        self._tf = self._add(TF_TOPIC, TF_TYPE)
+        self._tf_static = self._add(TF_STATIC_TOPIC, TF_TYPE, latched=True, last=TfFeed.static_message())
 
     def scan_graph(self) -> None:
         """Advertise every new topic of the graph (not hidden, not excluded, not /tf*) as soon as its type
-        is known, from a publisher or a subscriber: a channel that exists before a client connects avoids
-        foxglove-sdk 0.30.3's race where a channel advertised while the server is busy answers an
-        immediate subscribe with "Unknown channel ID"."""
+        is known, from a publisher or a subscriber, and `T/compressed` for each Image topic T: a channel
+        that exists before a client connects avoids foxglove-sdk 0.30.3's race where a channel
+        advertised while the server is busy answers an immediate subscribe with "Unknown channel ID"."""
         from subgoal_bag.msgtypes import UnknownMessageTypeError, import_message_type, normalize_type_name
 
         for topic, types in self.node.get_topic_names_and_types():
@@ -106,8 +291,22 @@ class Bridge:
                 import_message_type(msgtype)
             except (ValueError, UnknownMessageTypeError):
                 continue
-            self.topics[topic] = _Topic(topic, msgtype, self._channel(topic, msgtype))
+            self._add(topic, msgtype)
+        for topic, entry in list(self.topics.items()):
+            if entry.msgtype == IMAGE_TYPE:
+                self._add_compressed(topic)
         self._reconcile()  # topics a client wants whose first publisher has appeared
+
+    def _add_compressed(self, image_topic: str) -> None:
+        """The JPEG channel of an Image topic (the ROS topic of that name, if any, shares it)."""
+        name = image_topic.rstrip("/") + "/compressed"
+        if self.exclude and self.exclude.search(name):
+            return
+        entry = self.topics.get(name)
+        if entry is None:
+            entry = self._add(name, COMPRESSED_TYPE)
+        if entry.msgtype == COMPRESSED_TYPE:
+            entry.image_source = image_topic
 
     # -- client subscriptions (server thread: queue only) ----------------------------------------
 
@@ -120,7 +319,10 @@ class Bridge:
     # -- executor thread -----------------------------------------------------------------------
 
     def tick(self) -> None:
-        """Apply the queued client (un)subscriptions to the ROS subscriptions."""
+        """Apply the queued client (un)subscriptions to the ROS subscriptions; take the sampled topics
+        that are due."""
+        if self.sim_time is not None:
+            self.sim_time.update()
         changed = False
         while True:
             try:
@@ -139,54 +341,139 @@ class Bridge:
                 entry.clients.discard(client)
         if changed:
             self._reconcile()
+        now = self.clock()
+        for src in list(self.sources.values()):
+            if src.polled and (src.tf or any(e.clients and e.limiter.ready(now) for e, _ in src.outputs)):
+                data = self._take(src.subscription)
+                if data is not None:
+                    self._dispatch(src, data)
 
-    def _wanted(self) -> set[str]:
-        wanted = {t for t, e in self.topics.items() if e.clients and e is not self._tf and e is not self._tf_static}
+    @staticmethod
+    def _take(subscription: Any) -> bytes | None:
+        """The newest sample of a subscription no executor spins (rclpy's executor takes the same way)."""
+        with subscription.handle:
+            taken = subscription.handle.take_message(subscription.msg_type, True)
+        return None if taken is None else bytes(taken[0])
+
+    def _plan(self) -> dict[str, _Source]:
+        """The ROS subscriptions the clients' channels need now, with the channels each feeds."""
+        plan: dict[str, _Source] = {}
+        for entry in self.topics.values():
+            if not entry.clients or entry is self._tf or entry is self._tf_static:
+                continue
+            if entry.image_source is not None and not self._has_publishers(entry.topic):
+                source, convert = entry.image_source, self.compress
+            else:
+                source, convert = entry.topic, None
+            plan.setdefault(source, _Source(source, polled=False)).outputs.append((entry, convert))
         if self._tf is not None and self._tf.clients:
-            wanted.update(self.feed.sources)
-        return wanted
+            for source in self.feed.sources:
+                if source in self.topics:
+                    plan.setdefault(source, _Source(source, polled=False)).tf = True
+        return plan
+
+    def _has_publishers(self, topic: str) -> bool:
+        return bool(self.node.get_publishers_info_by_topic(topic))
 
     def _reconcile(self) -> None:
-        wanted = self._wanted()
-        for topic, entry in self.topics.items():
-            if entry.subscription is not None and topic not in wanted:
-                self.node.destroy_subscription(entry.subscription)
-                entry.subscription = None
-            elif entry.subscription is None and topic in wanted and self.node.get_publishers_info_by_topic(topic):
-                entry.subscription = self._subscribe(entry)  # with the QoS its publishers offer
+        from subgoal_bag.qos import is_latched, qos_from_rclpy
 
-    def _subscribe(self, entry: _Topic) -> Any:
+        plan = self._plan()
+        for topic in [t for t in self.sources if t not in plan]:
+            self._unsubscribe(self.sources.pop(topic))
+        for topic, want in plan.items():
+            infos = self.node.get_publishers_info_by_topic(topic)
+            if not infos:
+                continue
+            offers = [qos_from_rclpy(i.qos_profile) for i in infos]
+            want.latched = is_latched(offers)
+            # sampled: only with a spare node, never for latched topics (their newest message must arrive);
+            # /tf's sources only when /tf is limited too (the builder then pairs each sampled /robot_pose
+            # with the /odom interpolated at its stamp between two sampled ones)
+            want.polled = (self.sampler is not None and not want.latched
+                           and (not want.tf or 0 < self._tf_hz <= POLL_MAX_HZ)
+                           and all(0 < e.limiter.hz <= POLL_MAX_HZ for e, _ in want.outputs))
+            have = self.sources.get(topic)
+            if have is not None and have.polled == want.polled:
+                have.outputs, have.tf = want.outputs, want.tf
+                continue
+            if have is not None:
+                self._unsubscribe(have)
+            self._subscribe(want, offers)
+            self.sources[topic] = want
+            for entry, convert in want.outputs:
+                if convert is None:
+                    entry.latched = want.latched
+
+    def _unsubscribe(self, src: _Source) -> None:
+        (self.sampler if src.polled else self.node).destroy_subscription(src.subscription)
+        src.subscription = None
+
+    def _subscribe(self, src: _Source, offers: list[Any]) -> None:
         from subgoal_bag.msgtypes import import_message_type
-        from subgoal_bag.qos import is_latched, qos_from_rclpy, subscription_qos
+        from subgoal_bag.qos import subscription_qos
 
-        offers = [qos_from_rclpy(i.qos_profile) for i in self.node.get_publishers_info_by_topic(entry.topic)]
-        qos = subscription_qos(offers, 10)
-        entry.latched = is_latched(offers)
-        tf_source = entry.topic in self.feed.sources
-        channel = entry.channel
-        tf_channel = self._tf.channel if self._tf is not None else None
+        qos = subscription_qos(offers, 1 if src.polled else 10)  # sampled: keep only the newest
+        msg_class = import_message_type(self.topics[src.topic].msgtype)
+        if src.polled:
+            src.subscription = self.sampler.create_subscription(msg_class, src.topic, lambda _m: None, qos, raw=True)
+        else:
+            src.subscription = self.node.create_subscription(msg_class, src.topic,
+                                                             lambda data: self._dispatch(src, data), qos, raw=True)
 
-        def on_message(data: bytes) -> None:
-            now = self._now()
-            if entry.clients:
-                channel.log(data, log_time=now)
-                self.forwarded += 1
-            if entry.latched:
+    def _dispatch(self, src: _Source, data: bytes) -> None:
+        """One message of a source to its channels (each within its rate limit) and to /tf."""
+        stamp = self._now()
+        wall = self.clock()
+        for entry, convert in src.outputs:
+            if convert is None and src.latched:
                 entry.last = data
-            if tf_source and tf_channel is not None and self._tf is not None and self._tf.clients:
+            if not entry.clients:
+                continue
+            if not src.latched and not entry.limiter.allow(wall):
+                self.held_back += 1
+                continue
+            payload = data
+            if convert is not None:
                 try:
-                    out = self.feed.feed(entry.topic, data)
-                except Exception as exc:  # TfCodecError: a malformed source message, keep going
-                    self.node.get_logger().warning(f"{entry.topic}: not usable for /tf: {exc}",
-                                                   throttle_duration_sec=10.0)
-                    return
-                if out is not None:
-                    tf_channel.log(out, log_time=now)
+                    payload = convert(data)
+                except ValueError as exc:  # a frame that does not convert: say so, keep going
+                    self.node.get_logger().warning(f"{src.topic} -> {entry.topic}: {exc}", throttle_duration_sec=10.0)
+                    continue
+            entry.channel.log(payload, log_time=stamp)
+            self.forwarded += 1
+        if src.tf and self._tf is not None and self._tf.clients:
+            try:  # every source message: the builder pairs each /robot_pose with the /odom at its stamp
+                transforms = self._transforms(src.topic, data)
+            except Exception as exc:  # TfCodecError: a malformed source message, keep going
+                self.node.get_logger().warning(f"{src.topic}: not usable for /tf: {exc}", throttle_duration_sec=10.0)
+                return
+            keep = [t for t in transforms if self._tf_limiter(t.child).allow(wall)]
+            self.held_back += len(transforms) - len(keep)
+            if keep:
+                self._tf.channel.log(tf_message(keep), log_time=stamp)
+                self.forwarded += 1
 
-        return self.node.create_subscription(import_message_type(entry.msgtype), entry.topic, on_message, qos,
-                                             raw=True)
+    def _transforms(self, topic: str, data: bytes) -> list[Any]:
+        """What `TfFeed.feed` makes of one source message, as transforms, so that each frame pair
+        (odom -> base_link, map -> odom) has its own /tf rate limit."""
+        feed = self.feed
+        if topic == feed.odom_topic:
+            return list(feed.builder.on_odom(*read_pose(data, odometry=True)))
+        if topic == feed.localised_topic:
+            return list(feed.builder.on_localised(*read_pose(data, odometry=False)))
+        return []
+
+    def _tf_limiter(self, child: str) -> RateLimiter:
+        limiter = self._tf_limiters.get(child)
+        if limiter is None:
+            limiter = self._tf_limiters[child] = self._limiter("/tf")
+        return limiter
 
     def _now(self) -> int:
+        """The messages' log time: /clock's with --use-sim-time, else the node's (system) clock."""
+        if self.sim_time is not None:
+            return self.sim_time()
         return int(self.node.get_clock().now().nanoseconds)
 
 
@@ -209,10 +496,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--host", default=DEFAULT_HOST,
                    help=f"address to listen on (default {DEFAULT_HOST}: this machine only; e.g. 0.0.0.0 to "
                         "serve other machines)")
-    p.add_argument("--use-sim-time", action="store_true", help="message log times on the /clock time")
+    p.add_argument("--use-sim-time", action="store_true",
+                   help="message log times on the /clock time (sampled every 50 ms wall)")
     p.add_argument("--exclude", default=DEFAULT_EXCLUDE, metavar="REGEX",
                    help=f"topics not to advertise (default {DEFAULT_EXCLUDE!r})")
     p.add_argument("--rescan-s", type=float, default=1.0, help="graph scan period, wall s (default 1)")
+    p.add_argument("--max-rate", action="append", default=[], metavar="TOPIC_REGEX=HZ",
+                   help="at most HZ messages a wall second on the channels the regex matches (0: unlimited; "
+                        "repeatable, the first match wins, before the defaults: "
+                        + ", ".join(DEFAULT_MAX_RATES) + "; latched topics are never limited)")
     return p
 
 
@@ -222,25 +514,27 @@ def serve(ns: argparse.Namespace, stop: threading.Event) -> int:
     import rclpy
     from rclpy.clock import Clock, ClockType
     from rclpy.executors import SingleThreadedExecutor
-    from rclpy.parameter import Parameter
     from rclpy.signals import SignalHandlerOptions
 
     ros_context = rclpy.Context()
     rclpy.init(args=[PROG], context=ros_context, signal_handler_options=SignalHandlerOptions.NO)
-    overrides = [Parameter("use_sim_time", value=True)] if ns.use_sim_time else None
-    node = rclpy.create_node(NODE_NAME, context=ros_context, parameter_overrides=overrides)
+    node = rclpy.create_node(NODE_NAME, context=ros_context)
+    sampler = rclpy.create_node(SAMPLER_NODE_NAME, context=ros_context, start_parameter_services=False,
+                                enable_rosout=False)  # never spun: the sampled topics' subscriptions
     fox_context = foxglove.Context()
-    bridge = Bridge(node, fox_context, ns.exclude)
+    sim_time = SampledSimTime(sampler) if ns.use_sim_time else None
+    bridge = Bridge(node, fox_context, ns.exclude, rules=ns.rules, sampler=sampler, sim_time=sim_time)
     try:
         server = foxglove.start_server(name=PROG, host=ns.host, port=ns.port, context=fox_context,
                                        server_listener=_Listener(bridge))
     except Exception as exc:  # the address is taken or not ours
+        sampler.destroy_node()
         node.destroy_node()
         ros_context.try_shutdown()
         raise UsageError(f"cannot listen on {ns.host}:{ns.port}: {exc}") from None
     steady = Clock(clock_type=ClockType.STEADY_TIME)
     node.create_timer(ns.rescan_s, bridge.scan_graph, clock=steady)
-    node.create_timer(0.05, bridge.tick, clock=steady)
+    node.create_timer(TICK_S, bridge.tick, clock=steady)
     bridge.scan_graph()
     print(f"{PROG}: serving ws://{ns.host}:{server.port} (Foxglove: open connection, Foxglove WebSocket)",
           file=sys.stderr, flush=True)
@@ -252,9 +546,11 @@ def serve(ns: argparse.Namespace, stop: threading.Event) -> int:
     finally:
         server.stop()
         executor.shutdown(timeout_sec=1.0)
+        sampler.destroy_node()
         node.destroy_node()
         ros_context.try_shutdown()
-    print(f"{PROG}: stopped ({bridge.forwarded} messages forwarded)", file=sys.stderr, flush=True)
+    print(f"{PROG}: stopped ({bridge.forwarded} messages forwarded, {bridge.held_back} held back by rate limits)",
+          file=sys.stderr, flush=True)
     return 0
 
 
@@ -276,6 +572,7 @@ def main(args: Sequence[str] | None = None) -> int:
                 re.compile(ns.exclude)
             except re.error as exc:
                 raise UsageError(f"--exclude {ns.exclude!r}: {exc}") from None
+        ns.rules = [RateRule.parse(r) for r in ns.max_rate] + default_rules()
         with stop_on_signals(stop):
             return serve(ns, stop)
     except UsageError as exc:

@@ -17,11 +17,12 @@ import json
 import struct
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 SUBPROTOCOLS = ("foxglove.sdk.v1", "foxglove.websocket.v1")
 MESSAGE_DATA = 0x01
+Payload = bytes  # `Observed.bytes` is a field name
 
 
 @dataclass
@@ -32,15 +33,18 @@ class Observed:
     first_message_s: dict[str, float] = field(default_factory=dict)  # wall s after `started`
     counts: dict[str, int] = field(default_factory=dict)
     bytes: dict[str, int] = field(default_factory=dict)
+    last: dict[str, Payload] = field(default_factory=dict)  # per topic the newest payload
+    last_log_time: dict[str, int] = field(default_factory=dict)  # and its log time (ns)
     started: float = field(default_factory=time.monotonic)
     connected_s: float | None = None
 
 
 async def watch(url: str, seconds: float, topics: Sequence[str] | None = None, connect_timeout_s: float = 60.0,
-                observed: Observed | None = None, until_all: Sequence[str] = ()) -> Observed:
+                observed: Observed | None = None, until_all: Sequence[str] = (),
+                until: Callable[[Observed], bool] | None = None) -> Observed:
     """Connect (retrying until `connect_timeout_s`), subscribe to `topics` (all when None) as they are
     advertised, and count messages for `seconds` after connecting, or until every topic of
-    `until_all` has a message."""
+    `until_all` has a message and `until` (if given) says so."""
     import websockets
 
     obs = observed or Observed()
@@ -62,7 +66,8 @@ async def watch(url: str, seconds: float, topics: Sequence[str] | None = None, c
     end = time.monotonic() + seconds
     async with ws:
         while time.monotonic() < end:
-            if until_all and all(t in obs.first_message_s for t in until_all):
+            if ((until_all or until is not None) and all(t in obs.first_message_s for t in until_all)
+                    and (until is None or until(obs))):
                 break
             due = [c for c, t in retry.items() if t <= time.monotonic()]
             if due:
@@ -102,6 +107,8 @@ async def watch(url: str, seconds: float, topics: Sequence[str] | None = None, c
                 obs.first_message_s.setdefault(topic, time.monotonic() - obs.started)
                 obs.counts[topic] = obs.counts.get(topic, 0) + 1
                 obs.bytes[topic] = obs.bytes.get(topic, 0) + len(frame) - 13
+                obs.last[topic] = bytes(frame[13:])
+                (obs.last_log_time[topic],) = struct.unpack_from("<Q", frame, 5)
     return obs
 
 
