@@ -267,8 +267,69 @@ def jpeg_ms(runs: int = 20) -> tuple[float, int]:
     return ms, len(out)
 
 
+def subscriber_cost(hz: float, seconds: float, sampled: bool) -> dict[str, Any]:
+    """CPU s per wall s of the thread that receives `hz` small raw messages a second in rclpy: a callback
+    per message on a SingleThreadedExecutor (as the bridge did for every topic, and rclpy's TimeSource
+    does for /clock), or the newest sample taken every 50 ms from a subscription no executor spins (the
+    bridge's sampled topics). The publisher runs in another thread; its CPU is not counted."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import String
+    from subgoal_bringup.foxglove_bridge import Bridge
+
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    pub_node = rclpy.create_node("bench_pub", context=ctx)
+    sub_node = rclpy.create_node("bench_sub", context=ctx)
+    qos = QoSProfile(depth=1 if sampled else 10, reliability=ReliabilityPolicy.BEST_EFFORT)
+    pub = pub_node.create_publisher(String, "/bench", qos)
+    got = [0]
+
+    def on_message(_data: bytes) -> None:
+        got[0] += 1
+
+    sub = sub_node.create_subscription(String, "/bench", on_message, qos, raw=True)
+    stop = threading.Event()
+
+    def publish() -> None:
+        msg, period, due = String(data="x" * 300), 1.0 / hz, time.monotonic()
+        while not stop.is_set():
+            pub.publish(msg)
+            due += period
+            stop.wait(max(0.0, due - time.monotonic()))
+
+    deadline = time.monotonic() + 10
+    while pub.get_subscription_count() == 0 and time.monotonic() < deadline:
+        time.sleep(0.05)
+    sender = threading.Thread(target=publish, daemon=True)
+    sender.start()
+    executor = SingleThreadedExecutor(context=ctx)
+    executor.add_node(sub_node)
+    try:
+        t0, c0 = time.monotonic(), time.thread_time()
+        while time.monotonic() - t0 < seconds:
+            if sampled:
+                if Bridge._take(sub) is not None:
+                    got[0] += 1
+                time.sleep(0.05)
+            else:
+                executor.spin_once(timeout_sec=0.1)
+        wall, used = time.monotonic() - t0, time.thread_time() - c0
+    finally:
+        stop.set()
+        sender.join(2)
+        executor.shutdown()
+        sub_node.destroy_node()
+        pub_node.destroy_node()
+        ctx.try_shutdown()
+    return {"hz": hz, "sampled": sampled, "received_per_s": round(got[0] / wall, 1),
+            "cpu_per_wall_s": round(used / wall, 3)}
+
+
 def wire(seconds: float) -> int:
-    """`--wire`: the forwarding cost of the camera as it was and as it is now, no ROS."""
+    """`--wire`: the forwarding cost of the camera as it was and as it is now, no ROS; with a ROS domain
+    (ROS_DOMAIN_ID set, as tools/with_domain.py sets it) also what receiving costs the bridge in rclpy."""
     frame = 640 * 480 * 3 + 60  # rgb8 pixels and the CDR header
     ms, jpeg = jpeg_ms()
     for label, size, hz in (("raw camera as before (20 Hz)", frame, 20.0),
@@ -278,6 +339,14 @@ def wire(seconds: float) -> int:
         extra = f" + JPEG encoding {ms * hz / 1000:.3f}" if "JPEG" in label else ""
         print(f"{label}: {r['messages']} messages, {r['mb_per_s']} MB/s, CPU {r['cpu_per_wall_s']} s per wall s"
               f"{extra}", flush=True)
+    if "ROS_DOMAIN_ID" not in os.environ:
+        print("(no ROS_DOMAIN_ID: run under tools/with_domain.py for the rclpy receiving cost)", flush=True)
+        return 0
+    for hz in (400.0, 1000.0):
+        for sampled in (False, True):
+            r = subscriber_cost(hz, seconds, sampled)
+            print(f"rclpy, {hz:g} messages/s published, {'sampled every 50 ms' if sampled else 'a callback each'}: "
+                  f"{r['received_per_s']} received/s, CPU {r['cpu_per_wall_s']} s per wall s", flush=True)
     return 0
 
 
