@@ -109,6 +109,8 @@ def process_cpu(root: int) -> dict[int, tuple[str, float]]:
         except (OSError, IndexError):
             continue
         names = [a for a in args if not a.startswith("python") and not a.startswith("-")]
+        if "-c" in args:  # multiprocessing's workers: python -c "from multiprocessing.spawn import ..."
+            names = ["(worker)"]
         table[int(d.name)] = (int(fields[1]), names[0] if names else "?", (int(fields[11]) + int(fields[12])) / tick)
     out: dict[int, tuple[str, float]] = {}
     todo = [root]
@@ -116,6 +118,8 @@ def process_cpu(root: int) -> dict[int, tuple[str, float]]:
         pid = todo.pop()
         for child, (ppid, name, cpu) in table.items():
             if ppid == pid and child not in out:
+                if name == "(worker)":
+                    name = f"{out[pid][0] if pid in out else '?'} worker"
                 out[child] = (name, cpu)
                 todo.append(child)
     return out
@@ -139,7 +143,10 @@ def run_once(args: argparse.Namespace, out: Path, bridge: bool) -> dict[str, Any
 
     def sample_cpu() -> None:
         while not done.wait(1.0):
-            cpu.update(process_cpu(proc.pid))
+            for pid, (name, seconds) in process_cpu(proc.pid).items():
+                if name.startswith("?") and pid in cpu:  # an exited process (zombie): no cmdline any more
+                    name = cpu[pid][0]
+                cpu[pid] = (name, seconds)
 
     sampler = threading.Thread(target=sample_cpu, daemon=True)
     sampler.start()

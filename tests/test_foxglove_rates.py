@@ -292,16 +292,41 @@ def test_a_published_compressed_topic_is_forwarded_instead_of_made() -> None:
     assert sent(bridge, "/camera/image_raw/compressed") == [b"as published"]
 
 
-def test_latched_topics_are_never_limited_nor_sampled_and_reach_late_clients() -> None:
-    bridge, node, sampler, _clock = make({"/map": ("nav_msgs/msg/OccupancyGrid", LATCHED)},
+def test_a_latched_topic_limited_within_the_tick_rate_is_sampled_and_its_newest_state_arrives() -> None:
+    bridge, node, sampler, clock = make({"/map": ("nav_msgs/msg/OccupancyGrid", LATCHED)},
                                         rules=[RateRule.parse("/map=1")])
     subscribe(bridge, 1, "/map")
+    assert list(sampler.subs) == ["/map"] and not node.subs
+    sub = sampler.subs["/map"]
+    assert sub.qos.durability == DurabilityPolicy.TRANSIENT_LOCAL and sub.qos.depth == 1
+    for i in range(5):  # five maps within a wall second, then nothing: the last one still arrives
+        sub.newest = f"map {i}".encode()
+        clock.t += 0.05
+        bridge.tick()
+    for _ in range(30):
+        clock.t += 0.05
+        bridge.tick()
+    assert sent(bridge, "/map") == [b"map 0", b"map 4"]
+    subscribe(bridge, 2, "/map")
+    assert bridge.topics["/map"].channel.sent[-1] == (b"map 4", 2)  # the newest, to the new client only
+
+
+def test_a_latched_topic_above_the_tick_rate_is_not_limited_and_reaches_late_clients() -> None:
+    bridge, node, sampler, _clock = make({"/map": ("nav_msgs/msg/OccupancyGrid", LATCHED)},
+                                         rules=[RateRule.parse("/map=50")])
+    subscribe(bridge, 1, "/map")
     assert list(node.subs) == ["/map"] and not sampler.subs
-    for i in range(5):  # five maps within a wall second
+    for i in range(5):  # five maps at once: a limit could drop the newest, so every one is sent
         node.subs["/map"].callback(f"map {i}".encode())
     assert sent(bridge, "/map") == [f"map {i}".encode() for i in range(5)]
     subscribe(bridge, 2, "/map")
-    assert bridge.topics["/map"].channel.sent[-1] == (b"map 4", 2)  # the newest, to the new client only
+    assert bridge.topics["/map"].channel.sent[-1] == (b"map 4", 2)
+
+
+def test_unlimited_latched_topics_are_called_back() -> None:
+    bridge, node, sampler, _clock = make({"/objects": ("visualization_msgs/msg/MarkerArray", LATCHED)})
+    subscribe(bridge, 1, "/objects")
+    assert list(node.subs) == ["/objects"] and not sampler.subs
 
 
 TF_GRAPH = {"/odom": ("nav_msgs/msg/Odometry", qos_profile_sensor_data),

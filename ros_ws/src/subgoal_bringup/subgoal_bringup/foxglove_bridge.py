@@ -16,13 +16,15 @@ so the 3D panel places everything in `map`.
 What a viewer costs the run: at 4x real time the simulator's camera sends 20 raw 640x480 rgb8 frames
 (0.92 MB each) a wall second, /clock 400 messages and the pose topics 200 each, and each message a
 Python callback here takes is executor work on a 2-core machine the simulator needs. So every
-channel but the latched ones may have a wall-clock rate limit (`--max-rate TOPIC_REGEX=HZ`, the first
-rule whose regex matches the channel's name wins, yours before `DEFAULT_MAX_RATES`; 0 = unlimited,
-`--max-rate '.*=0'` turns them all off). A topic all of whose wanted channels are limited to at most
-`POLL_MAX_HZ` (the tick rate) is not received at its source's rate at all: its subscription, on a
-second node no executor spins, keeps only the newest sample, and a tick takes it when a channel is
-due (/odom and /robot_pose for /tf too, when /tf is limited: the transforms then pair each sampled
-pose with the odometry interpolated at its stamp). With `--use-sim-time` the log times come from
+channel may have a wall-clock rate limit (`--max-rate TOPIC_REGEX=HZ`, the first rule whose regex
+matches the channel's name wins, yours before `DEFAULT_MAX_RATES`; 0 = unlimited, `--max-rate '.*=0'`
+turns them all off). A topic all of whose wanted channels are limited to at most `POLL_MAX_HZ` (the
+tick rate) is not received at its source's rate at all: its subscription, on a second node no
+executor spins, keeps only the newest sample, and a tick takes it when a channel is due (so a
+latched topic's newest state always arrives, at most a period late; a latched topic with a higher
+limit is not limited, since a message dropped could be its last). /odom and /robot_pose are sampled
+for /tf too when /tf is limited: the transforms then pair each sampled pose with the odometry
+interpolated at its stamp. With `--use-sim-time` the log times come from
 /clock sampled the same way, not from rclpy's use_sim_time (a callback per /clock message).
 Each `sensor_msgs/msg/Image` topic T also gets a channel `T/compressed`
 (`sensor_msgs/msg/CompressedImage`, JPEG, image_transport's name and format string) made here from
@@ -62,7 +64,7 @@ JPEG_QUALITY = 80
 TICK_S = 0.05  # wall s between ticks: client (un)subscriptions applied, sampled topics taken
 POLL_MAX_HZ = 1.0 / TICK_S
 # Wall-clock limits per channel (after the user's --max-rate rules). Rates on a quiet machine at 4x
-# real time: camera 20 frames/s (0.92 MB raw, ~40 KB as JPEG at quality 80), /clock 400/s, /odom,
+# real time: camera 20 frames/s (0.92 MB raw, ~30 KB as JPEG at quality 80), /clock 400/s, /odom,
 # /robot_pose and /sim/robot_pose 200/s, /tf 400/s (one per /odom and /robot_pose message), /scan 40/s.
 DEFAULT_MAX_RATES = (
     r"^/camera/image_raw$=2",  # the raw frames: a viewer wanting them gets 1.8 MB/s
@@ -72,6 +74,10 @@ DEFAULT_MAX_RATES = (
     r"^/tf$=20",  # per frame pair: map->odom and odom->base_link at 20 Hz each
     r"^/(odom|robot_pose|sim/robot_pose)$=20",
     r"^/(scan|cmd_vel|perception/candidates)$=10",
+    # latched, but published at high rates: /sim/odometer every physics step (130/s wall seen at 4x),
+    # /sim/objects and /perception/stats 13-17/s
+    r"^/sim/odometer$=2",
+    r"^/(sim/objects|perception/stats)$=5",
 )
 
 
@@ -387,10 +393,11 @@ class Bridge:
                 continue
             offers = [qos_from_rclpy(i.qos_profile) for i in infos]
             want.latched = is_latched(offers)
-            # sampled: only with a spare node, never for latched topics (their newest message must arrive);
+            # sampled: only with a spare node; a latched topic too, since its newest sample stays in the
+            # subscription until taken (so the newest state always arrives, at most a period late);
             # /tf's sources only when /tf is limited too (the builder then pairs each sampled /robot_pose
             # with the /odom interpolated at its stamp between two sampled ones)
-            want.polled = (self.sampler is not None and not want.latched
+            want.polled = (self.sampler is not None
                            and (not want.tf or 0 < self._tf_hz <= POLL_MAX_HZ)
                            and all(0 < e.limiter.hz <= POLL_MAX_HZ for e, _ in want.outputs))
             have = self.sources.get(topic)
@@ -430,7 +437,8 @@ class Bridge:
                 entry.last = data
             if not entry.clients:
                 continue
-            if not src.latched and not entry.limiter.allow(wall):
+            # a latched topic called back is not limited: a dropped message could be its last, newest state
+            if (src.polled or not src.latched) and not entry.limiter.allow(wall):
                 self.held_back += 1
                 continue
             payload = data
@@ -504,7 +512,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-rate", action="append", default=[], metavar="TOPIC_REGEX=HZ",
                    help="at most HZ messages a wall second on the channels the regex matches (0: unlimited; "
                         "repeatable, the first match wins, before the defaults: "
-                        + ", ".join(DEFAULT_MAX_RATES) + "; latched topics are never limited)")
+                        + ", ".join(DEFAULT_MAX_RATES) + "; a latched topic is limited only when sampled, at "
+                        f"most {POLL_MAX_HZ:g} Hz)")
     return p
 
 
