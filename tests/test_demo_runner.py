@@ -66,7 +66,10 @@ class FakeMission:
         self.pub_cmd = self.node.create_publisher(TwistStamped, "/cmd_vel", 10)
         self.pub_xp = self.node.create_publisher(String, "/exploration/state", latched)
         self.pub_ex = self.node.create_publisher(String, "/executive/state", latched)
-        self.pub_ev = self.node.create_publisher(String, "/executive/events", QoSProfile(depth=100))
+        # as the executive publishes them (subgoal_ros.qos.EVENTS): the runner's watcher asks for transient local
+        self.pub_ev = self.node.create_publisher(
+            String, "/executive/events",
+            QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL))
         # the explorer's milestones with their own stamps, as the real explorer publishes them: a milestone
         # taken from the receive time of /exploration/state differs between the runner and the bag when
         # the state arrives before the runner's first /clock (a CI run: 0.0 live, 2.0 in the bag)

@@ -237,6 +237,7 @@ def build_graph(
             plan(a, b, first=n_diff > max_moves)
         if progress:
             progress(1)
+    assumed.clear()  # the poses are fixed now: the edges below are measured from them, never move them
     if robots[0] is None:
         robots[0] = np.asarray(robot, dtype=np.float64)
     rob = np.array([r if r is not None else robot for r in robots], dtype=np.float64)
