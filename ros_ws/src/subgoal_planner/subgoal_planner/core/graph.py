@@ -213,9 +213,10 @@ def build_graph(
             # robot's start: bay8 and bay10 lost every edge of the planner's series so): stand where
             # the first object to carry is lifted instead
             for i in np.nonzero(~same_configs(nodes[u], nodes[v]))[0].tolist():
-                t = planned_transition(world, nodes[u], world.holding_pose(i, nodes[u][i]), nodes[v], first=first)
+                stand = world.holding_pose(i, nodes[u][i])
+                t = planned_transition(world, nodes[u], stand, nodes[v], first=first)
                 if t is not None:
-                    robots[u] = world.holding_pose(i, nodes[u][i])
+                    robots[u] = stand
                     assumed.discard(u)
                     break
         if t is None:
