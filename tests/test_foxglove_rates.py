@@ -272,6 +272,42 @@ def test_raw_and_jpeg_together_each_at_its_own_rate() -> None:
     assert raw.encoding == "rgb8"  # forwarded as received
 
 
+def test_a_channel_not_due_when_the_frame_was_taken_gets_it_at_its_own_due_time() -> None:
+    bridge, _node, sampler, clock = make(CAMERA)
+    subscribe(bridge, 1, "/camera/image_raw", "/camera/image_raw/compressed")
+    sub = sampler.subs["/camera/image_raw"]
+    first, _ = image_cdr(1)
+    last, _ = image_cdr(2)
+    sub.newest = first
+    clock.t += 0.05
+    bridge.tick()  # both channels due: both get the first frame
+    clock.t += 0.05
+    sub.newest = last  # the camera's last frame; the JPEG channel is due at +0.2 s, the raw one at +0.5 s
+    for _ in range(20):
+        clock.t += 0.05
+        bridge.tick()
+    assert sent(bridge, "/camera/image_raw") == [first, last]  # taken for the JPEG channel, kept for the raw one
+    jpeg: list[Any] = [STORE.deserialize_cdr(d, "sensor_msgs/msg/CompressedImage")
+                       for d in sent(bridge, "/camera/image_raw/compressed")]
+    assert [m.header.stamp.sec for m in jpeg] == [1, 2]  # each frame once
+    assert sub.taken == 2
+
+
+def test_jittered_ticks_at_the_limit_rate_all_pass() -> None:
+    # /odom limited to 20 Hz, the tick rate: each tick up to 20 ms late, the first one the latest
+    bridge, _node, sampler, clock = make({"/odom": TF_GRAPH["/odom"]})
+    subscribe(bridge, 1, "/odom")
+    sub = sampler.subs["/odom"]
+    lateness = np.random.default_rng(4).uniform(0.0, 0.02, size=60)
+    lateness[0] = 0.02
+    start = clock.t
+    for i, late in enumerate(lateness):
+        clock.t = start + 0.05 * (i + 1) + late
+        sub.newest = pose_cdr("/odom", i + 1)
+        bridge.tick()
+    assert len(sent(bridge, "/odom")) == 60 and bridge.held_back == 0
+
+
 def test_unlimited_camera_is_a_callback_subscription_forwarding_every_frame() -> None:
     bridge, node, sampler, clock = make(CAMERA, rules=[RateRule.parse(".*=0")])
     subscribe(bridge, 1, "/camera/image_raw", "/camera/image_raw/compressed")

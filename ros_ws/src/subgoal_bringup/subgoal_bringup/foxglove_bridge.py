@@ -20,10 +20,12 @@ channel may have a wall-clock rate limit (`--max-rate TOPIC_REGEX=HZ`, the first
 matches the channel's name wins, yours before `DEFAULT_MAX_RATES`; 0 = unlimited, `--max-rate '.*=0'`
 turns them all off). A topic all of whose wanted channels are limited to at most `POLL_MAX_HZ` (the
 tick rate) is not received at its source's rate at all: its subscription, on a second node no
-executor spins, keeps only the newest sample, and a tick takes it when a channel is due (so a
-latched topic's newest state always arrives, at most a period late; a latched topic with a higher
-limit is not limited, since a message dropped could be its last). /odom and /robot_pose are sampled
-for /tf too when /tf is limited: the transforms then pair each sampled pose with the odometry
+executor spins, keeps only the newest sample, and a tick takes it when a channel is due; each channel
+then gets the newest sample it has not had at its own due time (so a latched topic's newest state,
+or a camera's last frame on its slower raw channel, always arrives, at most a period late; a latched
+topic with a higher limit is not limited, since a message dropped could be its last). Ticks come some
+milliseconds late, so a sampled channel counts as due half a tick early (`TICK_SLACK_S`). /odom and
+/robot_pose are sampled for /tf too when /tf is limited: the transforms then pair each sampled pose with the odometry
 interpolated at its stamp. With `--use-sim-time` the log times come from
 /clock sampled the same way, not from rclpy's use_sim_time (a callback per /clock message).
 Each `sensor_msgs/msg/Image` topic T also gets a channel `T/compressed`
@@ -157,13 +159,19 @@ class SampledSimTime:
         return self.ns
 
 
-SLACK_S = 1e-6  # a message this early still counts as due: ticks at exactly the limit's rate all pass
+EPSILON_S = 1e-6  # float rounding: a message at exactly its due time is due
+# Sampled channels are sent at the ticks, and rclpy's timer fires each tick some milliseconds late
+# (more on a loaded machine). A limit is counted from the first message's due time, so a tick less late
+# than that first one would come "early" and, without slack, be dropped: at a limit equal to the tick
+# rate, half the ticks could be lost. Half a tick of slack takes every tick jittered by less than that.
+TICK_SLACK_S = TICK_S / 2
 
 
 class RateLimiter:
     """At most `hz` messages a second on `clock` (0: every message). A message is let through when
-    it is due; the next one is due a period later, counted from the previous due time while messages
-    keep coming (so arrival jitter does not lower the rate), from now after a gap."""
+    it is due (or at most `slack` seconds early); the next one is due a period after the previous due
+    time while messages keep coming (so arrival jitter does not lower the rate), a period after now
+    after a gap. Over any span the count is at most 1 + hz * (span + slack)."""
 
     def __init__(self, hz: float, clock: Callable[[], float] = time.monotonic) -> None:
         self.hz = hz
@@ -175,16 +183,16 @@ class RateLimiter:
     def limited(self) -> bool:
         return self.period > 0
 
-    def ready(self, now: float | None = None) -> bool:
+    def ready(self, now: float | None = None, slack: float = 0.0) -> bool:
         """Whether a message now would be let through (does not count one)."""
-        return self.period == 0 or (self.clock() if now is None else now) >= self.due - SLACK_S
+        return self.period == 0 or (self.clock() if now is None else now) >= self.due - slack - EPSILON_S
 
-    def allow(self, now: float | None = None) -> bool:
+    def allow(self, now: float | None = None, slack: float = 0.0) -> bool:
         """Count a message: True to send it, False to drop it."""
         if self.period == 0:
             return True
         t = self.clock() if now is None else now
-        if t < self.due - SLACK_S:
+        if t < self.due - slack - EPSILON_S:
             return False
         self.due = self.due + self.period if t - self.due < self.period else t + self.period
         return True
@@ -217,6 +225,11 @@ class _Source:
     latched: bool = False
     outputs: list[tuple[_Topic, Convert | None]] = field(default_factory=list)
     tf: bool = False  # feeds /tf
+    # sampled: the newest sample taken, and which of it each channel has had (by channel name), so that
+    # a channel not due when the sample was taken gets it at its own due time
+    newest: bytes | None = None
+    serial: int = 0
+    delivered: dict[str, int] = field(default_factory=dict)
 
 
 class Bridge:
@@ -349,10 +362,26 @@ class Bridge:
             self._reconcile()
         now = self.clock()
         for src in list(self.sources.values()):
-            if src.polled and (src.tf or any(e.clients and e.limiter.ready(now) for e, _ in src.outputs)):
-                data = self._take(src.subscription)
-                if data is not None:
-                    self._dispatch(src, data)
+            if src.polled:
+                self._poll(src, now)
+
+    def _poll(self, src: _Source, now: float) -> None:
+        """A sampled source at a tick: take its newest sample when /tf or a channel wants one now, and
+        give each due channel the newest sample it has not had."""
+        due = [(e, c) for e, c in src.outputs if e.clients and e.limiter.ready(now, TICK_SLACK_S)]
+        if not (due or src.tf):
+            return
+        data = self._take(src.subscription)
+        if data is not None:
+            src.newest, src.serial = data, src.serial + 1
+            self._received(src, data)
+        if src.newest is None:
+            return
+        stamp = self._now()
+        for entry, convert in due:
+            if src.delivered.get(entry.topic) != src.serial and entry.limiter.allow(now, TICK_SLACK_S):
+                src.delivered[entry.topic] = src.serial
+                self._send(src, entry, convert, src.newest, stamp)
 
     @staticmethod
     def _take(subscription: Any) -> bytes | None:
@@ -429,37 +458,47 @@ class Bridge:
                                                              lambda data: self._dispatch(src, data), qos, raw=True)
 
     def _dispatch(self, src: _Source, data: bytes) -> None:
-        """One message of a source to its channels (each within its rate limit) and to /tf."""
+        """One message of a called-back source to its channels (each within its rate limit) and to /tf."""
+        self._received(src, data)
         stamp = self._now()
         wall = self.clock()
         for entry, convert in src.outputs:
-            if convert is None and src.latched:
-                entry.last = data
             if not entry.clients:
                 continue
             # a latched topic called back is not limited: a dropped message could be its last, newest state
-            if (src.polled or not src.latched) and not entry.limiter.allow(wall):
+            if not src.latched and not entry.limiter.allow(wall):
                 self.held_back += 1
                 continue
-            payload = data
-            if convert is not None:
-                try:
-                    payload = convert(data)
-                except ValueError as exc:  # a frame that does not convert: say so, keep going
-                    self.node.get_logger().warning(f"{src.topic} -> {entry.topic}: {exc}", throttle_duration_sec=10.0)
-                    continue
-            entry.channel.log(payload, log_time=stamp)
-            self.forwarded += 1
+            self._send(src, entry, convert, data, stamp)
+
+    def _send(self, src: _Source, entry: _Topic, convert: Convert | None, data: bytes, stamp: int) -> None:
+        payload = data
+        if convert is not None:
+            try:
+                payload = convert(data)
+            except ValueError as exc:  # a frame that does not convert: say so, keep going
+                self.node.get_logger().warning(f"{src.topic} -> {entry.topic}: {exc}", throttle_duration_sec=10.0)
+                return
+        entry.channel.log(payload, log_time=stamp)
+        self.forwarded += 1
+
+    def _received(self, src: _Source, data: bytes) -> None:
+        """Every message taken from a source: the latched cache, and /tf (whose builder pairs each
+        /robot_pose with the /odom at its stamp, so it sees every message taken)."""
+        for entry, convert in src.outputs:
+            if convert is None and src.latched:
+                entry.last = data
         if src.tf and self._tf is not None and self._tf.clients:
             try:  # every source message: the builder pairs each /robot_pose with the /odom at its stamp
                 transforms = self._transforms(src.topic, data)
             except Exception as exc:  # TfCodecError: a malformed source message, keep going
                 self.node.get_logger().warning(f"{src.topic}: not usable for /tf: {exc}", throttle_duration_sec=10.0)
                 return
-            keep = [t for t in transforms if self._tf_limiter(t.child).allow(wall)]
+            wall, slack = self.clock(), TICK_SLACK_S if src.polled else 0.0
+            keep = [t for t in transforms if self._tf_limiter(t.child).allow(wall, slack)]
             self.held_back += len(transforms) - len(keep)
             if keep:
-                self._tf.channel.log(tf_message(keep), log_time=stamp)
+                self._tf.channel.log(tf_message(keep), log_time=self._now())
                 self.forwarded += 1
 
     def _transforms(self, topic: str, data: bytes) -> list[Any]:
