@@ -13,6 +13,8 @@ from rosbags.typesys import Stores, get_typestore
 from subgoal_bag.images import decode_compressed
 from subgoal_bringup.foxglove_bridge import (
     DEFAULT_MAX_RATES,
+    EVERY_MESSAGE_DEPTH,
+    TICK_S,
     Bridge,
     RateLimiter,
     RateRule,
@@ -21,6 +23,7 @@ from subgoal_bringup.foxglove_bridge import (
     clock_ns,
     default_rules,
     rate_for,
+    run_ticks,
 )
 from subgoal_bringup.foxglove_bridge import main as bridge_main
 
@@ -48,6 +51,7 @@ class Sub:
     node: FakeNode
     msg_type: Any = None
     newest: bytes | None = None  # a sampled subscription's history (depth 1)
+    pending: list[bytes] = field(default_factory=list)  # a drained one's (oldest first)
     taken: int = 0
 
     @property
@@ -62,6 +66,9 @@ class Sub:
 
     def take_message(self, msg_type: Any, raw: bool) -> tuple[bytes, dict[str, int]] | None:
         assert raw
+        if self.pending:
+            self.taken += 1
+            return self.pending.pop(0), {}
         if self.newest is None:
             return None
         data, self.newest = self.newest, None
@@ -316,6 +323,72 @@ def test_unlimited_camera_is_a_callback_subscription_forwarding_every_frame() ->
         clock.t += 0.01
         node.subs["/camera/image_raw"].callback(image_cdr(i)[0])
     assert len(sent(bridge, "/camera/image_raw")) == 12 and len(sent(bridge, "/camera/image_raw/compressed")) == 12
+
+
+def test_every_message_topics_are_drained_at_the_ticks_oldest_first() -> None:
+    # /map, latched, limited above the tick rate: every message goes, taken at the tick, none called back
+    bridge, node, sampler, _clock = make({"/map": ("nav_msgs/msg/OccupancyGrid", LATCHED)},
+                                         rules=[RateRule.parse("/map=50")])
+    subscribe(bridge, 1, "/map")
+    sub = node.subs["/map"]
+    assert sub.qos.depth == EVERY_MESSAGE_DEPTH and not sampler.subs
+    sub.pending = [f"map {i}".encode() for i in range(3)]
+    bridge.tick()
+    assert sent(bridge, "/map") == [b"map 0", b"map 1", b"map 2"] and sub.taken == 3
+    bridge.tick()  # nothing new
+    assert len(sent(bridge, "/map")) == 3
+
+
+class FakeStop:
+    """`run_ticks`'s stop event on the injected clock: waiting advances it; set after `until`."""
+
+    def __init__(self, clock: Clock, until: float) -> None:
+        self.clock, self.until = clock, until
+
+    def is_set(self) -> bool:
+        return self.clock.t >= self.until
+
+    def wait(self, timeout: float) -> bool:
+        self.clock.t += timeout
+        return self.is_set()
+
+
+class CountingBridge:
+    def __init__(self, clock: Clock, slow_at: int = -1) -> None:
+        self.clock, self.slow_at = clock, slow_at
+        self.ticks: list[float] = []
+        self.scans: list[float] = []
+
+    def tick(self) -> None:
+        self.ticks.append(self.clock.t)
+        if len(self.ticks) == self.slow_at:
+            self.clock.t += 0.3  # a tick that took 0.3 s (a loaded machine)
+
+    def scan_graph(self) -> None:
+        self.scans.append(self.clock.t)
+
+
+def test_the_loop_ticks_at_the_tick_rate_and_scans_at_its_period() -> None:
+    clock = Clock()
+    bridge = CountingBridge(clock)
+    run_ticks(bridge, FakeStop(clock, clock.t + 1.99), rescan_s=1.0, clock=clock)  # type: ignore[arg-type]
+    assert len(bridge.ticks) == 40 and len(bridge.scans) == 2
+    assert np.allclose(np.diff(bridge.ticks), TICK_S)
+    # a slow tick: the loop goes on a tick after it, no burst of ticks to catch up
+    clock = Clock()
+    slow = CountingBridge(clock, slow_at=5)
+    run_ticks(slow, FakeStop(clock, clock.t + 0.99), rescan_s=1.0, clock=clock)  # type: ignore[arg-type]
+    assert np.diff(slow.ticks).min() >= TICK_S - 1e-9
+    assert len(slow.ticks) == 5 + 9  # 0.00-0.20, the fifth ending at 0.50; then 0.55-0.95
+
+
+@pytest.mark.parametrize(("argv", "problem"), [(["--nice", "20"], "--nice 20: not in 0-19"),
+                                               (["--rescan-s", "0"], "--rescan-s 0.0: must be > 0")])
+def test_bad_nice_or_rescan_is_one_line_and_exit_2(argv: list[str], problem: str,
+                                                   capsys: pytest.CaptureFixture[str]) -> None:
+    assert bridge_main(argv) == 2
+    err = capsys.readouterr().err
+    assert err == f"subgoal-foxglove: error: {problem}\n", err
 
 
 def test_a_published_compressed_topic_is_forwarded_instead_of_made() -> None:

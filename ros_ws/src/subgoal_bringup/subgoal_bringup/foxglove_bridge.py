@@ -1,7 +1,7 @@
 """`subgoal-foxglove`: the ROS graph over the Foxglove WebSocket protocol (foxglove-sdk), no ROS install needed.
 
     subgoal-foxglove [--port 8765] [--host 127.0.0.1] [--use-sim-time] [--exclude REGEX]
-                     [--max-rate TOPIC_REGEX=HZ ...]
+                     [--max-rate TOPIC_REGEX=HZ ...] [--nice 10]
 
 Every topic with a publisher (map, scan, robot poses, objects, the executive's markers, the
 exploration coverage, the camera, ...) is advertised as a channel in the topic's own ROS 2 type
@@ -14,20 +14,26 @@ sent to each client when it subscribes. /tf and /tf_static are made here from /o
 so the 3D panel places everything in `map`.
 
 What a viewer costs the run: at 4x real time the simulator's camera sends 20 raw 640x480 rgb8 frames
-(0.92 MB each) a wall second, /clock 400 messages and the pose topics 200 each, and each message a
-Python callback here takes is executor work on a 2-core machine the simulator needs. So every
-channel may have a wall-clock rate limit (`--max-rate TOPIC_REGEX=HZ`, the first rule whose regex
-matches the channel's name wins, yours before `DEFAULT_MAX_RATES`; 0 = unlimited, `--max-rate '.*=0'`
-turns them all off). A topic all of whose wanted channels are limited to at most `POLL_MAX_HZ` (the
-tick rate) is not received at its source's rate at all: its subscription, on a second node no
-executor spins, keeps only the newest sample, and a tick takes it when a channel is due; each channel
-then gets the newest sample it has not had at its own due time (so a latched topic's newest state,
-or a camera's last frame on its slower raw channel, always arrives, at most a period late; a latched
-topic with a higher limit is not limited, since a message dropped could be its last). Ticks come some
-milliseconds late, so a sampled channel counts as due half a tick early (`TICK_SLACK_S`). /odom and
-/robot_pose are sampled for /tf too when /tf is limited: the transforms then pair each sampled pose with the odometry
-interpolated at its stamp. With `--use-sim-time` the log times come from
-/clock sampled the same way, not from rclpy's use_sim_time (a callback per /clock message).
+(0.92 MB each) a wall second, /clock 400 messages and the pose topics 200 each, and every CPU second
+the bridge takes is one the simulator, on a saturated 2-core machine, does not get. So:
+- No rclpy executor: nothing is called back. Every `TICK_S` a plain loop (`run_ticks`) takes what
+  the subscriptions hold (rclpy's executor rebuilt its wait set in Python at every wake-up; that was
+  most of the bridge's CPU).
+- Every channel may have a wall-clock rate limit (`--max-rate TOPIC_REGEX=HZ`, the first rule whose
+  regex matches the channel's name wins, yours before `DEFAULT_MAX_RATES`; 0 = unlimited,
+  `--max-rate '.*=0'` turns them all off). A topic all of whose wanted channels are limited to at most
+  `POLL_MAX_HZ` (the tick rate) is sampled: its subscription, on a second node, keeps only the newest
+  sample, which a tick takes when a channel is due; each channel then gets the newest sample it has
+  not had at its own due time (so a latched topic's newest state, or a camera's last frame on its
+  slower raw channel, always arrives, at most a period late). Ticks come some milliseconds late, so a
+  sampled channel counts as due half a tick early (`TICK_SLACK_S`). Other topics are drained: every
+  message received since the last tick, each channel within its limit (a latched topic with a limit
+  above the tick rate is not limited, since a message dropped could be its last).
+- /odom and /robot_pose are sampled for /tf too when /tf is limited: the transforms then pair each
+  sampled pose with the odometry interpolated at its stamp. With `--use-sim-time` the log times come
+  from /clock sampled the same way, not from rclpy's use_sim_time (a callback per /clock message).
+- The process runs at a lower CPU priority (`--nice`, default 10): when the machine is saturated, the
+  view gets what the robot's nodes leave (it may lag), not the other way round.
 Each `sensor_msgs/msg/Image` topic T also gets a channel `T/compressed`
 (`sensor_msgs/msg/CompressedImage`, JPEG, image_transport's name and format string) made here from
 T's frames, which the shipped layout shows; when a ROS topic T/compressed has a publisher (a bag
@@ -41,6 +47,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import math
+import os
 import queue
 import re
 import struct
@@ -60,11 +67,15 @@ DEFAULT_HOST = "127.0.0.1"
 NODE_NAME = "foxglove_bridge"
 SAMPLER_NODE_NAME = "foxglove_bridge_sampler"
 DEFAULT_EXCLUDE = r"^/(rosout|parameter_events)$"
+DEFAULT_NICE = 10
 IMAGE_TYPE = "sensor_msgs/msg/Image"
 COMPRESSED_TYPE = "sensor_msgs/msg/CompressedImage"
 JPEG_QUALITY = 80
 TICK_S = 0.05  # wall s between ticks: client (un)subscriptions applied, sampled topics taken
 POLL_MAX_HZ = 1.0 / TICK_S
+# The topics every message of which is sent (a limit above the tick rate, or none) are taken at each
+# tick too, up to this many a tick (their subscriptions' history): 400 a wall second, /clock's rate at 4x.
+EVERY_MESSAGE_DEPTH = 20
 # Wall-clock limits per channel (after the user's --max-rate rules). Rates on a quiet machine at 4x
 # real time: camera 20 frames/s (0.92 MB raw, ~30 KB as JPEG at quality 80), /clock 400/s, /odom,
 # /robot_pose and /sim/robot_pose 200/s, /tf 400/s (one per /odom and /robot_pose message), /scan 40/s.
@@ -235,9 +246,9 @@ class _Source:
 class Bridge:
     """Channels for the graph's topics; ROS subscriptions follow the clients' subscriptions.
 
-    Everything touching rclpy runs on the executor thread (`tick`, `scan_graph`, the subscriptions'
-    callbacks); the server's callbacks only queue. `sampler`: the node no executor spins, for the
-    sampled subscriptions (None: every subscription has a callback)."""
+    Everything touching rclpy runs on the loop's thread (`tick`, `scan_graph`); the server's callbacks
+    only queue. `node` holds the drained subscriptions, `sampler` the sampled ones (None: every
+    subscription is drained). Neither is spun."""
 
     def __init__(self, node: Any, context: Any, exclude: str | None = DEFAULT_EXCLUDE,
                  rules: Sequence[RateRule] | None = None, sampler: Any = None,
@@ -335,7 +346,7 @@ class Bridge:
     def on_unsubscribe(self, client_id: int, topic: str) -> None:
         self.requests.put(("unsub", topic, client_id))
 
-    # -- executor thread -----------------------------------------------------------------------
+    # -- the loop's thread ---------------------------------------------------------------------
 
     def tick(self) -> None:
         """Apply the queued client (un)subscriptions to the ROS subscriptions; take the sampled topics
@@ -364,6 +375,16 @@ class Bridge:
         for src in list(self.sources.values()):
             if src.polled:
                 self._poll(src, now)
+            else:
+                self._drain(src)
+
+    def _drain(self, src: _Source) -> None:
+        """Every message a source has received since the last tick, oldest first."""
+        for _ in range(EVERY_MESSAGE_DEPTH):
+            data = self._take(src.subscription)
+            if data is None:
+                return
+            self._dispatch(src, data)
 
     def _poll(self, src: _Source, now: float) -> None:
         """A sampled source at a tick: take its newest sample when /tf or a channel wants one now, and
@@ -385,7 +406,7 @@ class Bridge:
 
     @staticmethod
     def _take(subscription: Any) -> bytes | None:
-        """The newest sample of a subscription no executor spins (rclpy's executor takes the same way)."""
+        """The oldest sample a subscription holds (the only one, sampled), taken as rclpy's executor takes."""
         with subscription.handle:
             taken = subscription.handle.take_message(subscription.msg_type, True)
         return None if taken is None else bytes(taken[0])
@@ -449,11 +470,11 @@ class Bridge:
         from subgoal_bag.msgtypes import import_message_type
         from subgoal_bag.qos import subscription_qos
 
-        qos = subscription_qos(offers, 1 if src.polled else 10)  # sampled: keep only the newest
+        qos = subscription_qos(offers, 1 if src.polled else EVERY_MESSAGE_DEPTH)  # sampled: only the newest
         msg_class = import_message_type(self.topics[src.topic].msgtype)
         if src.polled:
             src.subscription = self.sampler.create_subscription(msg_class, src.topic, lambda _m: None, qos, raw=True)
-        else:
+        else:  # drained at each tick (`_drain`); the callback is what a spun node would call
             src.subscription = self.node.create_subscription(msg_class, src.topic,
                                                              lambda data: self._dispatch(src, data), qos, raw=True)
 
@@ -548,6 +569,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--exclude", default=DEFAULT_EXCLUDE, metavar="REGEX",
                    help=f"topics not to advertise (default {DEFAULT_EXCLUDE!r})")
     p.add_argument("--rescan-s", type=float, default=1.0, help="graph scan period, wall s (default 1)")
+    p.add_argument("--nice", type=int, default=DEFAULT_NICE, metavar="N",
+                   help=f"CPU priority lowered by N (0-19, default {DEFAULT_NICE}): the robot's nodes first")
     p.add_argument("--max-rate", action="append", default=[], metavar="TOPIC_REGEX=HZ",
                    help="at most HZ messages a wall second on the channels the regex matches (0: unlimited; "
                         "repeatable, the first match wins, before the defaults: "
@@ -556,19 +579,42 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def run_ticks(bridge: Bridge, stop: threading.Event, rescan_s: float,
+              clock: Callable[[], float] = time.monotonic) -> None:
+    """Tick every `TICK_S` and scan the graph every `rescan_s` (wall), until `stop` is set.
+
+    A plain loop, not rclpy's executor: every subscription is taken at the ticks, so nothing needs a
+    wait set. rclpy's executor rebuilds its wait set (every subscription, its QoS event handlers, the
+    timers) at each wake-up in Python; measured on a field3 demo at 4x, that loop was most of the
+    bridge's main thread, about a tenth of a core, on a machine the simulator needs whole."""
+    next_scan = clock()
+    next_tick = clock()
+    while not stop.is_set():
+        now = clock()
+        if now >= next_scan:
+            bridge.scan_graph()
+            next_scan = now + rescan_s
+        if now >= next_tick:
+            bridge.tick()
+            next_tick += TICK_S
+            after = clock()
+            if next_tick <= after:  # late by a tick or more (a loaded machine): no burst to catch up
+                next_tick = after + TICK_S
+        stop.wait(max(0.0, min(next_tick, next_scan) - clock()))
+
+
 def serve(ns: argparse.Namespace, stop: threading.Event) -> int:
     """Run the bridge until `stop` is set; returns the exit code."""
     import foxglove
     import rclpy
-    from rclpy.clock import Clock, ClockType
-    from rclpy.executors import SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
 
     ros_context = rclpy.Context()
     rclpy.init(args=[PROG], context=ros_context, signal_handler_options=SignalHandlerOptions.NO)
-    node = rclpy.create_node(NODE_NAME, context=ros_context)
+    # Neither node is spun (see `run_ticks`), so neither offers parameter services nobody would answer.
+    node = rclpy.create_node(NODE_NAME, context=ros_context, start_parameter_services=False)
     sampler = rclpy.create_node(SAMPLER_NODE_NAME, context=ros_context, start_parameter_services=False,
-                                enable_rosout=False)  # never spun: the sampled topics' subscriptions
+                                enable_rosout=False)  # the sampled topics' subscriptions
     fox_context = foxglove.Context()
     sim_time = SampledSimTime(sampler) if ns.use_sim_time else None
     bridge = Bridge(node, fox_context, ns.exclude, rules=ns.rules, sampler=sampler, sim_time=sim_time)
@@ -580,20 +626,12 @@ def serve(ns: argparse.Namespace, stop: threading.Event) -> int:
         node.destroy_node()
         ros_context.try_shutdown()
         raise UsageError(f"cannot listen on {ns.host}:{ns.port}: {exc}") from None
-    steady = Clock(clock_type=ClockType.STEADY_TIME)
-    node.create_timer(ns.rescan_s, bridge.scan_graph, clock=steady)
-    node.create_timer(TICK_S, bridge.tick, clock=steady)
-    bridge.scan_graph()
     print(f"{PROG}: serving ws://{ns.host}:{server.port} (Foxglove: open connection, Foxglove WebSocket)",
           file=sys.stderr, flush=True)
-    executor = SingleThreadedExecutor(context=ros_context)
-    executor.add_node(node)
     try:
-        while not stop.is_set():
-            executor.spin_once(timeout_sec=0.1)
+        run_ticks(bridge, stop, ns.rescan_s)
     finally:
         server.stop()
-        executor.shutdown(timeout_sec=1.0)
         sampler.destroy_node()
         node.destroy_node()
         ros_context.try_shutdown()
@@ -620,7 +658,13 @@ def main(args: Sequence[str] | None = None) -> int:
                 re.compile(ns.exclude)
             except re.error as exc:
                 raise UsageError(f"--exclude {ns.exclude!r}: {exc}") from None
+        if not 0 <= ns.nice <= 19:
+            raise UsageError(f"--nice {ns.nice}: not in 0-19")
+        if ns.rescan_s <= 0 or not math.isfinite(ns.rescan_s):
+            raise UsageError(f"--rescan-s {ns.rescan_s}: must be > 0")
         ns.rules = [RateRule.parse(r) for r in ns.max_rate] + default_rules()
+        # before any thread starts (DDS's, the server's): on Linux each thread inherits its creator's
+        os.nice(ns.nice)
         with stop_on_signals(stop):
             return serve(ns, stop)
     except UsageError as exc:
