@@ -8,8 +8,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 from executive_fake import CARRY_S, FakeRobot
+from subgoal_common.cspace import GridSpec
+from subgoal_common.geometry import compose, inverse, point_rect_distance, rect_corners, rects_overlap
 from subgoal_common.objects import RecognizedObject
 from subgoal_common.scenario import load_scenario
+from subgoal_common.world import CSpacePool, occupancy_from_scenario
 from subgoal_planner.core.library import LibraryError, SeriesRecord, build_library, load_library
 from subgoal_planner.executive import (
     DEFAULTS,
@@ -25,6 +28,8 @@ from subgoal_planner.executive import (
     goal_key,
     params_from,
 )
+from subgoal_planner.executive.beliefs import Beliefs
+from subgoal_planner.executive.placement import free_placement, unknown_reach, unrecognized_strips
 
 
 @pytest.fixture(scope="module")
@@ -251,6 +256,59 @@ def test_a_blocked_carry_is_carried_back_where_it_was_lifted(library: Path) -> N
     fake.run_until(lambda: fake.carrying is None, 60, "A set down")
     assert np.allclose(fake.poses["A"], source, atol=1e-6)
     fake.run_until(lambda: fake.all_at_goal("A"), 300, "A at its goal in the end")
+
+
+def test_a_load_blocked_twice_is_not_set_down_against_an_unrecognized_reflector(library: Path) -> None:
+    # noise benchmark field3 seed 3: B's carry and its undo both ended blocked with B at (1.01, 2.23),
+    # where B was set down ("free": C was not recognized yet), touching C; C's holding pose was then
+    # under B, B's start overlapped C, and A, B, C and the wall closed the robot's pocket: every
+    # selection found no feasible move until the run timed out
+    fake = FakeRobot("field3", ["B"], library, slow_carry=True)
+    fake.run_until(lambda: fake.carrying == "B", 300, "B lifted")
+    # C (at (1.45, 2.3)): its +y face, and its -y face seen on the way (its code never read from there)
+    fake.candidates = [(1.45, 2.45, math.pi / 2, "C"), (1.45, 2.15, -math.pi / 2, None)]
+    holding = np.array(fake.scen.objects[fake.scen.index("B")].holding)
+    stop = np.array([0.722, 2.577, -0.876])  # where the robot stood both times, B 0.33 m from the strip
+    for _ in range(2):  # the carry, then the undo (back to where B was lifted): blocked where it stands
+        fake.run_for(0.3)
+        fake.robot, fake.poses["B"] = stop.copy(), compose(stop, inverse(holding))
+        fake.pending_status = fake.carry_to = None
+        fake.apply(fake.core.on_status(goal_key(fake.rec.goals[-1].stamp_ns), "blocked", "blocked: no progress",
+                                       fake.t))
+    fake.run_until(lambda: fake.carrying is None, 120, "B set down")
+    down = fake.rec.of("task_done")[-1]
+    assert down["ok"] and down["id"] == "B"
+    size = fake.scen.objects[fake.scen.index("B")].size
+    c_corners = rect_corners(np.array(fake.scen.objects[fake.scen.index("C")].start), np.array((0.4, 0.3)))
+    b_corners = rect_corners(np.array(down["to"]), np.array(size))
+    assert not rects_overlap(b_corners[None], c_corners[None]).any(), down["to"]
+    assert float(point_rect_distance(np.array([1.45, 2.45]), b_corners)) > 0.4, down["to"]
+    fake.run_until(lambda: fake.all_at_goal("BC"), 900, "B and C at their goals")
+    assert "no feasible move" not in fake.log()
+
+
+def test_strips_facing_the_load_count_and_the_loads_own_do_not() -> None:
+    # B on the lift where it stood in that run, C not recognized: C's -x face strip touches B's
+    # footprint (it faces B), B's own +x strip lies on it facing out, C's +y strip is 0.33 m off
+    scen = load_scenario("field3")
+    b = RecognizedObject("B", np.array([1.95, 1.2, math.pi]), (0.4, 0.3), np.array([1.95, 3.175, 0.0]),
+                         np.array([-0.45, 0.0, 0.0]))
+    beliefs = Beliefs(0.03, 4.0, 0.3)
+    beliefs.known["B"], beliefs.belief["B"] = b, b.pose
+    here = np.array([1.01, 2.2316, -0.8763])
+    own = compose(here, np.array([0.2, 0.0, 0.0]))  # the centre of B's +x face, its normal the heading
+    cands = np.array([[1.25, 2.3, math.pi], own, [1.45, 2.45, math.pi / 2]])
+    strips = unrecognized_strips(cands, beliefs, "B", here, 0.3)
+    assert strips.tolist() == [[1.25, 2.3], [1.45, 2.45]]
+    reach = unknown_reach(scen.sizes())
+    assert reach == pytest.approx(math.hypot(0.15, 0.4))
+    world = CSpacePool(GridSpec(scen.width, scen.height, scen.cell), occupancy_from_scenario(scen),
+                       0.2).world(("B",), np.array([[0.4, 0.3]]), np.array([[-0.45, 0.0, 0.0]]))
+    robot = compose(here, b.holding)
+    assert free_placement(world, ("B",), beliefs, 0.2, "B", here, robot, np.zeros((0, 2)), reach)
+    assert not free_placement(world, ("B",), beliefs, 0.2, "B", here, robot, strips[1:], reach)  # C's +y strip
+    farther = strips[1:] + np.array([0.2, 0.0])  # 0.48 m off
+    assert free_placement(world, ("B",), beliefs, 0.2, "B", here, robot, farther, reach)
 
 
 def test_a_refused_lift_is_approached_again_then_given_up(library: Path) -> None:

@@ -52,7 +52,7 @@ from .commands import (
 )
 from .identify import IDENTIFY_LOOK_S, GoalLink, Identify, approach_poses, new_candidate
 from .params import ExecutiveParams
-from .placement import free_placement, reachable_temporary
+from .placement import free_placement, reachable_temporary, unknown_reach, unrecognized_strips
 from .planning import coverage, plan_series
 
 WARN_PERIOD_S = 5.0
@@ -158,6 +158,8 @@ class Executive:
         self.lower_refusals = 0
         self.discovered_at: dict[str, float] = {}
         self.candidates: FloatArray = np.zeros((0, 3))  # perception's latest reflector candidates
+        # m an object not recognized yet may extend from its strip: a set-down keeps this clear of it
+        self.unknown_reach = unknown_reach(scenario.sizes())
         self.given_up: list[FloatArray] = []  # candidates whose code could not be read (x, y)
         self.pending_identify: FloatArray | None = None
         self.identify_now = False  # the pending candidate interrupts the transfer (else: read after it)
@@ -767,9 +769,16 @@ class Executive:
             return None
         return compose(self.robot, inverse(self.known[self.task.oid].holding))
 
+    def _unrecognized_strips(self) -> FloatArray:
+        """The candidates no recognized object accounts for: a load is not set down next to them."""
+        carried = self._carried_pose() if self.carrying is not None else None
+        return unrecognized_strips(self.candidates, self.beliefs, self.carrying, carried,
+                                   self.params.candidate_margin_m)
+
     def _free_placement(self, oid: str, pose: FloatArray) -> bool:
         assert self.world is not None
-        return free_placement(self.world, self.order, self.beliefs, self.robot_radius, oid, pose, self.robot)
+        return free_placement(self.world, self.order, self.beliefs, self.robot_radius, oid, pose, self.robot,
+                              self._unrecognized_strips(), self.unknown_reach)
 
     def _cancel(self, why: str, then_lower: bool = False) -> None:
         self.info(why)
@@ -865,7 +874,8 @@ class Executive:
                 self._lift(False)
                 return
             if self._carry_failures > 1 and self.world is not None and self.robot is not None:
-                target = reachable_temporary(self.world, self.order, self.beliefs, task.oid, self.robot, self.rng)
+                target = reachable_temporary(self.world, self.order, self.beliefs, task.oid, self.robot, self.rng,
+                                             self._unrecognized_strips(), self.unknown_reach)
                 task.move = Move(task.move.obj, target, Purpose.TEMPORARY)
             self._go(self._holding(task.oid, task.move.target), Phase.GO_TARGET)
             return
