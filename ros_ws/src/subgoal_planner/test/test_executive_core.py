@@ -311,6 +311,17 @@ def test_strips_facing_the_load_count_and_the_loads_own_do_not() -> None:
     assert free_placement(world, ("B",), beliefs, 0.2, "B", here, robot, farther, reach)
 
 
+def test_an_object_recognized_on_the_way_to_a_reflector_is_not_taken_for_its_code(library: Path) -> None:
+    # field3 seed 3 logged "read the code: A" for C's strip at (1.45, 2.45), A 1.2 m from it
+    fake = FakeRobot("field3", ["B"], library)
+    fake.candidates = [(1.45, 2.45, math.pi / 2, None)]  # its code is not read from in front of it
+    fake.run_until(lambda: fake.core.phase is Phase.IDENTIFY, 60, "the approach to the reflector")
+    fake.recognize("A")
+    fake.run_until(lambda: fake.core.phase is not Phase.IDENTIFY, 5, "the approach ended")
+    assert "recognized A on the way, not the object of the reflector at (1.45, 2.45): reselecting" in fake.log()
+    assert "read the code: A" not in fake.log()
+
+
 def test_a_refused_lift_is_approached_again_then_given_up(library: Path) -> None:
     fake = FakeRobot("field3", ["A"], library, lift_retries=1)
     fake.refuse_lifts = 2

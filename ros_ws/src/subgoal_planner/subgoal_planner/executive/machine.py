@@ -751,7 +751,15 @@ class Executive:
         assert ident is not None
         new = sorted(set(self.known) - ident.known_before)
         if new:
-            self._end_identify(f"read the code: {', '.join(new)}", read=True)
+            # a new object ends the approach either way (the selection is for the grown set); one seen on
+            # the way, farther from the strip than the candidate margin, is not the strip's object: the
+            # candidate stays new and is read next (field3 seed 3 logged "read the code: A" for C's strip)
+            corners = rect_corners(np.array([self.known[i].pose for i in new]),
+                                   np.array([self.known[i].size for i in new]))
+            at_strip = (point_rect_distance(ident.cand[None, :2], corners) <= self.params.candidate_margin_m).any()
+            self._end_identify(f"read the code: {', '.join(new)}" if at_strip else
+                               f"recognized {', '.join(new)} on the way, not the object of the reflector at "
+                               f"({ident.cand[0]:.2f}, {ident.cand[1]:.2f}): reselecting", read=True)
             return
         now = self._now
         ident.age, ident.last_tick = counted_age(ident.age, ident.last_tick, now), now
