@@ -10,8 +10,13 @@
 # rosdistro does not have are in ros_ws/rosdep.yaml (pip).
 #
 # pybullet: 3.2.7 publishes wheels only up to Python 3.11, and this base is Python 3.12, so pip builds
-# it from its source distribution (C++; build-essential, ~10 min, once per image). It is installed
-# pinned before rosdep runs, so rosdep's python3-pybullet-pip key finds it installed.
+# it from its source distribution (C++; build-essential, ~7 min on 2 cores, once per image). It is
+# installed pinned before rosdep runs, so rosdep's python3-pybullet-pip key finds it installed; numpy
+# (apt) comes first, or pybullet builds without numpy support and its camera images come back as lists.
+# numba: Ubuntu 24.04 has no python3-numba, so our key python3-numba-pip (ros_ws/rosdep.yaml) takes it
+# from PyPI (numba accepts noble's numpy 1.26).
+# docker/check_base.sh runs these base steps on an Ubuntu 24.04 root made by debootstrap, without
+# Docker (docs/ros.md says what it showed).
 FROM ros:jazzy-ros-base
 
 SHELL ["/bin/bash", "-c"]
@@ -20,7 +25,7 @@ ENV DEBIAN_FRONTEND=noninteractive \
     PIP_BREAK_SYSTEM_PACKAGES=1 \
     PIP_NO_CACHE_DIR=1
 
-RUN apt-get update && apt-get install -y --no-install-recommends build-essential python3-dev python3-pip \
+RUN apt-get update && apt-get install -y --no-install-recommends build-essential python3-dev python3-pip python3-numpy \
     && rm -rf /var/lib/apt/lists/*
 
 # pybullet from its sdist (see above), the version requirements.txt pins

@@ -1,11 +1,12 @@
 #!/usr/bin/env bash
 # Checks, without Docker, the Dockerfile's riskiest step on the image's own OS: debootstraps Ubuntu 24.04
 # (noble, minbase, main+universe) into DIR, and in a chroot runs the Dockerfile's non-ROS steps (apt-get
-# install build-essential python3-dev python3-pip; pip3 install pybullet==PIN from its sdist with
-# PIP_BREAK_SYSTEM_PACKAGES=1, timed), then imports pybullet and drops a box on a plane in DIRECT mode.
-# It also installs the apt packages rosdep maps our package.xml keys to on noble (numpy, scipy, OpenCV,
-# numba, ...) and prints their versions, and pip-installs (--no-deps) the requirements.txt pins of the
-# keys that map to pip (ros_ws/rosdep.yaml and rosdistro's pybullet, rosbags, mcap-ros2-support).
+# install build-essential python3-dev python3-pip python3-numpy; pip3 install pybullet==PIN from its
+# sdist with PIP_BREAK_SYSTEM_PACKAGES=1, timed), then imports pybullet (built with numpy support) and
+# drops a box on a plane in DIRECT mode. It also installs the apt packages rosdep maps our package.xml
+# keys to on noble (numpy, scipy, OpenCV, ...) and prints their versions, and pip-installs (--no-deps)
+# the requirements.txt pins of the keys that map to pip (ros_ws/rosdep.yaml: mcap, foxglove-sdk, dask,
+# numba; rosdistro's pybullet, rosbags, mcap-ros2-support), and jits a function with numba.
 # What it cannot check: the ROS apt repository is not reachable here, so `rosdep install`, the ROS
 # packages, `colcon build` and a run in the container stay unverified; rosdep's pip installs are
 # unpinned in the image, while this installs the pins.
@@ -90,7 +91,7 @@ in_root() {  # run $@ in the chroot with the Dockerfile's environment
 }
 
 # the Dockerfile's first RUN
-in_root bash -c "apt-get update && apt-get install -y --no-install-recommends build-essential python3-dev python3-pip"
+in_root bash -c "apt-get update && apt-get install -y --no-install-recommends build-essential python3-dev python3-pip python3-numpy"
 # the host's local CAs, where it reaches PyPI through a TLS-inspecting proxy (not a step of the image)
 shopt -s nullglob
 local_cas=(/usr/local/share/ca-certificates/*.crt)
@@ -111,7 +112,9 @@ import sys
 import pybullet
 import pybullet_data
 
-print(sys.version.split()[0], "pybullet API", pybullet.getAPIVersion())
+print(sys.version.split()[0], "pybullet API", pybullet.getAPIVersion(), "numpy", pybullet.isNumpyEnabled())
+if not pybullet.isNumpyEnabled():
+    sys.exit("pybullet was built without numpy: its camera images would come back as lists")
 client = pybullet.connect(pybullet.DIRECT)
 pybullet.setAdditionalSearchPath(pybullet_data.getDataPath())
 pybullet.setGravity(0, 0, -9.81)
@@ -130,7 +133,7 @@ EOF
 
 # what rosdep installs from apt on noble for our package.xml keys (rosdistro's rosdep/python.yaml),
 # each with the module it gives; a key noble has no candidate for fails rosdep install in the image
-declare -A module=([python3-numpy]=numpy [python3-scipy]=scipy [python3-opencv]=cv2 [python3-numba]=numba
+declare -A module=([python3-numpy]=numpy [python3-scipy]=scipy [python3-opencv]=cv2
     [python3-segno]=segno [python3-zxing-cpp]=zxingcpp [python3-matplotlib]=matplotlib [python3-yaml]=yaml
     [python3-tqdm]=tqdm [python3-websockets]=websockets [python3-hypothesis]=hypothesis [python3-pytest]=pytest)
 available=()
@@ -147,10 +150,7 @@ for key in "${available[@]}"; do imports+=("${module[$key]}"); done
 in_root python3 -c "import $(IFS=,; echo "${imports[*]}"); print('check_base.sh: the apt modules import')"
 
 # the pip keys, at the requirements.txt pins (--no-deps: the apt numpy stays; rosdep would not pin)
-pip_dists=(mcap foxglove-sdk dask distributed bokeh rosbags mcap-ros2-support)
-if [[ " ${missing[*]} " == *" python3-numba "* ]]; then
-    pip_dists+=(numba llvmlite)  # would a pip key for numba work on noble's Python and numpy?
-fi
+pip_dists=(mcap foxglove-sdk dask distributed bokeh rosbags mcap-ros2-support numba llvmlite)
 pip_pkgs=()
 for dist in "${pip_dists[@]}"; do
     version=$(pin "$dist")

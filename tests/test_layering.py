@@ -34,7 +34,7 @@ ROS_MODULES = {"rclpy", "rosidl_runtime_py", "launch", "launch_ros", *ROS_INTERF
 # import name -> rosdep key (rosdistro's rosdep/python.yaml; the -pip keys install from PyPI; the keys
 # rosdistro does not have are in ros_ws/rosdep.yaml)
 ROSDEP = {
-    "numpy": "python3-numpy", "scipy": "python3-scipy", "numba": "python3-numba", "yaml": "python3-yaml",
+    "numpy": "python3-numpy", "scipy": "python3-scipy", "numba": "python3-numba-pip", "yaml": "python3-yaml",
     "matplotlib": "python3-matplotlib", "cv2": "python3-opencv", "pybullet": "python3-pybullet-pip",
     "rosbags": "python3-rosbags-pip", "mcap": "python3-mcap-pip", "mcap_ros2": "mcap-ros2-support",
     "zxingcpp": "python3-zxing-cpp", "segno": "python3-segno", "tqdm": "python3-tqdm",

@@ -47,7 +47,7 @@ def test_launch_file_starts_installed_executables() -> None:
 # keys rosdistro's rosdep/python.yaml resolves (checked against rosdistro); ROS packages resolve from
 # rosdistro's jazzy/distribution.yaml; every other key must be in ros_ws/rosdep.yaml
 ROSDISTRO_PYTHON_KEYS = {
-    "python3-numpy", "python3-scipy", "python3-yaml", "python3-matplotlib", "python3-opencv", "python3-numba",
+    "python3-numpy", "python3-scipy", "python3-yaml", "python3-matplotlib", "python3-opencv",
     "python3-tqdm", "python3-segno", "python3-zxing-cpp", "python3-pytest", "python3-hypothesis",
     "python3-websockets", "python3-pybullet-pip", "python3-rosbags-pip", "mcap-ros2-support",
 }
@@ -92,8 +92,12 @@ def test_dockerfile_copies_what_exists_and_calls_what_it_installs() -> None:
                 assert cmd[0] in available, f"the Dockerfile calls {cmd[0]!r}, which nothing installs before"
                 if cmd[:2] == ["apt-get", "install"] and "python3-pip" in cmd:
                     available.add("pip3")
+                if cmd[:2] == ["apt-get", "install"] and "python3-numpy" in cmd:
+                    available.add("numpy")
                 if cmd[0] == "pip3":
                     assert "pybullet==3.2.7" in cmd  # the pin of requirements.txt, built from its sdist
+                    # built without numpy, pybullet's camera images come back as lists (docker/check_base.sh)
+                    assert "numpy" in available, "pybullet is built before numpy is installed"
         elif word == "ENTRYPOINT":
             assert rest == '["/entrypoint.sh"]'
         elif word == "CMD":
