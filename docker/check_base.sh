@@ -38,14 +38,14 @@ mounted=()
 cleanup() {
     local i
     for ((i = ${#mounted[@]} - 1; i >= 0; i--)); do
-        umount "${mounted[i]}" || umount -l "${mounted[i]}" || true
+        umount -R "${mounted[i]}" || umount -R -l "${mounted[i]}" || true
     done
     rm -rf "$work"
 }
 trap cleanup EXIT
 
 if ! grep -qs '^VERSION_CODENAME=noble$' "$root/etc/os-release"; then
-    command -v debootstrap >/dev/null || apt-get install -y debootstrap
+    command -v debootstrap >/dev/null || { apt-get update && apt-get install -y debootstrap; }
     keyring=/usr/share/keyrings/ubuntu-archive-keyring.gpg
     if [[ ! -s $keyring ]]; then
         # Debian has no ubuntu-keyring package: take noble's from the mirror and keep only the key
@@ -74,13 +74,13 @@ printf 'deb %s %s main universe\n' "$mirror" noble "$mirror" noble-updates "$mir
     >"$root/etc/apt/sources.list"
 cp /etc/resolv.conf "$root/etc/resolv.conf"
 
-for fs in proc sys dev dev/pts; do
+for fs in proc sys dev; do
     mkdir -p "$root/$fs"
     case $fs in
         proc) mount -t proc proc "$root/proc" ;;
         sys) mount -t sysfs sys "$root/sys" ;;
-        dev) mount --bind /dev "$root/dev" ;;
-        dev/pts) mount -t devpts devpts "$root/dev/pts" ;;
+        # /dev with /dev/pts; a slave, so that nothing mounted under it reaches the host's /dev
+        dev) mount --rbind /dev "$root/dev" && mount --make-rslave "$root/dev" ;;
     esac
     mounted+=("$root/$fs")
 done

@@ -83,8 +83,8 @@ def test_serves_topics_latched_map_and_tf_to_clients(launch: Any, probe: Any) ->
                 clock.publish(c)
                 await asyncio.sleep(0.02)
 
-        # the rate-limited topics (/scan, the camera, /odom and /robot_pose for /tf) are taken by the
-        # bridge's second node, not by the one its executor spins: seen while the client is connected
+        # the rate-limited topics (/scan, the camera, /odom and /robot_pose for /tf) are sampled by the
+        # bridge's second node, not drained by its first: seen while the client is connected
         sampled: dict[str, list[str]] = {}
 
         def bridge_subscribers(_obs: Any) -> bool:

@@ -51,7 +51,7 @@ class Sub:
     node: FakeNode
     msg_type: Any = None
     newest: bytes | None = None  # a sampled subscription's history (depth 1)
-    pending: list[bytes] = field(default_factory=list)  # a drained one's (oldest first)
+    pending: list[tuple[bytes, int | None]] = field(default_factory=list)  # a drained one's: (data, received ns)
     taken: int = 0
 
     @property
@@ -68,7 +68,8 @@ class Sub:
         assert raw
         if self.pending:
             self.taken += 1
-            return self.pending.pop(0), {}
+            data, received_ns = self.pending.pop(0)
+            return data, ({} if received_ns is None else {"received_timestamp": received_ns})
         if self.newest is None:
             return None
         data, self.newest = self.newest, None
@@ -174,9 +175,15 @@ def pose_cdr(topic: str, sec: int) -> bytes:
 def make(graph: dict[str, tuple[str, Any]], rules: list[RateRule] | None = None,
          sampled: bool = True) -> tuple[RecordingBridge, FakeNode, FakeNode, Clock]:
     node, sampler, clock = FakeNode(dict(graph)), FakeNode(), Clock()
-    bridge = RecordingBridge(node, None, rules=rules, sampler=sampler if sampled else None, clock=clock)
+    bridge = RecordingBridge(node, None, rules=rules, sampler=sampler if sampled else None, clock=clock,
+                             wall_ns=lambda: round(clock.t * 1e9))
     bridge.scan_graph()
     return bridge, node, sampler, clock
+
+
+def arrive(node: FakeNode, topic: str, data: bytes, clock: Clock | None = None) -> None:
+    """A message received by a drained subscription (now on `clock`, when given)."""
+    node.subs[topic].pending.append((data, None if clock is None else round(clock.t * 1e9)))
 
 
 def subscribe(bridge: Bridge, client: int, *topics: str) -> None:
@@ -224,6 +231,12 @@ def test_bad_max_rate_is_one_line_and_exit_2(arg: str, problem: str, capsys: pyt
     assert bridge_main(["--max-rate", arg]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and err.startswith(f"subgoal-foxglove: error: --max-rate {arg!r}: "), err
+
+
+def test_ros_arguments_a_launch_file_appends_go_to_rclpy(capsys: pytest.CaptureFixture[str]) -> None:
+    # launch_ros' Node(name=...) runs `subgoal-foxglove ARGS --ros-args -r __node:=NAME`
+    assert bridge_main(["--port", "70000", "--ros-args", "-r", "__node:=foxglove_bridge"]) == 2
+    assert capsys.readouterr().err == "subgoal-foxglove: error: --port 70000: not a TCP port\n"
 
 
 def test_defaults_are_valid_rules() -> None:
@@ -315,13 +328,16 @@ def test_jittered_ticks_at_the_limit_rate_all_pass() -> None:
     assert len(sent(bridge, "/odom")) == 60 and bridge.held_back == 0
 
 
-def test_unlimited_camera_is_a_callback_subscription_forwarding_every_frame() -> None:
+def test_unlimited_camera_is_drained_forwarding_every_frame() -> None:
     bridge, node, sampler, clock = make(CAMERA, rules=[RateRule.parse(".*=0")])
     subscribe(bridge, 1, "/camera/image_raw", "/camera/image_raw/compressed")
     assert not sampler.subs and list(node.subs) == ["/camera/image_raw"]
     for i in range(12):
         clock.t += 0.01
-        node.subs["/camera/image_raw"].callback(image_cdr(i)[0])
+        arrive(node, "/camera/image_raw", image_cdr(i)[0], clock)
+        if i % 5 == 4:
+            bridge.tick()
+    bridge.tick()
     assert len(sent(bridge, "/camera/image_raw")) == 12 and len(sent(bridge, "/camera/image_raw/compressed")) == 12
 
 
@@ -332,7 +348,7 @@ def test_every_message_topics_are_drained_at_the_ticks_oldest_first() -> None:
     subscribe(bridge, 1, "/map")
     sub = node.subs["/map"]
     assert sub.qos.depth == EVERY_MESSAGE_DEPTH and not sampler.subs
-    sub.pending = [f"map {i}".encode() for i in range(3)]
+    sub.pending = [(f"map {i}".encode(), None) for i in range(3)]
     bridge.tick()
     assert sent(bridge, "/map") == [b"map 0", b"map 1", b"map 2"] and sub.taken == 3
     bridge.tick()  # nothing new
@@ -397,7 +413,8 @@ def test_a_published_compressed_topic_is_forwarded_instead_of_made() -> None:
     bridge, node, _sampler, _clock = make(graph, sampled=False)
     subscribe(bridge, 1, "/camera/image_raw/compressed")
     assert list(node.subs) == ["/camera/image_raw/compressed"]
-    node.subs["/camera/image_raw/compressed"].callback(b"as published")
+    arrive(node, "/camera/image_raw/compressed", b"as published")
+    bridge.tick()
     assert sent(bridge, "/camera/image_raw/compressed") == [b"as published"]
 
 
@@ -426,7 +443,8 @@ def test_a_latched_topic_above_the_tick_rate_is_not_limited_and_reaches_late_cli
     subscribe(bridge, 1, "/map")
     assert list(node.subs) == ["/map"] and not sampler.subs
     for i in range(5):  # five maps at once: a limit could drop the newest, so every one is sent
-        node.subs["/map"].callback(f"map {i}".encode())
+        arrive(node, "/map", f"map {i}".encode())
+    bridge.tick()
     assert sent(bridge, "/map") == [f"map {i}".encode() for i in range(5)]
     subscribe(bridge, 2, "/map")
     assert bridge.topics["/map"].channel.sent[-1] == (b"map 4", 2)
@@ -457,15 +475,17 @@ def tf_counts(bridge: Bridge) -> tuple[dict[str, int], list[Any]]:
 def test_tf_above_the_tick_rate_takes_every_source_message_and_limits_each_frame_pair() -> None:
     bridge, node, sampler, clock = make(TF_GRAPH, rules=[RateRule.parse("^/tf$=30"), *default_rules()])
     subscribe(bridge, 1, "/tf", "/odom")
-    # /odom's channel is limited to 20 Hz, but /tf at 30 Hz needs more than ticks: callbacks, not sampled
+    # /odom's channel is limited to 20 Hz, but /tf at 30 Hz needs more than ticks: drained, not sampled
     assert set(node.subs) == {"/odom", "/robot_pose"} and not sampler.subs
-    for i in range(1, 201):  # 200 Hz each for 1 s
+    for i in range(1, 201):  # 200 Hz each for 1 s, taken at the ticks (every 50 ms: 10 each a tick)
         clock.t += 0.005
-        node.subs["/odom"].callback(pose_cdr("/odom", i))
-        node.subs["/robot_pose"].callback(pose_cdr("/robot_pose", i))
+        arrive(node, "/odom", pose_cdr("/odom", i), clock)
+        arrive(node, "/robot_pose", pose_cdr("/robot_pose", i), clock)
+        if i % 10 == 0:
+            bridge.tick()
     assert len(sent(bridge, "/odom")) == 20
     children, _ = tf_counts(bridge)
-    assert children == {"base_link": 30, "odom": 30}  # 30 Hz per frame pair
+    assert children == {"base_link": 30, "odom": 30}  # 30 Hz per frame pair, limited at the reception times
     assert bridge.held_back == 180 + 2 * 170
     # the client leaves /tf: /odom alone is now sampled on the spare node, /robot_pose not subscribed
     bridge.on_unsubscribe(1, "/tf")
@@ -509,5 +529,6 @@ def test_sim_time_is_the_sampled_clock() -> None:
     clock_sub.newest = bytes(STORE.serialize_cdr(t["rosgraph_msgs/msg/Clock"](
         clock=t["builtin_interfaces/msg/Time"](sec=7, nanosec=0)), "rosgraph_msgs/msg/Clock"))
     subscribe(bridge, 1, "/map")
-    node.subs["/map"].callback(b"map")
+    arrive(node, "/map", b"map")
+    bridge.tick()
     assert bridge.topics["/map"].channel.log_times == [7_000_000_000]

@@ -171,8 +171,8 @@ class SampledSimTime:
 
 
 EPSILON_S = 1e-6  # float rounding: a message at exactly its due time is due
-# Sampled channels are sent at the ticks, and rclpy's timer fires each tick some milliseconds late
-# (more on a loaded machine). A limit is counted from the first message's due time, so a tick less late
+# Sampled channels are sent at the ticks, and each tick comes some milliseconds late (the loop's
+# wait overshoots, more on a loaded machine). A limit is counted from the first message's due time, so a tick less late
 # than that first one would come "early" and, without slack, be dropped: at a limit equal to the tick
 # rate, half the ticks could be lost. Half a tick of slack takes every tick jittered by less than that.
 TICK_SLACK_S = TICK_S / 2
@@ -182,7 +182,8 @@ class RateLimiter:
     """At most `hz` messages a second on `clock` (0: every message). A message is let through when
     it is due (or at most `slack` seconds early); the next one is due a period after the previous due
     time while messages keep coming (so arrival jitter does not lower the rate), a period after now
-    after a gap. Over any span the count is at most 1 + hz * (span + slack)."""
+    after a gap. In the long run at most `hz` a second; the slack lets a message through that much
+    early, so two can come closer than a period."""
 
     def __init__(self, hz: float, clock: Callable[[], float] = time.monotonic) -> None:
         self.hz = hz
@@ -252,7 +253,8 @@ class Bridge:
 
     def __init__(self, node: Any, context: Any, exclude: str | None = DEFAULT_EXCLUDE,
                  rules: Sequence[RateRule] | None = None, sampler: Any = None,
-                 clock: Callable[[], float] = time.monotonic, sim_time: SampledSimTime | None = None) -> None:
+                 clock: Callable[[], float] = time.monotonic, sim_time: SampledSimTime | None = None,
+                 wall_ns: Callable[[], int] = time.time_ns) -> None:
         from subgoal_bag.images import ImageCompressor, ImageFormat
         from subgoal_bag.msgtypes import MessageDefinitions
         from subgoal_bag.tf import TfFeed
@@ -263,6 +265,7 @@ class Bridge:
         self.exclude = re.compile(exclude) if exclude else None
         self.rules = list(default_rules() if rules is None else rules)
         self.clock = clock
+        self.wall_ns = wall_ns  # the clock of DDS's reception stamps (system time, ns)
         self.sim_time = sim_time
         self.defs = MessageDefinitions()
         self.topics: dict[str, _Topic] = {}
@@ -379,12 +382,18 @@ class Bridge:
                 self._drain(src)
 
     def _drain(self, src: _Source) -> None:
-        """Every message a source has received since the last tick, oldest first."""
+        """Every message a source has received since the last tick, oldest first, each limited at the
+        time it was received (DDS's reception stamp on this clock), not at the tick: a tick's backlog
+        all at one time would let one message a tick through whatever the limit."""
+        now, now_ns = self.clock(), self.wall_ns()
         for _ in range(EVERY_MESSAGE_DEPTH):
-            data = self._take(src.subscription)
-            if data is None:
+            with src.subscription.handle:
+                taken = src.subscription.handle.take_message(src.subscription.msg_type, True)
+            if taken is None:
                 return
-            self._dispatch(src, data)
+            received_ns = taken[1].get("received_timestamp") if isinstance(taken[1], dict) else None
+            at = now if not received_ns else min(now, now - (now_ns - int(received_ns)) * 1e-9)
+            self._dispatch(src, bytes(taken[0]), at)
 
     def _poll(self, src: _Source, now: float) -> None:
         """A sampled source at a tick: take its newest sample when /tf or a channel wants one now, and
@@ -395,7 +404,7 @@ class Bridge:
         data = self._take(src.subscription)
         if data is not None:
             src.newest, src.serial = data, src.serial + 1
-            self._received(src, data)
+            self._received(src, data, now)
         if src.newest is None:
             return
         stamp = self._now()
@@ -474,19 +483,18 @@ class Bridge:
         msg_class = import_message_type(self.topics[src.topic].msgtype)
         if src.polled:
             src.subscription = self.sampler.create_subscription(msg_class, src.topic, lambda _m: None, qos, raw=True)
-        else:  # drained at each tick (`_drain`); the callback is what a spun node would call
-            src.subscription = self.node.create_subscription(msg_class, src.topic,
-                                                             lambda data: self._dispatch(src, data), qos, raw=True)
+        else:  # drained at each tick (`_drain`); nothing spins the node, so the callback is never called
+            src.subscription = self.node.create_subscription(msg_class, src.topic, lambda _m: None, qos, raw=True)
 
-    def _dispatch(self, src: _Source, data: bytes) -> None:
-        """One message of a called-back source to its channels (each within its rate limit) and to /tf."""
-        self._received(src, data)
+    def _dispatch(self, src: _Source, data: bytes, wall: float) -> None:
+        """One drained message (received at `wall`, on `clock`) to its channels, each within its rate
+        limit, and to /tf."""
+        self._received(src, data, wall)
         stamp = self._now()
-        wall = self.clock()
         for entry, convert in src.outputs:
             if not entry.clients:
                 continue
-            # a latched topic called back is not limited: a dropped message could be its last, newest state
+            # a latched topic drained is not limited: a dropped message could be its last, newest state
             if not src.latched and not entry.limiter.allow(wall):
                 self.held_back += 1
                 continue
@@ -503,7 +511,7 @@ class Bridge:
         entry.channel.log(payload, log_time=stamp)
         self.forwarded += 1
 
-    def _received(self, src: _Source, data: bytes) -> None:
+    def _received(self, src: _Source, data: bytes, wall: float) -> None:
         """Every message taken from a source: the latched cache, and /tf (whose builder pairs each
         /robot_pose with the /odom at its stamp, so it sees every message taken)."""
         for entry, convert in src.outputs:
@@ -515,7 +523,7 @@ class Bridge:
             except Exception as exc:  # TfCodecError: a malformed source message, keep going
                 self.node.get_logger().warning(f"{src.topic}: not usable for /tf: {exc}", throttle_duration_sec=10.0)
                 return
-            wall, slack = self.clock(), TICK_SLACK_S if src.polled else 0.0
+            slack = TICK_SLACK_S if src.polled else 0.0
             keep = [t for t in transforms if self._tf_limiter(t.child).allow(wall, slack)]
             self.held_back += len(transforms) - len(keep)
             if keep:
@@ -607,14 +615,22 @@ def serve(ns: argparse.Namespace, stop: threading.Event) -> int:
     """Run the bridge until `stop` is set; returns the exit code."""
     import foxglove
     import rclpy
+    from rclpy.parameter import Parameter
     from rclpy.signals import SignalHandlerOptions
 
     ros_context = rclpy.Context()
-    rclpy.init(args=[PROG], context=ros_context, signal_handler_options=SignalHandlerOptions.NO)
-    # Neither node is spun (see `run_ticks`), so neither offers parameter services nobody would answer.
-    node = rclpy.create_node(NODE_NAME, context=ros_context, start_parameter_services=False)
-    sampler = rclpy.create_node(SAMPLER_NODE_NAME, context=ros_context, start_parameter_services=False,
-                                enable_rosout=False)  # the sampled topics' subscriptions
+    rclpy.init(args=[PROG, *(["--ros-args", *ns.ros_args] if ns.ros_args else [])], context=ros_context,
+               signal_handler_options=SignalHandlerOptions.NO)
+    # Neither node is spun (see `run_ticks`), so neither offers services nobody would answer.
+    def no_service() -> list[Parameter]:
+        return [Parameter("start_type_description_service", value=False)]
+
+    node = rclpy.create_node(NODE_NAME, context=ros_context, start_parameter_services=False,
+                             parameter_overrides=no_service())
+    # the sampled topics' subscriptions; not renamed by a launch file's `__node:=` remap, meant for `node`
+    sampler = rclpy.create_node(SAMPLER_NODE_NAME, context=ros_context, enable_rosout=False,
+                                use_global_arguments=False, start_parameter_services=False,
+                                parameter_overrides=no_service())
     fox_context = foxglove.Context()
     sim_time = SampledSimTime(sampler) if ns.use_sim_time else None
     bridge = Bridge(node, fox_context, ns.exclude, rules=ns.rules, sampler=sampler, sim_time=sim_time)
@@ -642,11 +658,13 @@ def serve(ns: argparse.Namespace, stop: threading.Event) -> int:
 
 def main(args: Sequence[str] | None = None) -> int:
     """Run `subgoal-foxglove`; 2 with one line for bad input."""
-    from subgoal_bag.runtime import stop_on_signals
+    from subgoal_bag.runtime import split_ros_args, stop_on_signals
 
-    argv = list(sys.argv[1:] if args is None else args)
+    # a launch file's Node action appends `--ros-args -r __node:=NAME ...`: those go to rclpy
+    argv, ros_args = split_ros_args(sys.argv[1:] if args is None else args)
     try:
         ns = build_parser().parse_args(argv)
+        ns.ros_args = ros_args
     except SystemExit as exc:
         return int(exc.code or 0) if not isinstance(exc.code, str) else 2
     stop = threading.Event()
@@ -663,7 +681,8 @@ def main(args: Sequence[str] | None = None) -> int:
         if ns.rescan_s <= 0 or not math.isfinite(ns.rescan_s):
             raise UsageError(f"--rescan-s {ns.rescan_s}: must be > 0")
         ns.rules = [RateRule.parse(r) for r in ns.max_rate] + default_rules()
-        # before any thread starts (DDS's, the server's): on Linux each thread inherits its creator's
+        # before DDS's and the server's threads start: on Linux each thread inherits its creator's
+        # niceness (an idle BLAS thread numpy started at import stays at 0)
         os.nice(ns.nice)
         with stop_on_signals(stop):
             return serve(ns, stop)
