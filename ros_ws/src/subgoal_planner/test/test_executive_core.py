@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from types import SimpleNamespace
+from typing import Any
 
 import numpy as np
 import pytest
@@ -29,7 +31,13 @@ from subgoal_planner.executive import (
     params_from,
 )
 from subgoal_planner.executive.beliefs import Beliefs
-from subgoal_planner.executive.placement import free_placement, unknown_reach, unrecognized_strips
+from subgoal_planner.executive.placement import (
+    free_placement,
+    near_strips,
+    reachable_temporary,
+    unknown_reach,
+    unrecognized_strips,
+)
 
 
 @pytest.fixture(scope="module")
@@ -309,6 +317,37 @@ def test_strips_facing_the_load_count_and_the_loads_own_do_not() -> None:
     assert not free_placement(world, ("B",), beliefs, 0.2, "B", here, robot, strips[1:], reach)  # C's +y strip
     farther = strips[1:] + np.array([0.2, 0.0])  # 0.48 m off
     assert free_placement(world, ("B",), beliefs, 0.2, "B", here, robot, farther, reach)
+
+
+class NoCarry:
+    """A world in which no carry is feasible (the robot boxed in), its random temporaries the real one's."""
+
+    def __init__(self, world: Any) -> None:
+        self.world = world
+
+    def random_temporary(self, i: int, rng: np.random.Generator) -> Any:
+        return self.world.random_temporary(i, rng)
+
+    def plan_carry(self, *_args: Any, **_kw: Any) -> Any:
+        return SimpleNamespace(ok=False)
+
+
+def test_with_no_reachable_place_the_fallback_still_keeps_away_from_unknown_strips() -> None:
+    scen = load_scenario("field3")
+    b = RecognizedObject("B", np.array([1.95, 1.2, math.pi]), (0.4, 0.3), np.array([1.95, 3.175, 0.0]),
+                         np.array([-0.45, 0.0, 0.0]))
+    beliefs = Beliefs(0.03, 4.0, 0.3)
+    beliefs.known["B"], beliefs.belief["B"] = b, b.pose
+    world = CSpacePool(GridSpec(scen.width, scen.height, scen.cell), occupancy_from_scenario(scen),
+                       0.2).world(("B",), np.array([[0.4, 0.3]]), np.array([[-0.45, 0.0, 0.0]]))
+    reach = unknown_reach(scen.sizes())
+    # strips everywhere but the field's lower left, so most random places are next to one
+    strips = np.array([[x, y] for x in np.arange(0.25, scen.width, 0.5) for y in np.arange(0.25, scen.height, 0.5)
+                       if x > 1.2 or y > 1.2])
+    for seed in range(5):
+        conf = reachable_temporary(NoCarry(world), ("B",), beliefs, "B", np.array([0.5, 0.5, 0.0]),  # type: ignore[arg-type]
+                                   np.random.default_rng(seed), strips, reach, tries=200)
+        assert not near_strips(rect_corners(conf, np.array(b.size)), strips, reach), (seed, conf)
 
 
 def test_an_object_recognized_on_the_way_to_a_reflector_is_not_taken_for_its_code(library: Path) -> None:

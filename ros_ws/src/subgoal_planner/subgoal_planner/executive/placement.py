@@ -91,15 +91,18 @@ def free_placement(world: World, order: tuple[str, ...], beliefs: Beliefs, robot
 def reachable_temporary(world: World, order: tuple[str, ...], beliefs: Beliefs, oid: str, robot: FloatArray,
                         rng: np.random.Generator, strips: FloatArray, reach: float, tries: int = 200) -> FloatArray:
     """A random free configuration, farther than `reach` from the strips of objects not recognized
-    yet, that the robot can carry `oid` to from where it is now (the last random one when none of
-    `tries` is)."""
+    yet, that the robot can carry `oid` to from where it is now. When none of `tries` is: the last
+    one away from the strips (the carry to it may fail, but a load set down next to an unknown object
+    can box it in for good), else the last random one."""
     i = order.index(oid)
     state = np.array([beliefs.belief[j] for j in order])
     known = beliefs.known[oid]
+    away: FloatArray | None = None
     for _ in range(tries):
         conf = world.random_temporary(i, rng)
         if near_strips(rect_corners(conf, np.array(known.size)), strips, reach):
             continue
+        away = conf
         if world.plan_carry(i, robot, compose(conf, known.holding), state, smooth=False).ok:
             return conf
-    return world.random_temporary(i, rng)
+    return away if away is not None else world.random_temporary(i, rng)
