@@ -169,7 +169,8 @@ def test_every_node_gets_what_subgoal_demo_gives_it(monkeypatch: pytest.MonkeyPa
 
 
 def test_params_file_values_reach_the_nodes_and_bad_ones_are_one_line(monkeypatch: pytest.MonkeyPatch,
-                                                                       tmp_path: Path, no_build: list[Path]) -> None:
+                                                                       tmp_path: Path, no_build: list[Path],
+                                                                       capsys: pytest.CaptureFixture[str]) -> None:
     own = tmp_path / "params.yaml"
     own.write_text("graph: {scenario: paper3, seed: 4}\nexecutive:\n  ros__parameters: {goal_timeout_s: 60.0}\n")
     nodes = load_nodes(monkeypatch, {"params_file": str(own), "record": "true", "foxglove": "true"})
@@ -179,6 +180,18 @@ def test_params_file_values_reach_the_nodes_and_bad_ones_are_one_line(monkeypatc
     if not HAVE_LAUNCH:
         assert nodes["recorder"]["arguments"][:2] == ["record", "--all"]
         assert nodes["foxglove_bridge"]["arguments"][2:4] == ["--host", "127.0.0.1"]
+        # what launch_ros runs: the arguments, then `--ros-args -r __node:=NAME`; both programs take
+        # all of it (the bridge exits 2 at the bad --nice added last, not at an unknown argument)
+        from subgoal_bag.cli import build_parser as bag_parser
+        from subgoal_bag.runtime import split_ros_args
+        from subgoal_bringup.foxglove_bridge import main as bridge_main
+
+        ros = ["--ros-args", "-r", "__node:=foxglove_bridge"]
+        assert bridge_main([*nodes["foxglove_bridge"]["arguments"], "--nice", "99", *ros]) == 2
+        assert capsys.readouterr().err == "subgoal-foxglove: error: --nice 99: not in 0-19\n"
+        ours, ros_args = split_ros_args([*nodes["recorder"]["arguments"], "--ros-args", "-r", "__node:=recorder"])
+        assert ros_args == ["-r", "__node:=recorder"]
+        bag_parser().parse_args(ours)
     own.write_text("driver:\n  ros__parameters: {scenario: field3}\n")
     with pytest.raises(graph.ParamsFileError, match=r"driver.ros__parameters.scenario: set for every node"):
         graph.load_params_file(own)
