@@ -295,14 +295,22 @@ def test_a_load_blocked_twice_is_not_set_down_against_an_unrecognized_reflector(
     assert "no feasible move" not in fake.log()
 
 
-def test_strips_facing_the_load_count_and_the_loads_own_do_not() -> None:
-    # B on the lift where it stood in that run, C not recognized: C's -x face strip touches B's
-    # footprint (it faces B), B's own +x strip lies on it facing out, C's +y strip is 0.33 m off
+def b_alone_on_field3() -> tuple[Any, RecognizedObject, Beliefs, Any]:
+    """field3 with only B recognized (at its start), and the planning world of B alone."""
     scen = load_scenario("field3")
     b = RecognizedObject("B", np.array([1.95, 1.2, math.pi]), (0.4, 0.3), np.array([1.95, 3.175, 0.0]),
                          np.array([-0.45, 0.0, 0.0]))
     beliefs = Beliefs(0.03, 4.0, 0.3)
     beliefs.known["B"], beliefs.belief["B"] = b, b.pose
+    world = CSpacePool(GridSpec(scen.width, scen.height, scen.cell), occupancy_from_scenario(scen),
+                       0.2).world(("B",), np.array([[0.4, 0.3]]), np.array([[-0.45, 0.0, 0.0]]))
+    return scen, b, beliefs, world
+
+
+def test_strips_facing_the_load_count_and_the_loads_own_do_not() -> None:
+    # B on the lift where it stood in that run, C not recognized: C's -x face strip touches B's
+    # footprint (it faces B), B's own +x strip lies on it facing out, C's +y strip is 0.33 m off
+    scen, b, beliefs, world = b_alone_on_field3()
     here = np.array([1.01, 2.2316, -0.8763])
     own = compose(here, np.array([0.2, 0.0, 0.0]))  # the centre of B's +x face, its normal the heading
     cands = np.array([[1.25, 2.3, math.pi], own, [1.45, 2.45, math.pi / 2]])
@@ -310,8 +318,6 @@ def test_strips_facing_the_load_count_and_the_loads_own_do_not() -> None:
     assert strips.tolist() == [[1.25, 2.3], [1.45, 2.45]]
     reach = unknown_reach(scen.sizes())
     assert reach == pytest.approx(math.hypot(0.15, 0.4))
-    world = CSpacePool(GridSpec(scen.width, scen.height, scen.cell), occupancy_from_scenario(scen),
-                       0.2).world(("B",), np.array([[0.4, 0.3]]), np.array([[-0.45, 0.0, 0.0]]))
     robot = compose(here, b.holding)
     assert free_placement(world, ("B",), beliefs, 0.2, "B", here, robot, np.zeros((0, 2)), reach)
     assert not free_placement(world, ("B",), beliefs, 0.2, "B", here, robot, strips[1:], reach)  # C's +y strip
@@ -333,13 +339,7 @@ class NoCarry:
 
 
 def test_with_no_reachable_place_the_fallback_still_keeps_away_from_unknown_strips() -> None:
-    scen = load_scenario("field3")
-    b = RecognizedObject("B", np.array([1.95, 1.2, math.pi]), (0.4, 0.3), np.array([1.95, 3.175, 0.0]),
-                         np.array([-0.45, 0.0, 0.0]))
-    beliefs = Beliefs(0.03, 4.0, 0.3)
-    beliefs.known["B"], beliefs.belief["B"] = b, b.pose
-    world = CSpacePool(GridSpec(scen.width, scen.height, scen.cell), occupancy_from_scenario(scen),
-                       0.2).world(("B",), np.array([[0.4, 0.3]]), np.array([[-0.45, 0.0, 0.0]]))
+    scen, b, beliefs, world = b_alone_on_field3()
     reach = unknown_reach(scen.sizes())
     # strips everywhere but the field's lower left, so most random places are next to one
     strips = np.array([[x, y] for x in np.arange(0.25, scen.width, 0.5) for y in np.arange(0.25, scen.height, 0.5)
