@@ -201,6 +201,23 @@ def test_params_file_values_reach_the_nodes_and_bad_ones_are_one_line(monkeypatc
     own.write_text("planner: {}\n")
     with pytest.raises(graph.ParamsFileError, match=r"unknown section 'planner'"):
         graph.load_params_file(own)
+    # rclpy ignores an override nobody declares: a misspelt name or a bad value is caught here
+    own.write_text("executive:\n  ros__parameters: {goal_timeout: 60.0}\n")
+    with pytest.raises(graph.ParamsFileError, match=r"params.yaml: executive.ros__parameters.goal_timeout: "
+                                                    r"executive has no such parameter \(did you mean 'goal_timeout_s'"):
+        graph.load_params_file(own)
+    own.write_text("driver:\n  ros__parameters: {max_speed: fast}\n")
+    with pytest.raises(graph.ParamsFileError, match=r"driver.ros__parameters.max_speed: parameter max_speed = 'fast': "
+                                                    r"must be a number"):
+        graph.load_params_file(own)
+    own.write_text("explorer:\n  ros__parameters: {dwell_s: 2}\nsim:\n  ros__parameters: {laser_noise: 0}\n")
+    assert graph.load_params_file(own).nodes["sim"] == {"laser_noise": 0}  # an integer for a float
+
+
+def test_the_params_file_check_knows_what_every_node_declares() -> None:
+    declared = declared_parameters()
+    for n in graph.NODES:
+        assert set(graph.node_specs(n.name)) | {"use_sim_time"} == declared[n.name], n.name
 
 
 def test_shipped_params_file_is_installed_and_read_by_subgoal_demo(capsys: pytest.CaptureFixture[str],

@@ -11,12 +11,14 @@
 for every node that declares them (scenario: sim, driver, executive; seed: sim, executive;
 robot_radius from the scenario: driver's and executive's 0 means "the scenario's", the explorer
 gets the number; library: executive; use_sim_time: every node but the simulator, which is the
-clock). A node section may not set a shared parameter (it could disagree with the others): that
-is an error naming the file, node and parameter. The launch file's arguments and `subgoal-demo`'s
+clock). A node section may not set a shared parameter (it could disagree with the others), nor
+one its node does not declare, nor a value outside the parameter's type and range: each is an error
+naming the file, node and parameter. The launch file's arguments and `subgoal-demo`'s
 options override the `graph:` values.
 """
 from __future__ import annotations
 
+import difflib
 import os
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -24,6 +26,8 @@ from pathlib import Path
 from typing import Any
 
 import yaml
+from subgoal_common.errors import InputError
+from subgoal_common.params import ParamSpec
 
 PACKAGE = "subgoal_bringup"
 
@@ -123,8 +127,45 @@ def load_params_file(path: Path | str | None = None) -> GraphParams:
                                       "(or the launch arguments), not per node")
             if not isinstance(value, bool | int | float | str | list):
                 raise ParamsFileError(f"{path}: {name}.ros__parameters.{key}: {value!r} is not a parameter value")
+        if params:
+            _check_node_section(path, name, params)
         nodes[name] = dict(params)
     return GraphParams(shared, nodes, str(path))
+
+
+def node_specs(name: str) -> Mapping[str, ParamSpec]:
+    """The parameters node `name` declares, by name: the table its node declares from (imported
+    only when asked, as the executive's pulls in the planner and the perception's OpenCV)."""
+    if name == "sim":
+        from omni_robot_sim.config import SPECS
+    elif name == "driver":
+        from omni_robot_driver.params import SPECS
+    elif name == "perception":
+        from qr_perception.params import SPECS
+    elif name == "explorer":
+        from subgoal_planner.exploration.params import SPECS
+    elif name == "executive":
+        from subgoal_planner.executive.params import SPECS
+    else:
+        raise KeyError(name)
+    return {spec.name: spec for spec in SPECS}
+
+
+def _check_node_section(path: Path, name: str, params: Mapping[str, Any]) -> None:
+    """Each parameter of a node section is one the node declares, with a value it takes: rclpy
+    ignores an override of a parameter nobody declares, so a misspelt name would change nothing."""
+    specs = node_specs(name)
+    for key, value in params.items():
+        where = f"{path}: {name}.ros__parameters.{key}"
+        spec = specs.get(key)
+        if spec is None:
+            near = difflib.get_close_matches(key, list(specs), n=1)
+            hint = f"did you mean {near[0]!r}? " if near else ""
+            raise ParamsFileError(f"{where}: {name} has no such parameter ({hint}docs/parameters.md lists them)")
+        try:
+            spec.check(value)
+        except InputError as exc:
+            raise ParamsFileError(f"{where}: {exc}") from None
 
 
 def _check_shared(shared: Mapping[str, Any], source: str) -> None:
