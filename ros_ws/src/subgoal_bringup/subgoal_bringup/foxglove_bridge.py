@@ -387,13 +387,13 @@ class Bridge:
         all at one time would let one message a tick through whatever the limit."""
         now, now_ns = self.clock(), self.wall_ns()
         for _ in range(EVERY_MESSAGE_DEPTH):
-            with src.subscription.handle:
-                taken = src.subscription.handle.take_message(src.subscription.msg_type, True)
+            taken = self._take_with_info(src.subscription)
             if taken is None:
                 return
-            received_ns = taken[1].get("received_timestamp") if isinstance(taken[1], dict) else None
+            data, info = taken
+            received_ns = info.get("received_timestamp") if isinstance(info, dict) else None
             at = now if not received_ns else min(now, now - (now_ns - int(received_ns)) * 1e-9)
-            self._dispatch(src, bytes(taken[0]), at)
+            self._dispatch(src, data, at)
 
     def _poll(self, src: _Source, now: float) -> None:
         """A sampled source at a tick: take its newest sample when /tf or a channel wants one now, and
@@ -414,11 +414,18 @@ class Bridge:
                 self._send(src, entry, convert, src.newest, stamp)
 
     @staticmethod
-    def _take(subscription: Any) -> bytes | None:
-        """The oldest sample a subscription holds (the only one, sampled), taken as rclpy's executor takes."""
+    def _take_with_info(subscription: Any) -> tuple[bytes, Any] | None:
+        """The oldest sample a subscription holds and its message info (DDS's stamps), taken as
+        rclpy's executor takes; None when it holds none."""
         with subscription.handle:
             taken = subscription.handle.take_message(subscription.msg_type, True)
-        return None if taken is None else bytes(taken[0])
+        return None if taken is None else (bytes(taken[0]), taken[1])
+
+    @staticmethod
+    def _take(subscription: Any) -> bytes | None:
+        """The oldest sample a subscription holds (the only one, sampled)."""
+        taken = Bridge._take_with_info(subscription)
+        return None if taken is None else taken[0]
 
     def _plan(self) -> dict[str, _Source]:
         """The ROS subscriptions the clients' channels need now, with the channels each feeds."""
