@@ -33,6 +33,10 @@ R = TypeVar("R")
 LOOPBACK = "127.0.0.1"
 CONNECT_TIMEOUT_S = 10.0
 SHARD_FORMAT = "subgoal-shards"
+# what a scheduler and its workers must import to take our tasks (they arrive as pickles naming them)
+REQUIRED_MODULES = ("subgoal_common", "subgoal_planner")
+INSTALL_HINT = ("install this workspace there (a checkout of the same commit and `make setup`) and start the "
+                "scheduler and the workers with its .venv/bin/dask (docs/dask.md)")
 
 
 class ClusterError(RuntimeError):
@@ -118,6 +122,14 @@ class Session:
                     on_result(index, result)
         except dd.KilledWorker as exc:
             raise ClusterError(f"a task killed every worker that ran it ({exc}); see the workers' logs") from None
+        except ImportError as exc:  # a worker could not unpickle the task
+            raise ClusterError(f"a worker of the cluster cannot import {exc.name or exc}: {INSTALL_HINT}") from None
+        except RuntimeError as exc:
+            if "deserialization" not in str(exc):
+                raise
+            # the scheduler could not unpickle the task graph: it lacks our packages
+            raise ClusterError(f"the cluster's scheduler cannot read our tasks ({str(exc).splitlines()[0]}): "
+                               f"{INSTALL_HINT}") from None
         finally:
             unfinished = [f for f in futures if index_of[f.key] not in out]
             if unfinished:
@@ -142,6 +154,32 @@ def _dask() -> Any:
     return distributed
 
 
+# run on the scheduler and every worker: a builtin (eval) pickles by name, so the check itself needs none
+# of our modules where it runs
+_FIND = "[m for m in {mods!r} if __import__('importlib.util').util.find_spec(m) is None]"
+
+
+def check_imports(client: Any, address: str) -> None:
+    """ClusterError naming where our packages are missing, before any task is sent: a scheduler or
+    worker without them fails every task with a pickling traceback that names neither."""
+    expr = _FIND.format(mods=REQUIRED_MODULES)
+    missing: dict[str, list[str]] = {}
+    try:
+        on_scheduler = client.run_on_scheduler(eval, expr)
+        on_workers = client.run(eval, expr)
+    except Exception as exc:  # the cluster's own error types; nothing ran
+        raise ClusterError(f"--scheduler {address}: cannot check the cluster's packages "
+                           f"({type(exc).__name__}: {exc})") from None
+    if on_scheduler:
+        missing["the scheduler"] = list(on_scheduler)
+    for worker, mods in sorted(on_workers.items()):
+        if mods:
+            missing[f"worker {worker}"] = list(mods)
+    if missing:
+        where = "; ".join(f"{who} lacks {', '.join(mods)}" for who, mods in missing.items())
+        raise ClusterError(f"--scheduler {address}: {where}: {INSTALL_HINT}")
+
+
 _ACTIVE: contextvars.ContextVar[Session | None] = contextvars.ContextVar("subgoal_dask_session", default=None)
 
 
@@ -155,6 +193,12 @@ def _start(cfg: ClusterConfig) -> Session:
         except (OSError, TimeoutError, ValueError) as exc:
             raise ClusterError(f"--scheduler {cfg.scheduler}: cannot connect within {CONNECT_TIMEOUT_S:.0f} s "
                                f"({type(exc).__name__}: {exc})") from None
+        try:
+            check_imports(client, cfg.scheduler)
+        except BaseException:
+            with contextlib.suppress(Exception):
+                client.close(timeout=10)
+            raise
         return Session(cfg, client)
     try:
         cluster = dd.LocalCluster(
