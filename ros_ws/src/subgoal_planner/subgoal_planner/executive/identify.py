@@ -44,12 +44,12 @@ class Identify:
     last_tick: float = math.inf
 
 
-def new_candidate(candidates: FloatArray, robot: FloatArray, beliefs: Beliefs, carrying: str | None,
-                  carried_pose: FloatArray | None, given_up: list[FloatArray], margin: float) -> FloatArray | None:
-    """The nearest candidate that is no recognized object's (at its believed or perceived pose, on its
-    trace, or carried) and was not given up; None if there is none."""
+def new_candidates(candidates: FloatArray, robot: FloatArray, beliefs: Beliefs, carrying: str | None,
+                   carried_pose: FloatArray | None, given_up: list[FloatArray], margin: float) -> list[FloatArray]:
+    """Every candidate that is no recognized object's (at its believed or perceived pose, on its
+    trace, or carried) and was not given up, nearest to the robot first."""
     if not len(candidates):
-        return None
+        return []
     known = beliefs.known
     poses = [beliefs.belief[i] for i in known if i != carrying] + [o.pose for o in known.values()]
     sizes = [known[i].size for i in known if i != carrying] + [o.size for o in known.values()]
@@ -57,7 +57,7 @@ def new_candidate(candidates: FloatArray, robot: FloatArray, beliefs: Beliefs, c
         poses.append(carried_pose)
         sizes.append(known[carrying].size)
     corners = rect_corners(np.array(poses), np.array(sizes)) if poses else np.zeros((0, 4, 2))
-    best: FloatArray | None = None
+    out: list[FloatArray] = []
     for c in candidates:
         if beliefs.on_trace(float(c[0]), float(c[1])):
             continue
@@ -65,10 +65,15 @@ def new_candidate(candidates: FloatArray, robot: FloatArray, beliefs: Beliefs, c
             continue
         if any(math.hypot(c[0] - g[0], c[1] - g[1]) <= margin for g in given_up):
             continue
-        if best is None or (math.hypot(c[0] - robot[0], c[1] - robot[1])
-                            < math.hypot(best[0] - robot[0], best[1] - robot[1])):
-            best = c.copy()
-    return best
+        out.append(np.asarray(c, dtype=np.float64).copy())
+    return sorted(out, key=lambda c: math.hypot(c[0] - robot[0], c[1] - robot[1]))
+
+
+def new_candidate(candidates: FloatArray, robot: FloatArray, beliefs: Beliefs, carrying: str | None,
+                  carried_pose: FloatArray | None, given_up: list[FloatArray], margin: float) -> FloatArray | None:
+    """The nearest of `new_candidates`; None if there is none."""
+    found = new_candidates(candidates, robot, beliefs, carrying, carried_pose, given_up, margin)
+    return found[0] if found else None
 
 
 def approach_poses(world: World, robot: FloatArray, state: FloatArray, cand: FloatArray) -> list[FloatArray]:

@@ -30,16 +30,22 @@ CARRIED_STRIP_M = 0.1  # m: a strip this close to the carried object's footprint
 
 def unrecognized_strips(candidates: FloatArray, beliefs: Beliefs, carrying: str | None,
                         carried_pose: FloatArray | None, margin: float) -> FloatArray:
-    """Candidates (K, 2) that no recognized object accounts for: none within `margin` of another
-    object's footprint at its believed or perceived pose, and not one of the carried object's at
-    `carried_pose` (on its footprint, within CARRIED_STRIP_M, its normal pointing out of it).
+    """The (x, y) of `unrecognized_candidates` (K, 2)."""
+    return unrecognized_candidates(candidates, beliefs, carrying, carried_pose, margin)[:, :2]
+
+
+def unrecognized_candidates(candidates: FloatArray, beliefs: Beliefs, carrying: str | None,
+                            carried_pose: FloatArray | None, margin: float) -> FloatArray:
+    """Candidates (K, 3: x, y, the face normal's yaw) that no recognized object accounts for: none
+    within `margin` of another object's footprint at its believed or perceived pose, and not one of
+    the carried object's at `carried_pose` (on its footprint, within CARRIED_STRIP_M, its normal pointing out of it).
 
     Unlike `new_candidate`, the traces and the given-up candidates count (C's strips lay on B's trace
     in that run, and a code that could not be read is still an object's), and the carried object is
     not given the wide margin: an unknown object's strip facing the load from close by is what
     matters here."""
     if not len(candidates):
-        return np.zeros((0, 2))
+        return np.zeros((0, 3))
     cand = np.asarray(candidates, dtype=np.float64)
     keep = np.ones(len(cand), dtype=bool)
     known = beliefs.known
@@ -52,7 +58,7 @@ def unrecognized_strips(candidates: FloatArray, beliefs: Beliefs, carrying: str 
         corners = rect_corners(np.asarray(carried_pose, dtype=np.float64), np.array(known[carrying].size))
         out = np.cos(cand[:, 2]) * (cand[:, 0] - carried_pose[0]) + np.sin(cand[:, 2]) * (cand[:, 1] - carried_pose[1])
         keep &= ~((point_rect_distance(cand[:, :2], corners[None]) <= CARRIED_STRIP_M) & (out > 0.0))
-    return cand[keep, :2]
+    return cand[keep]
 
 
 def near_strips(corners: FloatArray, strips: FloatArray, reach: float) -> bool:
