@@ -9,7 +9,8 @@ Claims a free ROS_DOMAIN_ID (loopback-only DDS), builds the scenario's subgoal l
 use, starts the recorder (`subgoal-bag record --all --use-sim-time --compress-images png -o <out>/bag`), `sim`,
 `driver`, `perception`, `explorer` and `executive`, and watches the run from its own node. The
 run ends when the explorer is `done` (field covered, back at the start) and the executive is
-`done` (or idle with every object at its goal), when a node dies, at `--timeout-s` (wall seconds) or
+`done` (or idle with every object at its goal), when the executive gives up (state `failed`: the
+mission cannot progress, its reason ends the run's summary), when a node dies, at `--timeout-s` (wall seconds) or
 on Ctrl-C / SIGTERM. Then the nodes get SIGINT (after a grace period SIGABRT, so that a hung node
 writes its threads' stacks to its log, then SIGKILL): the simulator first
 (the clock and the sensor streams stop, so nothing moves), then the recorder, which takes what
@@ -306,6 +307,13 @@ def finished(exploration: Mapping[str, Any] | None, executive: Mapping[str, Any]
     return executive_finished(executive)
 
 
+def gave_up(executive: Mapping[str, Any] | None) -> str | None:
+    """The executive's named reason when it says the mission cannot progress (state `failed`)."""
+    if executive is None or executive.get("state") != "failed":
+        return None
+    return str(executive.get("reason") or "no reason given")
+
+
 def _wait_recorder(rec: ManagedProcess, timeout_s: float) -> None:
     end = time.monotonic() + timeout_s
     while time.monotonic() < end:
@@ -405,6 +413,10 @@ def _supervise(opts: RunOptions, specs: Sequence[NodeSpec], install: Path, env: 
                     p = dead[0]
                     last = p.tail(1).strip()
                     stopped_by = f"{p.name} exited with code {p.returncode()} ({last[:160]}; see {p.log_path})"
+                    break
+                why = gave_up(watcher.latest("executive"))
+                if why is not None:
+                    stopped_by = f"the executive gave up: {why}"
                     break
                 if finished(watcher.latest("exploration"), watcher.latest("executive")):
                     hold_since = hold_since if hold_since is not None else now

@@ -113,6 +113,18 @@ def parse_executive_state(text: str) -> str:
     return state
 
 
+def parse_exploration_state(text: str) -> tuple[str, float | None]:
+    """/exploration/state -> its `state` string and its `coverage` (0..1; None when missing), or
+    ProtocolError."""
+    data = _object(text, "/exploration/state")
+    state = data.get("state")
+    if not isinstance(state, str) or not state:
+        raise ProtocolError(f"/exploration/state: no state string in {text[:80]!r}")
+    cov = data.get("coverage")
+    ok = isinstance(cov, int | float) and not isinstance(cov, bool) and math.isfinite(cov) and 0.0 <= cov <= 1.0
+    return state, float(cov) if ok else None
+
+
 class Milestone(Enum):
     """An /exploration/events `type`: the points of a mission the run's timeline shows."""
 

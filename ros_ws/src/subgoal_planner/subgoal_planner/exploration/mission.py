@@ -18,8 +18,6 @@ from __future__ import annotations
 import math
 from collections import deque
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
-from enum import Enum
 from typing import Any
 
 import numpy as np
@@ -27,126 +25,30 @@ from subgoal_common.occupancy import MapGrid
 from subgoal_common.protocol import DriverState, DriverStatus, same_stamp
 from subgoal_common.statefile import StateError, finite_floats
 
-from .approach import ApproachPose, Candidate, approach_poses, near_known_object
+from .approach import Candidate, near_known_object
 from .coverage import CoverageGrid
 from .grid import KnownObject
-from .planner import CoverMethod, ExplorationPlan, ExplorationPlanner, TourPoint
+from .mission_types import (
+    GoalCommand,
+    GoalKind,
+    MissionConfig,
+    Phase,
+    PointStatus,
+    _Deferred,
+    _Goal,
+    _Point,
+    _Task,
+)
+from .planner import ExplorationPlan, ExplorationPlanner
+from .tour_keeping import TourKeeping
+
+__all__ = ["IDLE_STATES", "NS", "Explorer", "GoalCommand", "GoalKind", "MissionConfig", "Phase", "PointStatus"]
 
 NS = 1_000_000_000
 IDLE_STATES = ("idle", "done")  # executive states in which the explorer drives the robot
 
 
-class Phase(Enum):
-    """Mission phase; `published` is the /exploration/state name."""
-
-    STARTING = "starting"
-    EXPLORING = "exploring"
-    APPROACHING = "approaching"
-    DWELLING = "dwelling"
-    WAITING = "waiting"
-    RETURNING = "returning"
-    DONE = "done"
-
-    @property
-    def published(self) -> str:
-        return {Phase.STARTING: "waiting", Phase.DWELLING: "approaching"}.get(self, self.value)
-
-
-class GoalKind(Enum):
-    TOUR = "tour"
-    APPROACH = "approach"
-    RETURN = "return"
-
-
-class PointStatus(Enum):
-    PENDING = "pending"
-    REACHED = "reached"
-    COVERED = "covered"  # skipped: its cells were sensed on the way
-    SKIPPED = "skipped"  # skipped: the driver refused / was blocked / timed out
-
-
-@dataclass(frozen=True)
-class GoalCommand:
-    """Publish this pose (map frame) on /goal_pose with this stamp."""
-
-    pose: tuple[float, float, float]
-    stamp_ns: int
-    kind: GoalKind
-
-
-@dataclass(frozen=True)
-class MissionConfig:
-    """Mission parameters (the node's parameters of the same names)."""
-
-    sensing_radius: float = 0.8
-    plan_margin: float = 0.05
-    robot_radius: float = 0.2
-    candidate_spacing: float = 0.1
-    cover_method: CoverMethod = CoverMethod.LATTICE
-    prune_along_path: bool = False
-    approach_distance: float = 0.6
-    approach_attempts: int = 3
-    dwell_s: float = 1.0
-    goal_timeout_s: float = 120.0
-    status_timeout_s: float = 5.0
-    retry_delay_s: float = 1.0
-    max_aborts: int = 2
-    object_settle_s: float = 2.0
-    foreign_hold_s: float = 5.0
-    candidate_merge_dist: float = 0.3
-    object_margin: float = 0.15
-    mop_up_rounds: int = 2
-    return_attempts: int = 3
-    return_tolerance: float = 0.15
-
-
-@dataclass
-class _Point:
-    point: TourPoint
-    status: PointStatus = PointStatus.PENDING
-    note: str = ""
-    retried: bool = False
-
-
-@dataclass
-class _Goal:
-    cmd: GoalCommand
-    sent_ns: int
-    acked_ns: int | None = None  # first status naming it
-
-
-RETRY_MOVE_M = 0.5  # a candidate without an approach pose is tried again once the robot moved this far
-RETRY_OBJECT_MOVE_M = 0.1  # ... or a recognized object did (or one came or went)
-
-
-@dataclass
-class _Deferred:
-    """A candidate that had no reachable approach pose: where the robot and the recognized objects
-    stood then, how often so far."""
-
-    x: float
-    y: float
-    robot: tuple[float, float]
-    objects: dict[str, tuple[float, float]]
-    times: int = 1
-
-
-@dataclass
-class _Task:
-    """Approaching one candidate."""
-
-    cand: Candidate
-    poses: list[ApproachPose]
-    tries: int = 0  # poses driven to (or failed) so far
-    resume: Phase = Phase.EXPLORING
-    tried: list[tuple[float, float]] = field(default_factory=list)
-
-    @property
-    def current(self) -> ApproachPose:
-        return self.poses[0]
-
-
-class Explorer:
+class Explorer(TourKeeping):
     """The mission. Inputs: set_map, on_pose, on_driver_status, on_candidates, on_objects,
     on_executive; `tick(now_ns)` -> a GoalCommand to publish or None."""
 
@@ -186,6 +88,9 @@ class Explorer:
         self._target: tuple[GoalKind, tuple[float, float, float]] | None = None
         self._aborts = 0  # aborts of the current target in a row
         self._ours: deque[int] = deque(maxlen=64)
+        # the recognized objects' positions when the last mop-up ended with cells no reachable position
+        # senses: once they have moved (the executive moved one aside), exploration looks again
+        self._mop_up_ended: dict[str, tuple[float, float]] | None = None
         self._restored_cells: list[int] | None = None  # covered cells of a restart, applied with the plan
         self._restored_shape: tuple[int, ...] | None = None  # ... on a map of this shape
 
@@ -375,6 +280,7 @@ class Explorer:
             while self.index < len(self.points) and not self._still_usable(self.index):
                 self.index += 1
             if self.index >= len(self.points) and not self._mop_up():
+                self._mop_up_ended = self._object_positions()
                 self.phase = Phase.RETURNING
                 self._log(f"tour done, coverage {self.coverage_fraction:.1%}: returning to the start")
             else:
@@ -428,207 +334,6 @@ class Explorer:
                 self._log(f"return to the start failed ({why}): retrying")
                 self._hold_until = now + round(5 * self.cfg.retry_delay_s * NS)
 
-    # ------------------------------------------------------------------ candidates
-    def _maybe_start_task(self) -> None:
-        assert self.robot is not None and self.planner is not None
-        rx, ry = self.robot[0], self.robot[1]
-        fresh = [c for c in self.candidates if self._is_new(c)]
-        if not fresh:
-            return
-        cand = min(fresh, key=lambda c: math.hypot(c.x - rx, c.y - ry))
-        space = self.planner.space
-        free = space.free_mask(self.obstacles())
-        reach = space.reachable(free, rx, ry)
-        poses = approach_poses(cand, space, free, reach, self.cfg.approach_distance)
-        resume = Phase.EXPLORING if self.phase is Phase.EXPLORING else Phase.RETURNING
-        if not poses:
-            self._defer(cand, (rx, ry))
-            return
-        self.returned = False
-        self.deferred = [d for d in self.deferred if not self._same_candidate(d.x, d.y, cand)]
-        self.task = _Task(cand, poses, resume=resume)
-        self.goal = None
-        self.phase = Phase.APPROACHING
-        self._log(f"new candidate ({cand.x:.2f}, {cand.y:.2f}): approaching {_fmt(poses[0].pose)}")
-
-    def obstacles(self) -> list[KnownObject]:
-        """The recognized objects to plan around: not one whose estimate overlaps the robot itself.
-
-        The robot cannot stand inside an object, so such an estimate is stale (perception saw it
-        while it was carried, e.g. just after it was set down); planning around it would wall the
-        robot in, and a reflector then looked unreachable and was skipped for good."""
-        if self.robot is None or self.planner is None:
-            return list(self.objects)
-        r = self.planner.space.robot_radius
-        return [o for o in self.objects if not near_known_object(self.robot[0], self.robot[1], [o], r)]
-
-    def _same_candidate(self, x: float, y: float, c: Candidate) -> bool:
-        return math.hypot(c.x - x, c.y - y) <= self.cfg.candidate_merge_dist
-
-    def _defer(self, cand: Candidate, robot: tuple[float, float]) -> None:
-        """No reachable approach pose from here. Try again once the robot has moved `RETRY_MOVE_M` or
-        a recognized object `RETRY_OBJECT_MOVE_M` (what blocked the way, e.g. an object not recognized
-        yet or a stale estimate, may be gone); give it up after `approach_attempts` tries."""
-        entry = next((d for d in self.deferred if self._same_candidate(d.x, d.y, cand)), None)
-        if entry is None:
-            entry = _Deferred(cand.x, cand.y, robot, self._object_positions())
-            self.deferred.append(entry)
-        else:
-            entry.robot, entry.objects, entry.times = robot, self._object_positions(), entry.times + 1
-        if entry.times >= self.cfg.approach_attempts:
-            self.deferred.remove(entry)
-            self.handled.append((cand.x, cand.y))
-            self._log(f"candidate ({cand.x:.2f}, {cand.y:.2f}): no collision-free approach pose "
-                      f"in {entry.times} tries, given up")
-        else:
-            self._log(f"candidate ({cand.x:.2f}, {cand.y:.2f}): no collision-free approach pose from here, "
-                      f"tried again after the robot moved {RETRY_MOVE_M} m or an object {RETRY_OBJECT_MOVE_M} m")
-
-    def _is_new(self, c: Candidate) -> bool:
-        if near_known_object(c.x, c.y, self.objects, self.cfg.object_margin):
-            return False
-        if any(self._same_candidate(hx, hy, c) for hx, hy in self.handled):
-            return False
-        return all(self._due(d) for d in self.deferred if self._same_candidate(d.x, d.y, c))
-
-    def _object_positions(self) -> dict[str, tuple[float, float]]:
-        return {o.object_id: (o.pose[0], o.pose[1]) for o in self.objects}
-
-    def _due(self, d: _Deferred) -> bool:
-        """A deferred candidate is tried again when the robot or the recognized objects moved."""
-        robot = self.robot
-        if robot is not None and math.hypot(robot[0] - d.robot[0], robot[1] - d.robot[1]) >= RETRY_MOVE_M:
-            return True
-        now = self._object_positions()
-        if now.keys() != d.objects.keys():
-            return True
-        return any(math.hypot(now[k][0] - x, now[k][1] - y) >= RETRY_OBJECT_MOVE_M for k, (x, y) in d.objects.items())
-
-    def _next_try(self, why: str) -> None:
-        """The current approach pose did not do it: the next one at least 0.15 m away, or give up."""
-        task = self.task
-        assert task is not None
-        task.tries += 1
-        task.tried.append(task.current.pose[:2])
-        rest = [p for p in task.poses[1:]
-                if all(math.hypot(p.pose[0] - x, p.pose[1] - y) >= 0.15 for x, y in task.tried)]
-        still_reported = any(self._same_candidate(task.cand.x, task.cand.y, c) for c in self.candidates)
-        if task.tries < self.cfg.approach_attempts and rest and still_reported:
-            task.poses = rest
-            self.phase = Phase.APPROACHING
-            self.goal = None
-            self._log(f"candidate ({task.cand.x:.2f}, {task.cand.y:.2f}): {why}; trying {_fmt(rest[0].pose)}")
-        else:
-            self._finish_task(f"candidate ({task.cand.x:.2f}, {task.cand.y:.2f}) given up after {task.tries} "
-                              f"tries ({why})")
-
-    def _finish_task(self, why: str) -> None:
-        task = self.task
-        assert task is not None
-        self.handled.append((task.cand.x, task.cand.y))
-        self.approached += 1
-        self.task = None
-        self.goal = None
-        self.phase = Phase.EXPLORING if task.resume is Phase.EXPLORING else Phase.RETURNING
-        self._log(f"{why}: resuming {self.phase.value}")
-
-    # ------------------------------------------------------------------ tour bookkeeping
-    def _try_plan(self) -> None:
-        if self.planner is None or self.start is None or self.plan is not None:
-            return
-        plan = self.planner.plan(self.start, method=self.cfg.cover_method, prune_along_path=self.cfg.prune_along_path)
-        self.plan = plan
-        assert self.grid is not None
-        self.coverage = CoverageGrid(self.grid, self.cfg.sensing_radius, plan.target)
-        self.points = [_Point(p) for p in plan.points]
-        self.index = 0
-        if self._restored_cells is not None and self._restored_shape != self.coverage.covered.shape:
-            self._log(f"restart state for a {self._restored_shape} map, not this {self.coverage.covered.shape} one: "
-                      "covering the field again")
-            self._restored_cells = None
-        if self._restored_cells is not None:
-            flat = self.coverage.covered.reshape(-1)
-            cells = [c for c in self._restored_cells if c < len(flat)]
-            flat[cells] = True
-            self.coverage.version += 1
-            self._restored_cells = None
-        self._log(f"tour: {len(plan.points)} points, {plan.length:.2f} m (grid: nearest neighbour "
-                  f"{plan.grid_length_nn:.2f} m, 2-opt {plan.grid_length:.2f} m), {plan.n_target} of {plan.n_free} "
-                  f"free cells to sense, planned in {plan.seconds * 1000:.0f} ms")
-
-    def _moved_off_objects(self, i: int) -> bool:
-        """After a failure: move point i off the recognized objects if it stands on one (once)."""
-        if self.planner is None or self.robot is None or self.coverage is None or not 0 <= i < len(self.points):
-            return False
-        entry = self.points[i]
-        if entry.retried:
-            return False
-        moved = self.planner.relocate(entry.point, self.robot, self.obstacles(), self.coverage.uncovered.reshape(-1))
-        if moved is None or moved is entry.point:
-            return False
-        self._log(f"tour point {i} moved off a recognized object after a failure: {_fmt(entry.point.pose)} -> "
-                  f"{_fmt(moved.pose)}")
-        entry.point = moved
-        entry.retried = True
-        return True
-
-    def _still_usable(self, i: int) -> bool:
-        """Point i, moved off a recognized object if need be (False: nowhere senses its cells)."""
-        if self.planner is None or self.robot is None or self.coverage is None:
-            return True
-        entry = self.points[i]
-        moved = self.planner.relocate(entry.point, self.robot, self.obstacles(), self.coverage.uncovered.reshape(-1))
-        if moved is None:
-            self._mark(i, PointStatus.SKIPPED, "no free position senses its cells")
-            self._log(f"tour point {i} skipped: a recognized object leaves no free position sensing its cells")
-            return False
-        if moved is not entry.point:
-            self._log(f"tour point {i} moved off a recognized object: {_fmt(entry.point.pose)} -> {_fmt(moved.pose)}")
-            entry.point = moved
-        return True
-
-    def _point_covered(self, i: int) -> bool:
-        if self.coverage is None or not 0 <= i < len(self.points):
-            return False
-        return bool(self.coverage.covered.reshape(-1)[self.points[i].point.cells].all())
-
-    def _mark(self, i: int, status: PointStatus, note: str = "") -> None:
-        if 0 <= i < len(self.points):
-            self.points[i].status = status
-            self.points[i].note = note
-
-    def _mop_up(self) -> bool:
-        """After the tour: plan points for target cells still not sensed; False when there is nothing
-        (more) to do."""
-        if self.coverage is None or self.planner is None or self.robot is None:
-            return False
-        left = self.coverage.uncovered
-        if not left.any() or self.mop_ups >= self.cfg.mop_up_rounds:
-            return False
-        self.mop_ups += 1
-        plan = self.planner.plan(self.robot, objects=self.obstacles(), target=left, closed=False,
-                                 method=CoverMethod.GREEDY)
-        if not plan.points:
-            self._log(f"{int(left.sum())} cells not sensed and no reachable position senses them")
-            return False
-        self.points += [_Point(p) for p in plan.points]
-        self._log(f"mop-up {self.mop_ups}: {int(left.sum())} cells not sensed yet, {len(plan.points)} more points")
-        return True
-
-    def _resumed(self, phase: Phase) -> Phase:
-        """The phase to go back to after waiting for the executive (goals are re-sent)."""
-        if phase in (Phase.APPROACHING, Phase.DWELLING):
-            return Phase.APPROACHING if self.task is not None else Phase.EXPLORING
-        if phase is Phase.DONE and self.start is not None and self.robot is not None:
-            far = math.hypot(self.robot[0] - self.start[0], self.robot[1] - self.start[1]) > self.cfg.return_tolerance
-            if far:
-                self.returned = False
-                self.return_failures = 0
-                return Phase.RETURNING
-        if phase is Phase.STARTING:
-            return Phase.EXPLORING
-        return phase
-
     # ------------------------------------------------------------------ outputs
     @property
     def coverage_fraction(self) -> float:
@@ -660,7 +365,3 @@ def _pose3(p: Sequence[float]) -> tuple[float, float, float]:
     if len(p) not in (2, 3) or not all(math.isfinite(float(v)) for v in p):
         raise ValueError(f"a pose is (x, y[, theta]) finite, got {list(p)!r}")
     return (float(p[0]), float(p[1]), float(p[2]) if len(p) == 3 else 0.0)
-
-
-def _fmt(p: Sequence[float]) -> str:
-    return "(" + ", ".join(f"{v:.2f}" for v in p) + ")"

@@ -1,6 +1,7 @@
 """The subgoal executive node: ROS around `executive.Executive`, the ROS-free task machine.
 
-It subscribes to /map, /objects, /robot_pose, /driver/status and /perception/candidates, hands
+It subscribes to /map, /objects, /robot_pose, /driver/status, /perception/candidates and
+/exploration/state (the watchdog's waits end when exploration has), hands
 their contents to the machine, ticks it every decision period, and turns the commands it returns
 into /goal_pose goals, /driver/lift and /driver/cancel calls, /executive/events, /executive/state
 and /executive/markers. The explorer drives only while the state is "idle".
@@ -26,6 +27,7 @@ from subgoal_common.cspace import GridSpec
 from subgoal_common.errors import InputError
 from subgoal_common.geometry import rect_corners
 from subgoal_common.objects import recognized_object
+from subgoal_common.protocol import ProtocolError, parse_exploration_state
 from subgoal_common.scenario import ScenarioError, load_scenario
 from subgoal_ros.conversions import (
     Rgba,
@@ -105,6 +107,7 @@ class ExecutiveNode(Node):
         self.create_subscription(PoseStamped, "/robot_pose", self._on_pose, 10)
         self.create_subscription(String, "/driver/status", self._on_status, LATCHED)
         self.create_subscription(PoseArray, "/perception/candidates", self._on_candidates, 10)
+        self.create_subscription(String, "/exploration/state", self._on_exploration, LATCHED)
         self.lift_client = self.create_client(SetBool, "/driver/lift")
         self.cancel_client = self.create_client(Trigger, "/driver/cancel")
         self.create_timer(params.decision_period_s, self._tick)
@@ -158,6 +161,14 @@ class ExecutiveNode(Node):
             self.warn("objects", f"/objects rejected: {exc}")
             return
         self._apply(self.core.on_objects(objects, self.now()))
+
+    def _on_exploration(self, msg: String) -> None:
+        try:
+            state, coverage = parse_exploration_state(msg.data)
+        except ProtocolError as exc:
+            self.warn("exploration", f"/exploration/state rejected: {exc}")
+            return
+        self._apply(self.core.on_exploration(state, coverage, self.now()))
 
     def _on_status(self, msg: String) -> None:
         try:
