@@ -10,7 +10,8 @@ from subgoal_common.geometry import rect_corners, rects_overlap
 from subgoal_common.scenario import Scenario, ScenarioError, builtin_names, load_scenario, parse_scenario
 from subgoal_common.world import World, same_configs
 
-SUITE = ("alcove3", "swap2", "ring3", "ring4", "bay2", "bay4", "bay6", "bay8", "bay10", "bay12", "dense8")
+SUITE = ("alcove3", "swap2", "ring3", "ring4", "swapring4", "corridor4", "bay2", "bay4", "bay6", "bay8", "bay10", "bay12",
+         "dense8")
 
 
 def test_the_suite_has_its_members_and_more_than_ten_besides_the_paper_scenarios() -> None:
@@ -137,6 +138,8 @@ PLANS: dict[str, tuple[list[int], list[int]]] = {
     "swap2": ([0], [1, 0]),
     "ring3": ([0], [2, 1, 0]),
     "ring4": ([0], [3, 2, 1, 0]),
+    "swapring4": ([0, 1], [3, 0, 2, 1]),
+    "corridor4": ([3, 2, 1, 0], [3, 2, 1, 0]),
     "dense8": ([0, 1, 2, 3], [4, 5, 6, 7, 0, 1, 2, 3]),
     "paper3": ([2, 1], [0, 1, 2]),
     **{f"bay{n}": (list(range(n - 1, 0, -1)), list(range(n))) for n in (2, 4, 6, 8, 10, 12)},
