@@ -121,8 +121,9 @@ def parse_exploration_state(text: str) -> tuple[str, float | None]:
     if not isinstance(state, str) or not state:
         raise ProtocolError(f"/exploration/state: no state string in {text[:80]!r}")
     cov = data.get("coverage")
-    ok = isinstance(cov, int | float) and not isinstance(cov, bool) and math.isfinite(cov) and 0.0 <= cov <= 1.0
-    return state, float(cov) if ok else None
+    if not isinstance(cov, int | float) or isinstance(cov, bool) or not math.isfinite(cov) or not 0.0 <= cov <= 1.0:
+        return state, None
+    return state, float(cov)
 
 
 class Milestone(Enum):

@@ -10,8 +10,8 @@ from subgoal_common.geometry import rect_corners, rects_overlap
 from subgoal_common.scenario import Scenario, ScenarioError, builtin_names, load_scenario, parse_scenario
 from subgoal_common.world import World, same_configs
 
-SUITE = ("alcove3", "swap2", "ring3", "ring4", "swapring4", "corridor4", "bay2", "bay4", "bay6", "bay8", "bay10", "bay12",
-         "dense8")
+SUITE = ("alcove3", "swap2", "ring3", "ring4", "swapring4", "corridor4", "bay2", "bay4", "bay6", "bay8", "bay10",
+         "bay12", "dense8")
 
 
 def test_the_suite_has_its_members_and_more_than_ten_besides_the_paper_scenarios() -> None:

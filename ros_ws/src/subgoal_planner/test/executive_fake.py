@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 from subgoal_common.cspace import GridSpec
-from subgoal_common.geometry import FloatArray, compose, inverse
+from subgoal_common.geometry import FloatArray, compose, inverse, point_rect_distance, rect_corners, rects_overlap
 from subgoal_common.objects import RecognizedObject
 from subgoal_common.scenario import load_scenario
 from subgoal_common.world import occupancy_from_scenario
@@ -63,7 +63,7 @@ class FakeRobot:
 
     def __init__(self, scenario: str, known: list[str], library: Path | None, lagging: bool = False,
                  late: bool = False, overshoot: float = 0.0, ack: bool = True, slow_carry: bool = False,
-                 **params: Any) -> None:
+                 physical: bool = False, **params: Any) -> None:
         self.scen = load_scenario(scenario)
         self.library = library
         self.params = params_from({"scenario": scenario, "library": str(library or ""), **params})
@@ -75,6 +75,10 @@ class FakeRobot:
         # slow_carry: carrying, the robot stays where it is until the goal is "reached" (CARRY_S later),
         # and a goal sent before then pre-empts it there (the executive sees the carry under way)
         self.slow_carry = slow_carry
+        # physical: a goal that would put the carried object (or the robot) into an object the core has
+        # not recognized yet is answered "blocked", the robot staying where it is (the driver plans
+        # around what it knows only: the unknown object stops it)
+        self.physical = physical
         self.carry_to: FloatArray | None = None
         self.t = 0.0
         self.robot = np.array(self.scen.robot_start, dtype=np.float64)
@@ -156,7 +160,8 @@ class FakeRobot:
 
     def at_goal(self, oid: str) -> bool:
         g = np.array(self.scen.objects[self.scen.index(oid)].goal)
-        return bool(np.abs(self.poses[oid] - g).max() < 1e-6)
+        d = self.poses[oid] - g
+        return bool(np.abs(d[:2]).max() < 1e-6 and abs(math.remainder(float(d[2]), 2 * math.pi)) < 1e-6)
 
     def all_at_goal(self, ids: str) -> bool:
         return all(self.at_goal(o) for o in ids) and self.carrying is None and bool(self.state().get("all_at_goal"))
@@ -171,8 +176,34 @@ class FakeRobot:
         self.carry_to = None
         self.move_to(goal)
 
+    def blocked_by_unknown(self, pose: FloatArray) -> str | None:
+        """The unrecognized object the robot at `pose` (with its load) would run into, if any."""
+        if not self.physical:
+            return None
+        shapes: list[tuple[FloatArray, tuple[float, float] | None]] = [(np.array(pose[:2]), None)]
+        if self.carrying is not None:
+            obj = self.scen.objects[self.scen.index(self.carrying)]
+            shapes.append((compose(np.array(pose), inverse(np.array(obj.holding))), obj.size))
+        for o in self.scen.objects:
+            if o.id in self.known or o.id == self.carrying:
+                continue
+            corners = rect_corners(self.poses[o.id], np.array(o.size))
+            for where, size in shapes:
+                if size is None:
+                    if float(np.min(point_rect_distance(where[None, :2], corners[None]))) < self.scen.robot_radius:
+                        return o.id
+                elif rects_overlap(rect_corners(where, np.array(size))[None], corners[None]).any():
+                    return o.id
+        return None
+
     def move_to(self, goal: SendGoal) -> None:
         pose = goal.pose
+        if self.blocked_by_unknown(pose) is not None:
+            self.block_next_goal = True
+            if self.ack:
+                self.pending_status = (goal_key(goal.stamp_ns), self.t + (CARRY_S if self.carrying else 0.0))
+            self.read_codes()
+            return
         drives_off = math.hypot(*(pose[:2] - self.robot[:2])) > 0.01 or abs(
             math.remainder(float(pose[2] - self.robot[2]), 2 * math.pi)) > 0.01
         self.robot = np.array(pose, dtype=np.float64)

@@ -362,3 +362,33 @@ def test_a_restarted_explorer_goes_on_with_the_tour_from_its_state() -> None:
     assert any("restarted" in line for line in logs)
     with pytest.raises(StateError, match="covered"):
         Explorer(MissionConfig()).restore({**state, "covered": "all"})
+
+
+def test_once_the_executive_moves_an_object_aside_exploration_looks_again_behind_it() -> None:
+    # corridor4's corridor with D recognized at its mouth: the tour and its mop-ups end with the far
+    # part not sensed from any reachable position. D moved out of the corridor (by the executive,
+    # while the explorer waits), the explorer goes back to exploring and senses more of it
+    scen = load_scenario("corridor4")
+    grid = MapGrid(occupancy_from_scenario(scen), scen.cell)
+    logs: list[str] = []
+    ex = Explorer(MissionConfig(), log=logs.append)
+    ex.set_map(grid)
+    assert ex.planner is not None
+    sim = Sim(ex, [], np.array(scen.robot_start), ex.planner.space.world)
+    mouth = Box("D", (2.75, 2.275, 0.0), (0.4, 0.3))
+    sim.recognized["D"] = mouth
+    ex.on_objects([KnownObject("D", mouth.pose, mouth.size)], 0)
+    sim.run()
+    before = ex.coverage_fraction
+    assert before < 0.99 and any("no reachable position senses them" in line for line in logs)
+    ex.on_executive("busy")
+    sim.step()
+    aside = Box("D", (1.0, 0.6, 0.0), (0.4, 0.3))
+    sim.recognized["D"] = aside
+    ex.on_objects([KnownObject("D", aside.pose, aside.size)], sim.now)
+    ex.on_executive("idle")
+    sim.step()
+    assert ex.phase is Phase.EXPLORING and any("looking again" in line for line in logs)
+    sim.run()
+    assert ex.coverage_fraction > before + 0.01
+    assert ex.state_dict()["returned"] is True
