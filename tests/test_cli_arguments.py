@@ -1,4 +1,5 @@
-"""Every argument of subgoal-experiment, subgoal-library, subgoal-demo and subgoal-bag is validated:
+"""Every argument of subgoal-experiment, subgoal-library, subgoal-scenario, subgoal-demo and subgoal-bag is
+validated:
 a bad value gives one line on stderr, 'prog: error: ...' naming the problem, and exit code 2, never a
 traceback (issue 16: `--seed -1` ended in one). The table below must name a bad value for every
 option of every parser: a new option without a case fails `test_every_option_has_a_bad_value_case`."""
@@ -11,13 +12,14 @@ from pathlib import Path
 import pytest
 from subgoal_bag import cli as bag_cli
 from subgoal_bringup import run as demo
-from subgoal_planner.cli import experiment, library
+from subgoal_planner.cli import experiment, library, scenario
 
 pytestmark = pytest.mark.unit
 
 CLIS: dict[str, tuple[Callable[[Sequence[str] | None], int], Callable[[], argparse.ArgumentParser]]] = {
     "subgoal-experiment": (experiment.main, experiment.build_parser),  # type: ignore[dict-item]
     "subgoal-library": (library.main, library.build_parser),  # type: ignore[dict-item]
+    "subgoal-scenario": (scenario.main, scenario.build_parser),  # type: ignore[dict-item]
     "subgoal-demo": (demo.main, demo.build_parser),
     "subgoal-bag": (bag_cli.main, bag_cli.build_parser),
 }
@@ -120,6 +122,16 @@ CASES: list[tuple[str, str, list[str], str]] = [
                                                 "--objects", "A=1,1"], "three finite numbers"),
     ("subgoal-library", "graph-query.robot", ["graph-query", "--graph", "JUNK", "--scenario", "paper3", "--objects",
                                               "A=1,1,0;B=2,1,0", "--robot", "1,nan,0"], "--robot"),
+    ("subgoal-scenario", "command", ["shuffle"], "invalid choice"),
+    ("subgoal-scenario", "random.objects", ["random", "--objects", "17", "--seed", "1"], "must be 1..16"),
+    ("subgoal-scenario", "random.seed", ["random", "--objects", "3", "--seed", "-1"], "must be an integer from 0"),
+    ("subgoal-scenario", "random.field", ["random", "--objects", "3", "--seed", "1", "--field", "5", "0.5"],
+     "must be 1.5..20 m"),
+    ("subgoal-scenario", "random.obstacles", ["random", "--objects", "3", "--seed", "1", "--obstacles", "x"],
+     "not an integer"),
+    ("subgoal-scenario", "random.out", ["random", "--objects", "3", "--seed", "1", "--out", "DIR"], "is a directory"),
+    ("subgoal-scenario", "check.scenario", ["check", "MISSING"], "no such scenario file"),
+    ("subgoal-scenario", "check.evaluations", ["check", "paper3", "--evaluations", "0"], "must be > 0"),
     ("subgoal-demo", "scenario", ["--scenario", "nope"], "no built-in scenario"),
     ("subgoal-demo", "out", ["--out", "FULL"], "exists and is not an empty directory"),
     ("subgoal-demo", "library", ["--library", "MISSING", "--out", "DIR/o"], "no such file"),

@@ -22,6 +22,7 @@ setup(
         "console_scripts": [
             "subgoal-experiment = subgoal_planner.cli.experiment:main",
             "subgoal-library = subgoal_planner.cli.library:main",
+            "subgoal-scenario = subgoal_planner.cli.scenario:main",
             "explorer = subgoal_planner.nodes.explorer:main",
             "executive = subgoal_planner.nodes.executive:main",
         ],

@@ -25,7 +25,7 @@ _TOP_KEYS = {"name", "description", "field", "cell", "robot", "obstacles", "obje
 _TOP_REQUIRED = {"name", "field", "cell", "robot", "objects"}
 _OBJECT_KEYS = {"id", "size", "start", "goal", "holding", "corrupt_faces"}
 _OBJECT_REQUIRED = {"id", "size", "start", "goal", "holding"}
-MAX_OBJECTS = 12
+MAX_OBJECTS = 16
 MAX_DESCRIPTION = 2000  # characters
 
 

@@ -27,6 +27,8 @@ class NoPlanReason(Enum):
     GOAL_OVERLAP = "goal_overlap"  # two goal configurations overlap
     GOAL_UNUSABLE = "goal_unusable"  # a goal configuration is off the free space or cannot be held
     OBJECT_ALONE = "object_alone"  # even with every other object removed, an object cannot reach its goal
+    LIFT_BLOCKED = "lift_blocked"  # objects that must move, each one's holding pose under the next one (a cycle)
+    HOLD_UNDER_GOAL = "hold_under_goal"  # goals whose holding poses lie under each other's goals (a cycle)
     NO_FIRST_MOVE = "no_first_move"  # no object can be moved anywhere from the start
     EXHAUSTED = "exhausted"  # every node reachable on the candidate set was searched
     BUDGET = "budget"  # time or evaluation budget spent

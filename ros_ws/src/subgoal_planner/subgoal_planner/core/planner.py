@@ -33,18 +33,18 @@ from collections.abc import Callable
 
 import numpy as np
 from subgoal_common.geometry import FloatArray
-from subgoal_common.world import TransferStatus, World, same_config, same_configs
+from subgoal_common.world import World, same_configs
 
 from .astar_passes import _Search
 from .candidates import (
     CandidateSet,
-    _overlaps_any,
     _overlaps_many,
     candidate_set,
     lattice_temporaries,
     parking_subsets,
     static_to_goal,
 )
+from .certificates import quick_no_plan
 from .first_plan import _FirstPlan
 from .plan_types import Mode, NoPlanReason, Plan, PlannerSettings, PlanStatus, PlanStep
 from .transfers import TransferCache
@@ -70,26 +70,9 @@ __all__ = [
 
 def _quick_no_plan(world: World, start: FloatArray, robot: FloatArray, goal: FloatArray,
                    cands: CandidateSet) -> tuple[NoPlanReason, str] | None:
-    """Certificates of infeasibility that take a few path queries."""
-    n = len(start)
-    for i in range(n):
-        for j in range(i + 1, n):
-            if _overlaps_any(goal[i], world.sizes[i], goal[j][None], world.sizes[j][None]):
-                return NoPlanReason.GOAL_OVERLAP, f"the goals of {world.ids[i]} and {world.ids[j]} overlap"
-    alone_state = np.zeros((0, 3))
-    del alone_state
-    for i in range(n):
-        if same_config(start[i], goal[i]):
-            continue
-        if not world.liftable(i, goal[i]):
-            return NoPlanReason.GOAL_UNUSABLE, f"{world.ids[i]} could not be set down at its goal {goal[i].tolist()}"
-        solo = world.subset([i])
-        hold = world.holding_pose(i, start[i])
-        res = solo.transfer(start[i][None], hold, 0, goal[i])
-        if res.status is not TransferStatus.DONE:
-            return NoPlanReason.OBJECT_ALONE, (f"{world.ids[i]} cannot be carried from {start[i].tolist()} to its goal "
-                                               f"even with every other object removed")
-    return None
+    """Certificates of infeasibility that take a few path queries (`certificates.quick_no_plan`)."""
+    del robot, cands
+    return quick_no_plan(world, start, goal)
 
 
 def plan_rearrangement(world: World, start: FloatArray, robot: FloatArray, goal: FloatArray,
