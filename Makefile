@@ -37,8 +37,16 @@ $(STAMP): requirements.txt | python-version
 	$(PY) -m pip install --disable-pip-version-check -q --require-hashes -r requirements.txt 2>&1 | { grep -v "^WARNING: Location" || true; }
 	@touch $(STAMP)
 
+# the interface packages (ament_cmake + rosidl) find the wheels' CMake configs and typesupports
+# through the venv prefix; a ROS install's AMENT_PREFIX_PATH, when sourced, is kept
+ROS_BUILD_ENV = VIRTUAL_ENV=$(VENV) AMENT_PREFIX_PATH="$(VENV)$${AMENT_PREFIX_PATH:+:$$AMENT_PREFIX_PATH}" \
+	CMAKE_PREFIX_PATH="$(VENV)$${CMAKE_PREFIX_PATH:+:$$CMAKE_PREFIX_PATH}"
+# ros_ws/fallback/tf2_msgs only where tf2_msgs does not import without this workspace (the PyPI
+# wheels have none; a ROS install does): ros_ws/fallback/README.md
+TF2_FALLBACK = $(shell cd / && env -u AMENT_PREFIX_PATH PYTHONPATH="$$(printf %s "$$PYTHONPATH" | tr : '\n' | grep -v '^$(ROOT)/ros_ws/install' | paste -sd:)" $(PY) -c 'import tf2_msgs' >/dev/null 2>&1 || echo "--paths fallback/tf2_msgs")
+
 build: $(STAMP)
-	cd ros_ws && VIRTUAL_ENV=$(VENV) flock .build.lock colcon --log-base log build --symlink-install --event-handlers console_cohesion- summary+ >/dev/null
+	cd ros_ws && $(ROS_BUILD_ENV) flock .build.lock colcon --log-base log build --symlink-install --base-paths src $(TF2_FALLBACK) --event-handlers console_cohesion- summary+ >/dev/null
 	$(PY) tools/venv_wrappers.py --workspace ros_ws --venv $(VENV)
 
 # the whole node graph on $(SCENARIO); subgoal-demo claims its own ROS domain, output in runs/<UTC timestamp>/

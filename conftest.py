@@ -18,3 +18,9 @@ os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", str(ROOT / "config" / "fastdds_localhost.xml"))
 
 pytest_plugins = ["rosfixtures", "levels"]
+
+# the workspace's built interface packages (subgoal_interfaces, the tf2_msgs fallback), as a sourced
+# workspace has them (tests/support/workspace_interfaces.py)
+from workspace_interfaces import load_interface_packages  # noqa: E402
+
+load_interface_packages(ROOT / "ros_ws" / "install")

@@ -124,9 +124,9 @@ def test_bad_port_is_one_line_and_exit_2(capsys: pytest.CaptureFixture[str]) -> 
 
 
 def test_tf_broadcaster_publishes_where_tf2_msgs_imports(launch: Any, probe: Any) -> None:
-    """On a ROS 2 install (the image): live /tf from /odom and /robot_pose, latched /tf_static.
-    Skipped in the PyPI-wheel venv, where tf2_msgs does not exist (the node then exits 0: test_run.py)."""
-    tf2 = pytest.importorskip("tf2_msgs.msg")
+    """Live /tf from /odom and /robot_pose, latched /tf_static: on a ROS 2 install (the image) and in the
+    PyPI-wheel venv alike, where `make setup` builds tf2_msgs from its definition (ros_ws/fallback)."""
+    import tf2_msgs.msg as tf2
     probe.subscribe("/tf", tf2.TFMessage, 100)
     probe.subscribe("/tf_static", tf2.TFMessage, LATCHED)
     odom = probe.node.create_publisher(Odometry, "/odom", qos_profile_sensor_data)

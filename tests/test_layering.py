@@ -1,7 +1,8 @@
 """The packages are layered one way, every package.xml lists what its code imports, and the ROS-free
 code imports with every ROS module blocked.
 
-Layers (docs/architecture.md): `subgoal_common` at the bottom; `subgoal_evaluation` (ROS-free) and
+Layers (docs/architecture.md): `subgoal_common` and `subgoal_interfaces` (messages, actions, a service; no
+code) at the bottom; `subgoal_evaluation` (ROS-free) and
 `subgoal_ros` (the one rclpy adapter) on it; the node and tool packages above; `subgoal_bringup`,
 which starts the whole graph, on top. A package may import only the packages `ALLOWED` names.
 """
@@ -18,19 +19,21 @@ SRC = ROOT / "ros_ws" / "src"
 
 ALLOWED: dict[str, set[str]] = {
     "subgoal_common": set(),
+    "subgoal_interfaces": set(),  # messages, actions, a service (ament_cmake + rosidl): no Python code
     "subgoal_evaluation": {"subgoal_common"},
-    "subgoal_ros": {"subgoal_common"},
-    "omni_robot_sim": {"subgoal_common", "subgoal_ros"},
-    "omni_robot_driver": {"subgoal_common", "subgoal_ros"},
-    "qr_perception": {"subgoal_common", "subgoal_ros"},
-    "subgoal_planner": {"subgoal_common", "subgoal_ros", "subgoal_evaluation"},
-    "subgoal_bag": {"subgoal_common", "subgoal_ros", "subgoal_evaluation"},
-    "subgoal_bringup": {"subgoal_common", "subgoal_ros", "subgoal_evaluation", "omni_robot_sim", "omni_robot_driver",
+    "subgoal_ros": {"subgoal_common", "subgoal_interfaces"},
+    "omni_robot_sim": {"subgoal_common", "subgoal_interfaces", "subgoal_ros"},
+    "omni_robot_driver": {"subgoal_common", "subgoal_interfaces", "subgoal_ros"},
+    "qr_perception": {"subgoal_common", "subgoal_interfaces", "subgoal_ros"},
+    "subgoal_planner": {"subgoal_common", "subgoal_interfaces", "subgoal_ros", "subgoal_evaluation"},
+    "subgoal_bag": {"subgoal_common", "subgoal_interfaces", "subgoal_ros", "subgoal_evaluation"},
+    "subgoal_bringup": {"subgoal_common", "subgoal_interfaces", "subgoal_ros", "subgoal_evaluation",
+                        "omni_robot_sim", "omni_robot_driver",
                         "qr_perception", "subgoal_planner", "subgoal_bag"},
 }
 ROS_INTERFACES = {"std_msgs", "geometry_msgs", "nav_msgs", "sensor_msgs", "visualization_msgs", "rosgraph_msgs",
                   "std_srvs", "builtin_interfaces", "rcl_interfaces", "tf2_msgs", "foxglove_msgs"}
-ROS_MODULES = {"rclpy", "rosidl_runtime_py", "launch", "launch_ros", *ROS_INTERFACES}
+ROS_MODULES = {"rclpy", "rosidl_runtime_py", "launch", "launch_ros", "subgoal_interfaces", *ROS_INTERFACES}
 # import name -> rosdep key (rosdistro's rosdep/python.yaml; the -pip keys install from PyPI; the keys
 # rosdistro does not have are in ros_ws/rosdep.yaml)
 ROSDEP = {
@@ -133,6 +136,21 @@ def test_every_package_imports_only_the_packages_below_it() -> None:
     assert not offenders, "\n".join(offenders)
 
 
+def interface_dependencies(pkg: str) -> set[str]:
+    """What an interface package's definitions use: the packages of their field types, and what rosidl
+    needs at run time (action_msgs for actions)."""
+    root = SRC / pkg
+    used = {"rosidl_default_runtime"}
+    for path in [*root.glob("msg/*.msg"), *root.glob("srv/*.srv"), *root.glob("action/*.action")]:
+        for line in path.read_text().splitlines():
+            field = line.split("#")[0].split()
+            if field and "/" in field[0]:
+                used.add(field[0].split("/")[0])
+        if path.suffix == ".action":
+            used.add("action_msgs")
+    return used - {pkg}
+
+
 def test_every_package_xml_lists_what_its_code_imports() -> None:
     problems = []
     for pkg in packages():
@@ -142,6 +160,8 @@ def test_every_package_xml_lists_what_its_code_imports() -> None:
             used |= imports_of(path)
         ours = {n for n in used if n in ALLOWED and n != pkg} | started_packages(pkg)
         needed = ours | {key_of(n) for n in third_party(used, pkg) if n not in ALLOWED}
+        if (SRC / pkg / "CMakeLists.txt").is_file():
+            needed |= interface_dependencies(pkg)
         if missing := sorted(needed - run):
             problems.append(f"{pkg}/package.xml lacks {missing}")
         if unused := sorted(run - needed):

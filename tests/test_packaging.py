@@ -11,7 +11,11 @@ PACKAGES = tuple(sorted(p.name for p in (ROOT / "ros_ws" / "src").iterdir() if (
 
 
 def console_scripts(pkg: str) -> list[str]:
-    tree = ast.parse((ROOT / "ros_ws" / "src" / pkg / "setup.py").read_text())
+    """The console scripts of an ament_python package's setup.py (none for an ament_cmake one)."""
+    setup_py = ROOT / "ros_ws" / "src" / pkg / "setup.py"
+    if not setup_py.is_file():
+        return []
+    tree = ast.parse(setup_py.read_text())
     names = []
     for node in ast.walk(tree):
         if isinstance(node, ast.Constant) and isinstance(node.value, str) and " = " in node.value and ":" in node.value:
@@ -27,6 +31,18 @@ def test_every_executable_is_where_ros2_run_looks_and_in_the_venv() -> None:
             assert (ROOT / ".venv" / "bin" / exe).is_file(), exe
         assert (INSTALL / pkg / "share" / "ament_index" / "resource_index" / "packages" / pkg).is_file()
         assert (INSTALL / pkg / "share" / pkg / "package.xml").is_file()
+
+
+def test_interface_packages_are_built_with_their_python_types() -> None:
+    """subgoal_interfaces (ament_cmake + rosidl) is built by `make setup` into an importable Python package,
+    and tf2_msgs is there: the real one, or our fallback (ros_ws/fallback) where the wheels have none."""
+    from workspace_interfaces import interface_packages
+
+    built = {p.name for p in interface_packages(INSTALL)}
+    assert "subgoal_interfaces" in built, built
+    import importlib.util
+
+    assert importlib.util.find_spec("tf2_msgs") is not None
 
 
 def test_launch_file_starts_installed_executables() -> None:
@@ -53,7 +69,8 @@ ROSDISTRO_PYTHON_KEYS = {
 }
 ROS_PACKAGE_KEYS = {"rclpy", "launch", "launch_ros", "std_msgs", "geometry_msgs", "nav_msgs", "sensor_msgs",
                     "visualization_msgs", "rosgraph_msgs", "std_srvs", "builtin_interfaces", "rcl_interfaces",
-                    "tf2_msgs"}
+                    "tf2_msgs", "action_msgs", "ament_cmake", "ament_cmake_pytest", "rosidl_default_generators",
+                    "rosidl_default_runtime"}
 # what ros:jazzy-ros-base has, and what an earlier step of the Dockerfile installs
 BASE_COMMANDS = {"apt-get", "rm", "rosdep", "colcon", "echo", "source", "cd", "bash"}
 

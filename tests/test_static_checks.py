@@ -23,7 +23,8 @@ def mypy_groups() -> list[list[Path]]:
     the conftest.py files beside the root's, one run each."""
     files = sorted({*(f for d in EXTRA for f in d.rglob("*.py")),
                     *(f for p in PACKAGES for f in (p / "test").rglob("*.py"))})
-    main = [*(p / p.name for p in PACKAGES), ROOT / "conftest.py", *(f for f in files if f.name != "conftest.py")]
+    code = [p / p.name for p in PACKAGES if (p / p.name).is_dir()]  # an interface package has no Python code
+    main = [*code, ROOT / "conftest.py", *(f for f in files if f.name != "conftest.py")]
     return [main, *([f] for f in files if f.name == "conftest.py")]
 
 

@@ -1,4 +1,5 @@
-"""`tf_broadcaster`: live /tf and /tf_static where `tf2_msgs` is installed (a ROS 2 install, the image).
+"""`tf_broadcaster`: live /tf and /tf_static where `tf2_msgs` imports: a ROS 2 install, the image, and our
+PyPI-wheel venv, where `make setup` builds it from its definition (ros_ws/fallback/tf2_msgs).
 
     ros2 run subgoal_bringup tf_broadcaster [--ros-args -p use_sim_time:=true]
 
@@ -6,8 +7,8 @@ Publishes `odom -> base_link` per /odom message, `map -> odom` per /robot_pose m
 localisation; `subgoal_common.frames.TfBuilder`) and once, latched, the sensor mounts on /tf_static,
 with the QoS of tf2_ros' broadcasters. Subscriptions and publications are raw CDR through
 `subgoal_bag.tf` (the same bytes the bag recorder writes), so the node needs `tf2_msgs` only for
-its type support. Without `tf2_msgs` (our PyPI-wheel venv) it says so in one line and exits 0:
-the recorder and the Foxglove bridge then are what carry /tf.
+its type support. Without `tf2_msgs` (a venv whose workspace is not built) it says so in one line
+and exits 0: the recorder and the Foxglove bridge then are what carry /tf.
 """
 from __future__ import annotations
 
@@ -21,7 +22,7 @@ NODE_NAME = "tf_broadcaster"
 
 
 def tf2_available() -> bool:
-    """True where `tf2_msgs` imports (a ROS 2 install), False in the PyPI-wheel venv."""
+    """True where `tf2_msgs` imports (a ROS 2 install, or the built workspace's fallback)."""
     try:
         return importlib.util.find_spec("tf2_msgs") is not None
     except (ImportError, ValueError):
@@ -67,8 +68,8 @@ def main(args: Sequence[str] | None = None) -> int:
     """Run the broadcaster until Ctrl-C; 0 at once (one line) where tf2_msgs is not installed."""
     argv = list(sys.argv if args is None else [PROG, *args])
     if not tf2_available():
-        print(f"{PROG}: tf2_msgs is not installed here (PyPI wheels): not publishing; the bag recorder and "
-              "the Foxglove bridge carry /tf", file=sys.stderr, flush=True)
+        print(f"{PROG}: tf2_msgs is not installed here (build ros_ws: make setup): not publishing; the bag "
+              "recorder and the Foxglove bridge carry /tf", file=sys.stderr, flush=True)
         return 0
     import rclpy
     from rclpy.executors import ExternalShutdownException

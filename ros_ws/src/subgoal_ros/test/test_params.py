@@ -57,9 +57,10 @@ def test_a_default_outside_its_range_is_a_bug() -> None:
 
 
 @pytest.fixture()
-def context() -> Iterator[Context]:
+def context(ros_domain: int) -> Iterator[Context]:
+    """A private rclpy Context on the test's own domain (so these tests are node tests: docs/testing.md)."""
     ctx = Context()
-    rclpy.init(context=ctx)
+    rclpy.init(context=ctx, domain_id=ros_domain)
     yield ctx
     rclpy.try_shutdown(context=ctx)
 
