@@ -3,7 +3,8 @@
 Each run is the real graph (sim, driver, perception, explorer, executive, each its own process)
 with a different seed (the simulator's sensor noise and odometry drift, the executive's random
 choices), no bag. Prints one line per run (verdict, moving distance, wall and sim time,
-interruptions, why it failed) and the rate, and writes the runs' summaries as JSON.
+interruptions, why it failed, each decision of the executive's watchdog) and the rate with the runs that
+ended at a timeout without any decision before it, and writes the runs' summaries as JSON.
 
     .venv/bin/python benchmarks/bench_graph.py --scenario field3 --runs 3 [--library FILE]
         [--first-seed 1] [--timeout-s 900] [--real-time-factor R] [--json out.json]
@@ -47,7 +48,11 @@ def run_once(scenario: str, seed: int, out: Path, library: str | None, timeout_s
             "wall_time_s": s.get("wall_time_s"), "sim_time_s": s.get("sim_time_s"),
             "interruptions": kinds.count("interrupted"), "selections": kinds.count("selected"),
             "interrupt_reasons": [e.get("reason") for e in s.get("timeline", []) if e["type"] == "interrupted"],
-            "reason": s.get("reason", ""), "killed": killed}
+            "reason": s.get("reason", ""), "killed": killed,
+            # the watchdog's decisions (yield to exploration, look at a blocker, move aside, give up)
+            "decisions": [f"{e.get('decision', e['type'])}: {e.get('reason', '')}" for e in s.get("timeline", [])
+                          if e["type"] in ("watchdog", "look", "gave_up")],
+            "timed_out": str(s.get("stopped_by", "")).startswith("timeout")}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -76,11 +81,15 @@ def main(argv: list[str] | None = None) -> int:
             print(f"run {k + 1}/{a.runs} seed {seed}: {verdict}, {r.get('moving_distance_m')} m, wall "
                   f"{r.get('wall_time_s')} s, sim {r.get('sim_time_s')} s, {r.get('interruptions')} interruption(s) "
                   f"{r.get('interrupt_reasons', [])}"
-                  + ("" if r["success"] else f": {r['reason'][:200]}"), flush=True)
+                  + ("" if r["success"] else f": {r['reason'][:300]}"), flush=True)
+            for d in r.get("decisions", []):
+                print(f"  decision: {d[:200]}", flush=True)
             for name, tail in r.get("killed", {}).items():
                 print(f"  {name} did not stop on SIGINT; the end of its log:\n    " + "\n    ".join(tail), flush=True)
     ok = [r for r in results if r["success"]]
-    print(f"{a.scenario}: {len(ok)}/{len(results)} succeeded"
+    blind = [r["seed"] for r in results if r.get("timed_out") and not r.get("decisions")]
+    print(f"{a.scenario}: {len(ok)}/{len(results)} succeeded, {len(blind)} ended at a timeout without a decision"
+          + (f" (seeds {blind})" if blind else "")
           + (f"; mean moving distance {sum(r['moving_distance_m'] for r in ok) / len(ok):.1f} m, mean wall "
              f"{sum(r['wall_time_s'] for r in ok) / len(ok):.0f} s" if ok else ""))
     if a.json:
