@@ -92,25 +92,30 @@ def test_an_object_hiding_the_field_is_moved_aside_so_that_exploration_can_look(
     assert not fake.rec.of("gave_up")
 
 
-def test_the_watchdog_names_a_loop_of_failures_or_repeated_states() -> None:
+def test_the_watchdog_names_a_loop_of_failures_repeated_states_or_endless_transfers() -> None:
     dog = Watchdog(stall_s=100.0)
     a = state_key(np.array([[1.0, 1.0, 0.0], [2.0, 2.0, 0.0]]), ("A", "B"))
     b = state_key(np.array([[1.0, 1.5, 0.0], [2.0, 2.0, 0.0]]), ("A", "B"))
-    dog.transfer_done(a, 0, 1.0)
-    dog.transfer_done(b, 0, 2.0)
+    dog.transfer_done(a, 0, 2, 1.0)
+    dog.transfer_done(b, 0, 2, 2.0)
     assert dog.verdict(3.0) is None
     for k in range(MAX_REPEATS):  # back and forth between two states: no progress
-        dog.transfer_done(a if k % 2 else b, 0, 3.0 + k)
+        dog.transfer_done(a if k % 2 else b, 0, 2, 3.0 + k)
     verdict = dog.verdict(10.0)
     assert verdict is not None and "visited before" in verdict.reason
-    dog.progress(11.0)
+    dog.transfer_done(a, 1, 2, 10.5)  # an object more at its goal than ever: progress
     assert dog.verdict(11.0) is None
     for _ in range(MAX_FAILURES):
         dog.transfer_failed()
     verdict = dog.verdict(12.0)
     assert verdict is not None and "failed transfers" in verdict.reason
     dog.progress(13.0)
-    assert dog.verdict(113.5) is not None  # nothing new for longer than stall_s
+    for k in range(2 * 2 + 5):  # new states every time (random temporary places), none at its goal
+        dog.transfer_done(state_key(np.array([[0.5 + 0.2 * k, 1.0, 0.0], [2.0, 2.0, 0.0]]), ("A", "B")), 1, 2, 14.0)
+    verdict = dog.verdict(15.0)
+    assert verdict is not None and "without an object more at its goal" in verdict.reason
+    dog.progress(16.0)
+    assert dog.verdict(116.5) is not None  # nothing new for longer than stall_s
     assert state_key(np.array([[1.0, 1.0, 0.0]]), ("A",)) == state_key(np.array([[1.01, 0.99, 2 * math.pi]]), ("A",))
 
 

@@ -39,6 +39,7 @@ class Waiting:
     reason: str
     since: float
     seen_active: bool = False
+    select_after: bool = False  # exploration ended without news: select again (other moves may do)
 
 
 class MachineBase:
@@ -68,6 +69,7 @@ class MachineBase:
         # moves that ended blocked by something the driver does not know: banned until an object is
         # recognized (a set-down elsewhere does not make them feasible: retried, they fail again)
         self.blocked: dict[tuple[str, bytes], str] = {}
+        self.block_pending = False  # a carry to a goal was blocked: look or explore before selecting again
         self.retried_blocked: set[tuple[str, bytes]] = set()  # blocked moves tried again after a look
         self.blocked_at: list[FloatArray] = []  # (x, y) where carries were blocked: strips near them are looked at
         self.object_updates = 0
@@ -160,10 +162,10 @@ class MachineBase:
             return None
         return compose(self.robot, inverse(self.known[self.task.oid].holding))
 
-    def _wait_for_knowledge(self, reason: str) -> None:
+    def _wait_for_knowledge(self, reason: str, select_after: bool = False) -> None:
         """Yield the robot to exploration (the state says "idle", waiting for knowledge) until an
         object is recognized or exploration has ended without one (`stuck.Stuck`)."""
-        self.waiting = Waiting(reason, self._now)
+        self.waiting = Waiting(reason, self._now, select_after=select_after)
         self.watchdog.decisions += 1
         self.event("watchdog", decision="wait_for_exploration", reason=reason, recognized=sorted(self.known))
         self.info(f"waiting for knowledge ({reason}): the explorer drives")

@@ -112,7 +112,8 @@ class Lifting(Reading):
             self.failures.clear()
         self.event("task_done", id=task.oid, to=task.move.target, ok=True, purpose=task.purpose.value, message="")
         self._last_done = (task.oid, [float(v) for v in task.move.target])
-        self.watchdog.transfer_done(state_key(self._state(), self.order), self._at_goal_count(), self._now)
+        self.watchdog.transfer_done(state_key(self._state(), self.order), self._at_goal_count(), len(self.order),
+                                    self._now)
         self.task = None
         self.phase = Phase.IDLE
         if task.aside:
@@ -128,6 +129,9 @@ class Lifting(Reading):
         self.watchdog.transfer_failed()
         if blocked and not task.failed:  # the move itself, not its undo
             self.blocked[key] = why
+            # a temporary place has others (a different buffer, chosen at once); a blocked way to a goal
+            # or an intermediate goal is explored first
+            self.block_pending = task.purpose is not Purpose.TEMPORARY
             where = self._carried_pose() if self.carrying is not None else self.robot
             if where is not None:
                 self.blocked_at.append(np.asarray(where[:2], dtype=np.float64).copy())

@@ -145,6 +145,7 @@ class Executive(Stuck):
             self.reselect = True
             self.failures.clear()  # what blocked a move may be what was just recognized: plan again
             self.blocked.clear()
+            self.block_pending = False
             self.retried_blocked.clear()
             self.blocked_at.clear()
             self.aside_done.clear()

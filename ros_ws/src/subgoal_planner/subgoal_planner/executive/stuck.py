@@ -34,12 +34,17 @@ class Stuck(Carrying):
     """The watchdog's decisions (see the module docstring)."""
 
     def _look_at_blocker(self) -> bool:
-        """Step 1: a strip near where a carry was blocked, not looked at yet: go read it."""
+        """Step 1: a strip near where a carry was blocked, not looked at yet: go read it; none (left)
+        after a blocked carry to a goal: exploration first."""
         if not self.blocked_at:
             return False
         for cand in self._unread_candidates(near=self.blocked_at):
             if self._look_at(cand, "a carry was blocked by something not recognized"):
                 return True
+        if self.block_pending:
+            self.block_pending = False
+            self._wait_for_knowledge("a carry was blocked by something not recognized", select_after=True)
+            return True
         return False
 
     def _exploration_over(self, since: float, seen_active: bool) -> bool:
@@ -62,7 +67,13 @@ class Stuck(Carrying):
         if not self._exploration_over(w.since, w.seen_active):
             return True
         self.waiting = None
-        self._escalate(w.reason)
+        if w.select_after and not self._retry_blocked(w.reason):
+            # after a blocked carry: other moves (another series, another buffer) may do; the selection
+            # says "no feasible move" when none does, and that wait escalates
+            self.event("watchdog", decision="select_again", reason=w.reason)
+            return False
+        if not w.select_after:
+            self._escalate(w.reason)
         return True
 
     def _escalate(self, reason: str) -> None:
@@ -70,14 +81,7 @@ class Stuck(Carrying):
         for cand in self._unread_candidates():
             if self._look_at(cand, f"{reason}; exploration found nothing new"):
                 return
-        again = [k for k in self.blocked if k not in self.retried_blocked]
-        if again:
-            for k in again:
-                del self.blocked[k]
-                self.retried_blocked.add(k)
-            self.event("watchdog", decision="retry_after_look", reason=reason, ids=sorted({k[0] for k in again}))
-            self.info(f"{reason}; nothing found where {', '.join(sorted({k[0] for k in again}))} was blocked: "
-                      "trying once more")
+        if self._retry_blocked(reason):
             return
         _, cov = self.exploration
         if (cov is None or cov < COVERED) and self.world is not None and self.robot is not None:
@@ -97,6 +101,19 @@ class Stuck(Carrying):
         self._give_up(f"{reason}; exploration found nothing new ({covered}"
                       + (f", {cov:.1%}" if cov is not None else "") + "), no reflector left to read and no "
                       "recognized object whose move opens the field")
+
+    def _retry_blocked(self, reason: str) -> bool:
+        """Blocked moves not tried again yet: the look found nothing there, so once more (False: none)."""
+        again = [k for k in self.blocked if k not in self.retried_blocked]
+        if not again:
+            return False
+        for k in again:
+            del self.blocked[k]
+            self.retried_blocked.add(k)
+        ids = sorted({k[0] for k in again})
+        self.event("watchdog", decision="retry_after_look", reason=reason, ids=ids)
+        self.info(f"{reason}; nothing found where {', '.join(ids)} was blocked: trying once more")
+        return True
 
     def _watchdog_decides(self, verdict: Verdict) -> None:
         """The watchdog sees a loop: stop trying, yield to exploration (or give up after MAX_DECISIONS)."""

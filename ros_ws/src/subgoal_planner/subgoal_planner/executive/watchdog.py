@@ -1,9 +1,10 @@
 """The watchdog over the mission's progress: turns a loop into a decision.
 
-Progress is what a looping mission does not make: an object placed at its goal, a state of the
-objects not reached before, a new object recognized, a reflector candidate read or given up, more of
-the field sensed. Failed transfers and transfers back to states already visited are not progress.
-When too many of them come without progress, or none comes for `stall_s`, the watchdog says why;
+Progress is what a looping mission does not make: more objects at their goals than ever before, a
+new object recognized, a reflector candidate read or given up, more of the field sensed. Failed
+transfers, transfers back to states already visited, and more transfers than a plan for the set
+needs (2 N + 4 for N objects: each aside and back, and some) are not progress. When too many of
+them come without progress, or none comes for `stall_s`, the watchdog says why;
 the executive then stops trying (it waits for exploration, moves an object aside so that exploration
 can look, or ends the mission with that reason: `stuck.py`)."""
 from __future__ import annotations
@@ -49,21 +50,27 @@ class Watchdog:
         self.last_progress = 0.0
         self.failures = 0
         self.repeats = 0
+        self.transfers = 0  # transfers since the last progress
+        self.allowed = 0  # ... allowed before that is a loop (2 N + 4 for the set's N objects)
         self.decisions = 0  # decisions taken so far (events name them)
 
     def progress(self, now: float) -> None:
         """Something new happened (an object recognized, a candidate read, more of the field sensed)."""
         self.last_progress = now
-        self.failures = self.repeats = 0
+        self.failures = self.repeats = self.transfers = 0
 
-    def transfer_done(self, key: bytes, at_goal: int, now: float) -> None:
-        """A transfer ended with the objects in state `key` and `at_goal` of them at their goals."""
+    def transfer_done(self, key: bytes, at_goal: int, n_objects: int, now: float) -> None:
+        """A transfer ended with the objects (`n_objects` recognized) in state `key` and `at_goal` of
+        them at their goals."""
         new = key not in self.visited
         self.visited.add(key)
-        if new or at_goal > self.best_at_goal:
-            self.best_at_goal = max(self.best_at_goal, at_goal)
+        self.allowed = 2 * n_objects + 4
+        if at_goal > self.best_at_goal:
+            self.best_at_goal = at_goal
             self.progress(now)
-        else:
+            return
+        self.transfers += 1
+        if not new:
             self.repeats += 1
 
     def transfer_failed(self) -> None:
@@ -76,6 +83,8 @@ class Watchdog:
             why = f"{self.failures} failed transfers without progress"
         elif self.repeats >= MAX_REPEATS:
             why = f"{self.repeats} transfers back to states visited before without progress"
+        elif self.allowed and self.transfers > self.allowed:
+            why = f"{self.transfers} transfers without an object more at its goal"
         elif since > self.stall_s:
             why = f"no progress in {since:.0f} s"
         else:
