@@ -4,6 +4,8 @@
     .venv/bin/python benchmarks/bench_planner.py table2                 # paper3 100 trials, both series sources
     .venv/bin/python benchmarks/bench_planner.py scale --scenario bay10 # planning time, one core
     .venv/bin/python benchmarks/bench_planner.py first --budgets 2,20   # every suite scenario: first plan
+    .venv/bin/python benchmarks/bench_planner.py generated --objects 8,12,16 --count 20 --budget 10
+                                                  # subgoal-scenario suites: planned, cost / bound, time
 
 Run under the heavy lock (`flock /tmp/heavy.lock ...`). `--json` writes the numbers, `--png` a picture.
 """
@@ -157,9 +159,51 @@ def bench_first(scenarios: list[str], budgets: list[float]) -> dict[str, Any]:
     return out
 
 
+def bench_generated(objects: list[int], count: int, budget: float, field: tuple[float, float],
+                    obstacles: int) -> dict[str, Any]:
+    """Per N, `count` scenarios of `subgoal-scenario random --objects N --seed 1..count` (generation not
+    timed), each planned from its start (anytime, `budget` s, one core): planned or not, first plan
+    time, cost, lower bound and their ratio; per N the count planned, the median and worst ratio and
+    the longest planning time."""
+    from subgoal_planner.core.scenario_gen import GeneratorSettings, random_scenario
+
+    out: dict[str, Any] = {}
+    for n in objects:
+        rows: list[dict[str, Any]] = []
+        for seed in range(1, count + 1):
+            t0 = time.perf_counter()
+            scen = random_scenario(GeneratorSettings(objects=n, seed=seed, width=field[0], height=field[1],
+                                                     obstacles=obstacles))
+            gen_s = time.perf_counter() - t0
+            world = World.from_scenario(scen)
+            t0 = time.perf_counter()
+            p = plan_rearrangement(world, scen.start_state(), np.array(scen.robot_start), scen.goal_state(),
+                                   PlannerSettings(mode=Mode.ANYTIME, time_budget=budget, max_evaluations=10**7))
+            wall = time.perf_counter() - t0
+            row = {"seed": seed, "status": p.status.value, "first_s": round(p.first_s, 2) if p.ok else None,
+                   "cost_m": round(p.cost, 2) if p.ok else None, "lower_bound_m": round(p.lower_bound, 2),
+                   "ratio": round(p.cost / p.lower_bound, 3) if p.ok and p.lower_bound > 0 else None,
+                   "transfers": len(p), "forced_moves": p.forced_moves, "plan_s": round(wall, 2),
+                   "generate_s": round(gen_s, 2), "evaluations": p.evaluations}
+            rows.append(row)
+            print(f"N={n} {row}", file=sys.stderr, flush=True)
+        ratios = [float(r["ratio"]) for r in rows if r["ratio"] is not None]
+        out[str(n)] = {"scenarios": len(rows), "planned": sum(r["cost_m"] is not None for r in rows),
+                       "median_ratio": float(np.median(ratios)) if ratios else None,
+                       "worst_ratio": max(ratios) if ratios else None,
+                       "max_first_s": max((float(r["first_s"]) for r in rows if r["first_s"] is not None),
+                                          default=None),
+                       "max_plan_s": max(float(r["plan_s"]) for r in rows), "rows": rows}
+    return out
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("what", choices=["ratio", "table2", "scale", "first"])
+    ap.add_argument("what", choices=["ratio", "table2", "scale", "first", "generated"])
+    ap.add_argument("--objects", default="8,12,16", help="generated: N per suite (comma-separated)")
+    ap.add_argument("--count", type=int, default=20, help="generated: scenarios per N (seeds 1..count)")
+    ap.add_argument("--field", type=float, nargs=2, default=(5.0, 4.0), help="generated: field W H (m)")
+    ap.add_argument("--obstacles", type=int, default=2, help="generated: static boxes")
     ap.add_argument("--states", type=int, default=100)
     ap.add_argument("--trials", type=int, default=100)
     ap.add_argument("--seed", type=int, default=1)
@@ -182,6 +226,10 @@ def main() -> int:
     elif ns.what == "first":
         names = builtin_names() if ns.suite == "all" else ns.suite.split(",")
         doc = show = bench_first(names, [float(b) for b in ns.budgets.split(",")])
+    elif ns.what == "generated":
+        doc = bench_generated([int(x) for x in ns.objects.split(",")], ns.count, ns.budget, tuple(ns.field),
+                              ns.obstacles)
+        show = {k: {kk: vv for kk, vv in v.items() if kk != "rows"} for k, v in doc.items()}
     elif ns.what == "table2":
         doc = show = bench_table2(ns.trials, ns.seed)
     else:

@@ -5,16 +5,13 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 
 import numpy as np
-from subgoal_common.geometry import FloatArray, compose, inverse
+from subgoal_common.geometry import FloatArray, compose, inverse, point_rect_distance, rect_corners
 from subgoal_common.world import OFF_GRID, TransferStatus
 
 from .candidates import _overlaps_any, _overlaps_many
+from .geodesic import StaticFields
+from .local_search import Corridor, LocalSearch, Step
 from .transfers import TransferCache
-
-Step = tuple[int, int, float]  # (object, target candidate index, cost)
-# the room a transfer needs, as disks: centres (P, 2) and radii (P,) (the robot along its paths, sample
-# points of the carried object)
-Corridor = tuple[FloatArray, FloatArray]
 
 
 class _FirstPlan:
@@ -28,7 +25,7 @@ class _FirstPlan:
     Not complete: when it gets stuck it returns None and the A* passes remain."""
 
     def __init__(self, cache: TransferCache, out_of_budget: Callable[[], bool], max_depth: int | None = None,
-                 buffer_tries: int = 4) -> None:
+                 buffer_tries: int = 4, fields: StaticFields | None = None) -> None:
         self.cache = cache
         self.world = cache.world
         self.feas = cache.world.feasibility_view()
@@ -45,7 +42,12 @@ class _FirstPlan:
         self.goal_hold = np.array([self.cands.holds[i][gi[i]] for i in range(self.n)]).reshape(-1, 2)
         self.half_diag = np.hypot(self.world.sizes[:, 0], self.world.sizes[:, 1]) / 2.0
         self.margin = self.world.clearance + self.world.grid.cell
+        # the edges of `blocks` measured from j's start: j's direct move must come before i is placed
+        # (a proof; edges from a temporary of j are a guess), the graph of `bounds.min_feedback_vertex_set`
+        self.proven: list[set[int]] = [set() for _ in range(self.n)]
         self.blocks = self._goal_dependencies()
+        self.fields = StaticFields(self.world) if fields is None else fields
+        self.search = LocalSearch(cache, out_of_budget, self.fields)
 
     # state ------------------------------------------------------------------------------------------
     def state(self) -> FloatArray:
@@ -92,6 +94,9 @@ class _FirstPlan:
                 ref: int | None = 0 if not self.placed(j) else None
                 if ref is not None and _overlaps_any(self.goal_pose[i], sizes[i], poses[0][None], sizes[j][None]):
                     ref = None
+                    self.proven[i].add(j)  # i's goal on j's start: j leaves before i's last placement
+                elif ref is not None and self._under(i, self.cands.holds[j][0]):
+                    self.proven[i].add(j)  # i's goal on j's holding pose: j is lifted before i is placed
                 if ref is None:
                     clear = ~_overlaps_many(poses[near_first], sizes[j], self.goal_pose[i][None], sizes[i][None])
                     if not clear.any():
@@ -104,7 +109,14 @@ class _FirstPlan:
                 self.cache.evaluations += 1
                 if not self.feas.plan_carry(j, self.world.holding_pose(j, poses[ref]), dest_j, state).ok:
                     out[i].add(j)
+                    if ref == 0:
+                        self.proven[i].add(j)
         return out
+
+    def _under(self, i: int, xy: FloatArray) -> bool:
+        """Whether object i at its goal lies under the robot disk at xy."""
+        corners = rect_corners(self.goal_pose[i], self.world.sizes[i]).reshape(1, 4, 2)
+        return bool(point_rect_distance(np.asarray(xy, dtype=np.float64)[None], corners)[0] < self.world.robot_radius)
 
     def agenda(self) -> list[int]:
         """Misplaced objects, those whose goal blocks no misplaced object first (then by how many
@@ -247,7 +259,8 @@ class _FirstPlan:
         ts = np.array([t for t in range(len(poses)) if t != cur], dtype=np.int64)
         if not len(ts):
             return False
-        # straight-line travel: to k, to the buffer, and later from the buffer to k's goal
+        # straight-line travel: to k, to the buffer, and later from the buffer to k's goal (static geodesics
+        # here made bay12's first plan worse, 226.7 m against 176.2 m: the local search scores by them instead)
         cost = (float(np.hypot(*(holds[cur] - robot[:2]))) + np.hypot(*(holds[ts] - holds[cur][None]).T)
                 + np.hypot(*(holds[ts] - self.goal_hold[k][None]).T))
         ok = ~_overlaps_many(poses[ts], size, state[others], self.world.sizes[others])
@@ -287,99 +300,13 @@ class _FirstPlan:
         return False
 
     def compact(self) -> list[Step]:
-        """The plan with consecutive moves of one object merged into one (or dropped when the object
-        ends where it was) wherever the shorter plan is feasible and cheaper."""
-        steps = list(self.steps)
-        changed = True
-        while changed:
-            changed = False
-            for t in range(len(steps) - 1):
-                i = steps[t][0]
-                if steps[t + 1][0] != i:
-                    continue
-                before = self._config_before(steps, t, i)
-                final = steps[t + 1][1]
-                trial = steps[:t] + ([] if final == before else [(i, final, 0.0)]) + steps[t + 2:]
-                got = self.recost(trial)
-                if got is not None and sum(c for *_, c in got) < sum(c for *_, c in steps) - 1e-12:
-                    steps, changed = got, True
-                    break
-        return steps
+        """The construction's plan with consecutive moves of one object merged (`LocalSearch.compact`)."""
+        return self.search.compact(list(self.steps))
 
     def improve(self, steps: list[Step], max_trials: int) -> list[Step]:
-        """Local search on a plan (first improvement, every candidate plan costed again by `recost`):
-        for two moves of one object, go straight to the later target at the first move, or skip the
-        first move; another buffer for a temporary move (the few cheapest by straight lines, goal leg
-        included); two neighbouring moves of different objects swapped. Until no move helps, the
-        budget runs out or `max_trials` plans were costed."""
-        best = list(steps)
-        best_cost = sum(c for *_, c in best)
-        trials = 0
-
-        def neighbours(plan: list[Step]) -> list[list[Step]]:
-            out: list[list[Step]] = []
-            T = len(plan)
-            for s1 in range(T):
-                k, to1, _ = plan[s1]
-                nxt = next((u for u in range(s1 + 1, T) if plan[u][0] == k), None)
-                if nxt is not None:
-                    to2 = plan[nxt][1]
-                    out.append([*plan[:s1], (k, to2, 0.0), *plan[s1 + 1:nxt], *plan[nxt + 1:]])
-                    if s1 > 0:
-                        out.append(plan[:s1] + plan[s1 + 1:])
-            for s1 in range(T):
-                k, to1, _ = plan[s1]
-                if to1 == self.cands.goal_index[k]:
-                    continue
-                holds = self.cands.holds[k]
-                before = self._config_before(plan, s1, k)
-                ts = np.array([t for t in range(len(holds)) if t not in (to1, before)], dtype=np.int64)
-                if not len(ts):
-                    continue
-                score = (np.hypot(*(holds[ts] - holds[before][None]).T)
-                         + np.hypot(*(holds[ts] - self.goal_hold[k][None]).T))
-                for t in ts[np.argsort(score, kind="stable")[:3]]:
-                    out.append([*plan[:s1], (k, int(t), 0.0), *plan[s1 + 1:]])
-            for s1 in range(T - 1):
-                if plan[s1][0] != plan[s1 + 1][0]:
-                    out.append([*plan[:s1], plan[s1 + 1], plan[s1], *plan[s1 + 2:]])
-            return out
-
-        improved = True
-        while improved:
-            improved = False
-            for cand in neighbours(best):
-                if trials >= max_trials or self.out_of_budget():
-                    return best
-                trials += 1
-                got = self.recost(cand)
-                if got is None:
-                    continue
-                c = sum(x for *_, x in got)
-                if c < best_cost - 1e-9:
-                    best, best_cost, improved = got, c, True
-                    break
-        return best
-
-    @staticmethod
-    def _config_before(steps: Sequence[Step], t: int, i: int) -> int:
-        """Object i's candidate index before step t."""
-        for j in range(t - 1, -1, -1):
-            if steps[j][0] == i:
-                return steps[j][1]
-        return 0
+        """The local search on a plan (`LocalSearch.improve`)."""
+        return self.search.improve(steps, max_trials)
 
     def recost(self, steps: Sequence[Step]) -> list[Step] | None:
-        """The steps costed again from the start (memoised); None if one is infeasible or they do not
-        end at the goal."""
-        idx, last = tuple(0 for _ in range(self.n)), -1
-        out: list[Step] = []
-        for i, to, _ in steps:
-            if to == idx[i]:
-                return None
-            c = self.cache.cost(idx, last, i, to)
-            if c is None:
-                return None
-            out.append((i, to, c))
-            idx, last = (*idx[:i], to, *idx[i + 1:]), i
-        return out if idx == tuple(self.cands.goal_index) else None
+        """The steps costed again from the start (`LocalSearch.recost`)."""
+        return self.search.recost(steps)

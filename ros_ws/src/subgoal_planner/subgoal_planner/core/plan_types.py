@@ -63,7 +63,8 @@ class PlannerSettings:
     # a greedy first plan (`_FirstPlan`: goal dependency order, blockers to buffers) before the A* passes;
     # its cost prunes them. Off: the passes alone (as before issue 16's first-plan work)
     first_plan: bool = True
-    improve_trials: int = 2000  # local search on the first plan: candidate plans costed at most
+    improve_trials: int = 2000  # local search on the first plan: candidate plans costed at most (per descent)
+    recreate_rounds: int = 0  # ruin-and-recreate rounds after the local search (`LocalSearch.recreate`)
 
     def problems(self) -> list[str]:
         """What is wrong with these settings (empty when usable)."""
@@ -110,6 +111,9 @@ class Plan:
     candidates: int = 0  # temporary configurations per object (mean)
     holding: FloatArray | None = field(default=None, repr=False)  # (N, 3) holding offsets, for robots()
     first_s: float = math.nan  # s from the call to the first plan found (nan: none)
+    # transfers beyond one per misplaced object that every plan makes (a minimum feedback vertex set of the
+    # proven goal dependencies; -1: not computed)
+    forced_moves: int = -1
 
     @property
     def ok(self) -> bool:

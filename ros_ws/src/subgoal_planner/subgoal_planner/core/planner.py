@@ -36,6 +36,7 @@ from subgoal_common.geometry import FloatArray
 from subgoal_common.world import World, same_configs
 
 from .astar_passes import _Search
+from .bounds import min_feedback_vertex_set, root_lower_bound
 from .candidates import (
     CandidateSet,
     _overlaps_many,
@@ -106,6 +107,7 @@ def plan_rearrangement(world: World, start: FloatArray, robot: FloatArray, goal:
     if quick is not None:
         return fail(PlanStatus.NO_PLAN, quick[0], quick[1], candidates=int(cands.temporaries))
     cache = TransferCache(world, cands, robot)
+    root_bound = root_lower_bound(world, start, robot, goal)
     old_cache_size = world.mask_cache_size
     world.mask_cache_size = max(old_cache_size, settings.mask_cache)
     mode = settings.mode
@@ -121,8 +123,11 @@ def plan_rearrangement(world: World, start: FloatArray, robot: FloatArray, goal:
         best_cost = math.inf
         passes: list[tuple[float, float]] = []
         first_s = math.nan
+        forced = -1
         if settings.first_plan:
             first = _FirstPlan(cache, out_of_budget)
+            fvs = min_feedback_vertex_set(first.proven, max_size=6)
+            forced = -1 if fvs is None else len(fvs)
             best = first.run()
             if best is not None:
                 best_cost = sum(c for *_, c in best)
@@ -131,8 +136,13 @@ def plan_rearrangement(world: World, start: FloatArray, robot: FloatArray, goal:
                 best = first.improve(best, settings.improve_trials)
                 best_cost = sum(c for *_, c in best)
                 passes.append((0.0, best_cost))
+                if settings.recreate_rounds:
+                    rng = np.random.default_rng(settings.seed)
+                    best = first.search.recreate(best, rng, settings.recreate_rounds, settings.improve_trials)
+                    best_cost = sum(c for *_, c in best)
+                    passes.append((0.0, best_cost))
         search = _Search(cache, settings, out_of_budget)
-        lower = search.h(tuple(0 for _ in range(n)), -1)
+        lower = max(search.h(tuple(0 for _ in range(n)), -1), root_bound)
         expansions = 0
         optimal = False
         exhausted = False
@@ -175,4 +185,4 @@ def plan_rearrangement(world: World, start: FloatArray, robot: FloatArray, goal:
     steps = tuple(PlanStep(i, cands.poses[i][to].copy(), c, to != cands.goal_index[i]) for i, to, c in best)
     return Plan(PlanStatus.OPTIMAL if optimal else PlanStatus.FEASIBLE, start, robot, goal, steps, best_cost,
                 best_cost if optimal else min(lower, best_cost), NoPlanReason.NONE, "", cache.evaluations,
-                expansions, tuple(passes), elapsed, int(cands.temporaries), world.holdings, first_s)
+                expansions, tuple(passes), elapsed, int(cands.temporaries), world.holdings, first_s, forced)
