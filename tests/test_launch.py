@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+import yaml
 from subgoal_bringup import graph, library, run
 from subgoal_common.scenario import load_scenario
 
@@ -227,8 +228,32 @@ def test_shipped_params_file_is_installed_and_read_by_subgoal_demo(capsys: pytes
     assert (ROOT / "ros_ws" / "install" / "subgoal_bringup" / "share" / "subgoal_bringup" / "config" /
             "params.yaml").is_file()
     assert graph.load_params_file(shipped).shared == graph.DEFAULT_SHARED
+    assert "/**" in yaml.safe_load(shipped.read_text())  # a standard ROS 2 parameters file (rcl reads it too)
     bad = tmp_path / "bad.yaml"
     bad.write_text("graph: [1, 2]\n")
     assert run.main(["--params-file", str(bad)]) == 2
     err = capsys.readouterr().err.strip()
     assert err == f"subgoal-demo: error: --params-file: {bad}: graph: must be a mapping"
+
+
+def test_a_standard_ros_params_file_is_read_with_the_same_checks(tmp_path: Path) -> None:
+    """`/**: ros__parameters:` gives the shared values, node sections may be written `/driver` too, and the
+    misspelling, shared-key and range checks apply as to the older `graph:` form."""
+    own = tmp_path / "params.yaml"
+    own.write_text("/**:\n  ros__parameters: {scenario: paper3, seed: 4}\n"
+                   "/driver:\n  ros__parameters: {max_speed: 0.3}\nexecutive:\n  ros__parameters: {}\n")
+    params = graph.load_params_file(own)
+    assert params.shared["scenario"] == "paper3" and params.shared["seed"] == 4
+    assert params.nodes["driver"] == {"max_speed": 0.3} and params.nodes["executive"] == {}
+    for text, error in [
+        ("/**:\n  ros__parameters: {max_speed: 0.3}\n", r"/\*\*.ros__parameters.max_speed: unknown"),
+        ("/**:\n  ros__parameters: {seed: -1}\n", r"/\*\*.ros__parameters.seed: -1 must be an integer >= 0"),
+        ("/**:\n  ros__parameters: {}\ngraph: {seed: 2}\n", "keep /\\*\\* only"),
+        ("/**: {seed: 2}\n", r"/\*\*: must hold only ros__parameters:"),
+        ("/drivr:\n  ros__parameters: {}\n", "unknown section 'drivr'"),
+        ("/driver:\n  ros__parameters: {max_sped: 0.3}\n", "did you mean 'max_speed'"),
+        ("/driver:\n  ros__parameters: {seed: 3}\n", "set for every node from /"),
+    ]:
+        own.write_text(text)
+        with pytest.raises(graph.ParamsFileError, match=error):
+            graph.load_params_file(own)

@@ -1,15 +1,18 @@
 """Parameters of real node processes through `subgoal_ros`: an integer given for a float is accepted,
-a value out of range ends the node with one line and exit code 2 (never a traceback), and
-SIGTERM ends a running node cleanly with exit code 0."""
+a value out of range ends the node with one line and exit code 2 (never a traceback), a standard
+ROS 2 parameters file (the shipped one) is taken with `--params-file`, and SIGTERM ends a running node
+cleanly with exit code 0."""
 from __future__ import annotations
 
 import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 from typing import Any
 
 import pytest
+from rcl_interfaces.srv import GetParameters
 from rosnodes import node_env
 
 pytestmark = pytest.mark.topic
@@ -71,3 +74,24 @@ def test_a_teardown_that_hangs_ends_the_process_with_its_stacks(ros_domain: int)
                           text=True, timeout=START_TIMEOUT)
     assert done.returncode == 1, (done.returncode, done.stderr)
     assert "Timeout (0:00:01)!" in done.stderr and "in destroy_node" in done.stderr, done.stderr
+
+
+SHIPPED = Path(__file__).resolve().parents[1] / "ros_ws" / "src" / "subgoal_bringup" / "config" / "params.yaml"
+
+
+def test_nodes_take_the_standard_params_file_with_params_file(launch: Any, probe: Any, tmp_path: Path) -> None:
+    """rcl reads the shipped file (`/**` plus node sections) and each node takes what it declares: the shared
+    values from `/**`, its own section; a node that does not declare a shared value says nothing of it."""
+    own = tmp_path / "params.yaml"
+    own.write_text(SHIPPED.read_text().replace("driver:\n  ros__parameters: {}",
+                                               "driver:\n  ros__parameters: {max_speed: 0.3}"))
+    driver = launch("omni_robot_driver", "driver", args=["--ros-args", "--params-file", str(own)])
+    perception = launch("qr_perception", "perception", args=["--ros-args", "--params-file", str(SHIPPED)])
+    wait_log(driver, "robot radius 0.2 m")
+    request = GetParameters.Request(names=["max_speed", "scenario", "carry_max_speed"])
+    values = probe.call(GetParameters, "/driver/get_parameters", request, timeout=30.0).values
+    assert (values[0].double_value, values[1].string_value, values[2].double_value) == (0.3, "field3", 0.25)
+    wait_log(perception, "perception up")
+    time.sleep(1.0)
+    for proc in (driver, perception):
+        assert proc.alive() and "ignoring unknown parameter" not in proc.log() and "Traceback" not in proc.log()

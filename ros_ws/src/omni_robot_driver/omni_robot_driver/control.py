@@ -169,6 +169,7 @@ class PathFollower:
         self.st = settings
         self.mode = mode
         self.goal = poses[-1].copy()
+        self._poses = poses
         self.legs = make_legs(poses, mode, settings)
         self.leg = 0
         self._v = np.array(velocity[:2], dtype=np.float64)  # last commanded velocity, map frame
@@ -176,6 +177,13 @@ class PathFollower:
         self._t: float | None = None
         self._settled_since: float | None = None
         self.phase = Phase.FOLLOW if self.legs else Phase.FINAL
+
+    def retune(self, settings: ControlSettings) -> None:
+        """New limits, gains and tolerances from the next step on (a run-time parameter change): the legs'
+        speed limits are recomputed for the same path (the same legs: which ones there are depends on the
+        path only), and the progress along it is kept."""
+        self.st = settings
+        self.legs = make_legs(self._poses, self.mode, settings)
 
     @property
     def velocity(self) -> tuple[float, float, float]:

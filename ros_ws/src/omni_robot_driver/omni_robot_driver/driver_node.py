@@ -27,29 +27,29 @@ from typing import Any
 
 from geometry_msgs.msg import PoseStamped, TwistStamped
 from nav_msgs.msg import OccupancyGrid, Odometry, Path
-from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.task import Future
 from sensor_msgs.msg import LaserScan
 from std_msgs.msg import String
-from std_srvs.srv import SetBool, Trigger
+from std_srvs.srv import Trigger
 from subgoal_common.scenario import ScenarioError, load_scenario
 from subgoal_common.statefile import StateError, read_state, write_state
 from subgoal_common.world import World
 from subgoal_ros.errors import InputError
 from subgoal_ros.node import run_node
-from subgoal_ros.params import declare_params
+from subgoal_ros.params import RuntimeParams, declare_params
 from subgoal_ros.qos import LATCHED, RELIABLE, SENSOR
 from visualization_msgs.msg import MarkerArray
 
 from . import conversions as conv
 from .core import CoreConfig, DriverCore, Output, WorldRequest
 from .goals import GoalState, stamp_text
+from .lift_relay import LiftRelay
 from .localization import ScanOutcome, ScanUpdate
 from .params import SPECS, DriverParams, parse_params
 from .planning import build_world
+from .retune import retune
 
 HOUSEKEEPING_PERIOD = 0.05  # s wall
 REPORT_PERIOD_WALL = 10.0  # s between localisation summary lines
@@ -75,13 +75,13 @@ class DriverNode(Node):
         if restart is not None:
             start = DriverCore.restarted_pose(restart)  # validated by _read_state
         self.core = DriverCore(CoreConfig.from_params(self.params, radius, start))
+        self._runtime = RuntimeParams(self, SPECS, self._declared, parse_params, self._retune)
         self._saved: str | None = None
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._warned: dict[str, float] = {}
         self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="driver_world")
         self._build: tuple[WorldRequest, ThreadFuture[World]] | None = None
         self._failed_key: tuple[object, ...] | None = None
-        self._lift_busy = False
         self._report_wall = time.monotonic()
         self._state_wall = time.monotonic()
 
@@ -95,12 +95,7 @@ class DriverNode(Node):
         self.create_subscription(MarkerArray, "/objects", self._on_objects, LATCHED)
         self.create_subscription(PoseStamped, "/goal_pose", self._on_goal, RELIABLE)
         self.create_service(Trigger, "/driver/cancel", self._on_cancel)
-        # the lift pass-through awaits the simulator's answer inside its callback: it, its client and
-        # its timeout timer share a reentrant group (in the default mutually exclusive group the
-        # suspended callback would keep the client's response from ever being handled)
-        self._lift_group = ReentrantCallbackGroup()
-        self.create_service(SetBool, "/driver/lift", self._on_lift, callback_group=self._lift_group)
-        self._lift_client = self.create_client(SetBool, "/lift", callback_group=self._lift_group)
+        self._lift = LiftRelay(self, self.core, lambda: self.params.lift_timeout, self._save_state)
         self.create_timer(1.0 / self.params.control_rate, self._on_tick)
         self.create_timer(HOUSEKEEPING_PERIOD, self._housekeeping, clock=self._steady)
         if restart is not None:
@@ -116,7 +111,13 @@ class DriverNode(Node):
     def _read_params(self) -> DriverParams:
         if not isinstance(self.get_parameter("use_sim_time").value, bool):
             raise InputError("parameter use_sim_time: must be a boolean", "parameter")
-        return parse_params(declare_params(self, SPECS))
+        self._declared = declare_params(self, SPECS)
+        return parse_params(self._declared)
+
+    def _retune(self, params: DriverParams, changed: frozenset[str]) -> None:
+        """A run-time parameter change (RuntimeParams): the core's settings rebuilt from the new values."""
+        self.params = params
+        retune(self.core, params)
 
     def _read_state(self) -> dict[str, Any] | None:
         """The state a killed driver left in `state_file` (None: a first start, or an unusable file)."""
@@ -233,53 +234,6 @@ class DriverNode(Node):
         self._emit(out)
         response.success, response.message = ok, text
         return response
-
-    async def _on_lift(self, request: SetBool.Request, response: SetBool.Response) -> SetBool.Response:
-        """Pass a lift/lower request to the simulator and return its answer (awaited, never blocking)."""
-        refusal = self.core.lift_refusal(bool(request.data))
-        if refusal is None and self._lift_busy:
-            refusal = "refused by the driver: another lift/lower request is in progress"
-        if refusal is None and not self._lift_client.service_is_ready():
-            refusal = "refused by the driver: the simulator's /lift service is not available"
-        if refusal is not None:
-            response.success, response.message = False, refusal
-            return response
-        self._lift_busy = True
-        try:
-            result = await self._call(self._lift_client, SetBool.Request(data=bool(request.data)),
-                                      self.params.lift_timeout)
-        finally:
-            self._lift_busy = False
-        if result is None:
-            response.success = False
-            response.message = f"refused by the driver: no answer from /lift within {self.params.lift_timeout:g} s"
-            return response
-        for line in self.core.lift_done(bool(request.data), bool(result.success), str(result.message),
-                                        self._now_ns()):
-            self.get_logger().info(line)
-        self._save_state()
-        response.success, response.message = bool(result.success), str(result.message)
-        return response
-
-    async def _call(self, client: Any, request: Any, timeout: float) -> Any:
-        """Await a service call for at most `timeout` s wall; None when no answer came."""
-        call = client.call_async(request)
-        done: Future = Future()
-
-        def finish(*_: object) -> None:
-            if not done.done():
-                done.set_result(None)
-
-        call.add_done_callback(finish)
-        timer = self.create_timer(timeout, finish, clock=self._steady, callback_group=self._lift_group)
-        try:
-            await done
-        finally:
-            self.destroy_timer(timer)
-        if call.done():
-            return call.result()
-        client.remove_pending_request(call)
-        return None
 
     # ------------------------------------------------------------------ timers
     def _on_tick(self) -> None:

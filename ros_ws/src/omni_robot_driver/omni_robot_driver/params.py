@@ -15,10 +15,10 @@ from dataclasses import dataclass, fields
 from typing import Any
 
 from subgoal_common.errors import InputError
-from subgoal_common.params import Kind, ParamSpec, Range
+from subgoal_common.params import Kind, ParamSpec, Range, settable
 from subgoal_common.params import validate as check_all
 
-SPECS: tuple[ParamSpec, ...] = (
+_SPECS: tuple[ParamSpec, ...] = (
     ParamSpec('scenario', 'field3', 'scenario name or YAML path: robot radius and start pose (nothing else is read)'),
     ParamSpec("initial_pose", (), "[x, y, theta] of the robot in map at odom (0, 0, 0); empty: the scenario's start",
               kind=Kind.FLOATS, length=(0, 3)),
@@ -77,6 +77,18 @@ SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("state_file", "", "JSON file keeping what a restarted driver needs (docs/restart.md); empty: none",
               allow_empty=True),
 )
+# settable at run time (`ros2 param set /driver max_speed 0.3`): the core takes the new value at its next control
+# tick (speeds, accelerations, gains, tolerances: also on the path being followed), its next plan (stall_*) or its
+# next use (the rest). The others are structural (the scenario, the control rate, the localiser's model, the
+# planner's grid) and stay read-only, as their descriptors say.
+RUNTIME = (
+    "max_speed", "carry_max_speed", "max_angular_speed", "max_accel", "max_angular_accel", "goal_tolerance_xy",
+    "goal_tolerance_yaw", "position_gain", "heading_gain", "cross_track_gain", "corner_deviation", "min_speed",
+    "pose_timeout", "stall_timeout", "stall_distance", "replan_interval", "object_move_threshold",
+    "unknown_obstacle_range", "unknown_obstacle_margin", "unknown_obstacle_keep", "unknown_ahead",
+    "unknown_path_margin", "status_rate", "lift_timeout", "warn_throttle",
+)
+SPECS = settable(_SPECS, RUNTIME)
 
 
 @dataclass(frozen=True)

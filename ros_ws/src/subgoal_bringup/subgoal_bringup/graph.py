@@ -1,12 +1,15 @@
 """The node graph and every node's parameters, one definition for the launch file and `subgoal-demo`.
 
-`config/params.yaml` (installed to `share/subgoal_bringup/config/`) has two parts:
+`config/params.yaml` (installed to `share/subgoal_bringup/config/`) is a standard ROS 2 parameters
+file, which rcl reads too (`driver --ros-args --params-file params.yaml`):
 
-- `graph:` the shared values, `scenario`, `seed`, `real_time_factor`, `library` (`""`: the paper's
-  method with the library found or built for the scenario, as `subgoal-demo` does);
-- per node (`sim`, `driver`, `perception`, `explorer`, `executive`), `ros__parameters:` as in a
-  ROS 2 parameters file: that node's own tunables.
+- `/**: ros__parameters:` the shared values, `scenario`, `seed`, `real_time_factor`, `library`
+  (`""`: the paper's method with the library found or built for the scenario, as `subgoal-demo`
+  does); each node takes those it declares;
+- per node (`sim`, `driver`, `perception`, `explorer`, `executive`, or `/driver` ...),
+  `ros__parameters:`: that node's own tunables.
 
+The older form, a `graph:` mapping of the shared values, is still read here (rcl refuses it).
 `node_parameters` turns them into each node's parameters: its section, then the shared values
 for every node that declares them (scenario: sim, driver, executive; seed: sim, executive;
 robot_radius from the scenario: driver's and executive's 0 means "the scenario's", the explorer
@@ -14,7 +17,7 @@ gets the number; library: executive; use_sim_time: every node but the simulator,
 clock). A node section may not set a shared parameter (it could disagree with the others), nor
 one its node does not declare, nor a value outside the parameter's type and range: each is an error
 naming the file, node and parameter. The launch file's arguments and `subgoal-demo`'s
-options override the `graph:` values.
+options override the shared values.
 """
 from __future__ import annotations
 
@@ -58,6 +61,7 @@ SHARED_PARAMS: Mapping[str, tuple[str, ...]] = {
     "explorer": ("use_sim_time", "robot_radius"),
     "executive": ("use_sim_time", "scenario", "seed", "library"),
 }
+WILDCARD = "/**"  # the section of a ROS 2 parameters file that every node reads
 DEFAULT_SHARED: Mapping[str, Any] = {"scenario": "field3", "seed": 1, "real_time_factor": 0.0, "library": ""}
 
 
@@ -100,19 +104,30 @@ def load_params_file(path: Path | str | None = None) -> GraphParams:
         raise ParamsFileError(f"{path}: not YAML{where}") from None
     data = {} if data is None else data
     if not isinstance(data, dict):
-        raise ParamsFileError(f"{path}: must be a mapping of graph: and node sections")
-    unknown = sorted(set(data) - {"graph", *NODE_NAMES})
+        raise ParamsFileError(f"{path}: must be a mapping of /** and node sections")
+    data = {(k[1:] if isinstance(k, str) and k.startswith("/") and k != WILDCARD else k): v for k, v in data.items()}
+    unknown = sorted(str(k) for k in set(data) - {WILDCARD, "graph", *NODE_NAMES})
     if unknown:
-        raise ParamsFileError(f"{path}: unknown section {unknown[0]!r} (known: graph, {', '.join(NODE_NAMES)})")
+        raise ParamsFileError(f"{path}: unknown section {unknown[0]!r} (known: {WILDCARD}, {', '.join(NODE_NAMES)})")
+    if WILDCARD in data and "graph" in data:
+        raise ParamsFileError(f"{path}: graph: and {WILDCARD}: both give the shared values; keep {WILDCARD} only")
     shared = dict(DEFAULT_SHARED)
-    graph = data.get("graph") or {}
+    if WILDCARD in data:
+        label = f"{WILDCARD}.ros__parameters"
+        section = data[WILDCARD] or {}
+        if not isinstance(section, dict) or set(section) - {"ros__parameters"}:
+            raise ParamsFileError(f"{path}: {WILDCARD}: must hold only ros__parameters:")
+        graph = section.get("ros__parameters") or {}
+    else:
+        label, graph = "graph", data.get("graph") or {}
     if not isinstance(graph, dict):
-        raise ParamsFileError(f"{path}: graph: must be a mapping")
+        raise ParamsFileError(f"{path}: {label}: must be a mapping")
     for key, value in graph.items():
         if key not in SHARED_KEYS:
-            raise ParamsFileError(f"{path}: graph.{key}: unknown (known: {', '.join(SHARED_KEYS)})")
+            raise ParamsFileError(f"{path}: {label}.{key}: unknown (known: {', '.join(SHARED_KEYS)}; a node's own "
+                                  "parameters go in its section)")
         shared[key] = value
-    _check_shared(shared, str(path))
+    _check_shared(shared, str(path), label)
     nodes: dict[str, dict[str, Any]] = {}
     for name in NODE_NAMES:
         section = data.get(name) or {}
@@ -123,7 +138,7 @@ def load_params_file(path: Path | str | None = None) -> GraphParams:
             raise ParamsFileError(f"{path}: {name}.ros__parameters: must be a mapping")
         for key, value in params.items():
             if key in SHARED_PARAMS[name] or key in SHARED_KEYS:
-                raise ParamsFileError(f"{path}: {name}.ros__parameters.{key}: set for every node from graph: "
+                raise ParamsFileError(f"{path}: {name}.ros__parameters.{key}: set for every node from {WILDCARD} "
                                       "(or the launch arguments), not per node")
             if not isinstance(value, bool | int | float | str | list):
                 raise ParamsFileError(f"{path}: {name}.ros__parameters.{key}: {value!r} is not a parameter value")
@@ -168,16 +183,16 @@ def _check_node_section(path: Path, name: str, params: Mapping[str, Any]) -> Non
             raise ParamsFileError(f"{where}: {exc}") from None
 
 
-def _check_shared(shared: Mapping[str, Any], source: str) -> None:
+def _check_shared(shared: Mapping[str, Any], source: str, label: str = "graph") -> None:
     if not isinstance(shared["scenario"], str) or not shared["scenario"].strip():
-        raise ParamsFileError(f"{source}: graph.scenario: {shared['scenario']!r} must be a scenario name or path")
+        raise ParamsFileError(f"{source}: {label}.scenario: {shared['scenario']!r} must be a scenario name or path")
     if isinstance(shared["seed"], bool) or not isinstance(shared["seed"], int) or shared["seed"] < 0:
-        raise ParamsFileError(f"{source}: graph.seed: {shared['seed']!r} must be an integer >= 0")
+        raise ParamsFileError(f"{source}: {label}.seed: {shared['seed']!r} must be an integer >= 0")
     rtf = shared["real_time_factor"]
     if isinstance(rtf, bool) or not isinstance(rtf, int | float) or not rtf >= 0:
-        raise ParamsFileError(f"{source}: graph.real_time_factor: {rtf!r} must be a number >= 0")
+        raise ParamsFileError(f"{source}: {label}.real_time_factor: {rtf!r} must be a number >= 0")
     if not isinstance(shared["library"], str):
-        raise ParamsFileError(f"{source}: graph.library: {shared['library']!r} must be a path or \"\"")
+        raise ParamsFileError(f"{source}: {label}.library: {shared['library']!r} must be a path or \"\"")
 
 
 def node_parameters(params: GraphParams, scenario_param: str, robot_radius: float, library: str, seed: int,

@@ -11,7 +11,7 @@ from __future__ import annotations
 import array
 import math
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from enum import Enum
 from typing import Any
 
@@ -168,6 +168,16 @@ def spec_table(specs: Iterable[ParamSpec]) -> Mapping[str, ParamSpec]:
             raise ValueError(f"parameter {s.name} specified twice")
         out[s.name] = s
     return out
+
+
+def settable(specs: Iterable[ParamSpec], names: Iterable[str]) -> tuple[ParamSpec, ...]:
+    """`specs` with the named ones settable at run time (`read_only=False`): the tunables whose new value the
+    node's core takes (subgoal_ros.params.RuntimeParams). A name no spec has is a bug."""
+    table = spec_table(specs)
+    wanted = set(names)
+    if unknown := sorted(wanted - set(table)):
+        raise ValueError(f"settable: no parameter spec named {', '.join(unknown)}")
+    return tuple(replace(s, read_only=False) if s.name in wanted else s for s in table.values())
 
 
 def defaults(specs: Iterable[ParamSpec]) -> dict[str, ParamValue]:
