@@ -54,7 +54,7 @@ OPTIONAL = {"compression", "backports", "lz4"}
 ROS_FREE_PACKAGES = ("subgoal_common", "subgoal_evaluation")
 ROS_BOUND = {
     "omni_robot_sim": {"sim_node", "conversions"},
-    "omni_robot_driver": {"driver_node", "conversions"},
+    "omni_robot_driver": {"driver_node", "conversions", "lift_relay"},
     "qr_perception": {"perception_node", "conversions", "scenes"},
     "subgoal_planner": {"nodes"},
 }

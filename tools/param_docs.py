@@ -47,16 +47,16 @@ def _range(spec: Any) -> str:
     return f"{left}{_fmt(r.lo)}, {_fmt(r.hi)}{right}"
 
 
-def _table(rows: Iterable[tuple[str, Any, str, str]]) -> list[str]:
-    out = ["| name | default | range | meaning |", "|---|---|---|---|"]
-    for name, default, rng, doc in rows:
-        out.append(f"| `{name}` | {_fmt(default)} | {rng} | {doc} |")
+def _table(rows: Iterable[tuple[str, Any, str, str, bool]]) -> list[str]:
+    out = ["| name | default | range | run time | meaning |", "|---|---|---|---|---|"]
+    for name, default, rng, doc, settable in rows:
+        out.append(f"| `{name}` | {_fmt(default)} | {rng} | {'settable' if settable else ''} | {doc} |")
     return out
 
 
-def _spec_rows(specs: Iterable[Any]) -> list[tuple[str, Any, str, str]]:
-    """Rows of a `subgoal_common.params.ParamSpec` table."""
-    return [(spec.name, spec.default, _range(spec), spec.description) for spec in specs]
+def _spec_rows(specs: Iterable[Any]) -> list[tuple[str, Any, str, str, bool]]:
+    """Rows of a `subgoal_common.params.ParamSpec` table (settable: not read-only, changes at run time)."""
+    return [(spec.name, spec.default, _range(spec), spec.description, not spec.read_only) for spec in specs]
 
 
 def generate() -> str:
@@ -77,12 +77,12 @@ def generate() -> str:
     for name, value in sim_defaults.items():
         if isinstance(value, float) and not math.isfinite(value):
             raise SystemExit(f"param_docs: sim default {name} = {value!r} is not finite")
-    sections: list[tuple[str, list[tuple[str, Any, str, str]]]] = [
+    sections: list[tuple[str, list[tuple[str, Any, str, str, bool]]]] = [
         ("sim (omni_robot_sim)", _spec_rows(SIM_SPECS)),
         ("driver (omni_robot_driver)", _spec_rows(DRIVER_SPECS)),
         ("perception (qr_perception)", _spec_rows(PERCEPTION_SPECS)),
         ("explorer (subgoal_planner)", _spec_rows(EXPLORER_SPECS)),
-        ("executive (subgoal_planner)", [(n, v, "", EXECUTIVE_DOCS[n]) for n, v in EXECUTIVE_DEFAULTS.items()]),
+        ("executive (subgoal_planner)", [(n, v, "", EXECUTIVE_DOCS[n], False) for n, v in EXECUTIVE_DEFAULTS.items()]),
     ]
     lines = [BEGIN, ""]
     for title, rows in sections:
