@@ -14,6 +14,7 @@ setup(
         (f"share/{PACKAGE}", ["package.xml"]),
     ],
     install_requires=["setuptools"],
+    extras_require={"test": ["pytest"]},  # colcon test runs the package's tests with pytest
     zip_safe=False,
     maintainer="Subgoal team",
     maintainer_email="dev@example.com",

@@ -16,6 +16,7 @@ setup(
         (f"share/{PACKAGE}/scenarios", glob(f"{PACKAGE}/scenarios/*.yaml")),
     ],
     install_requires=["setuptools"],
+    extras_require={"test": ["pytest"]},  # colcon test runs the package's tests with pytest
     zip_safe=False,
     maintainer="Subgoal team",
     maintainer_email="dev@example.com",

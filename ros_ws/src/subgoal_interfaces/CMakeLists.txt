@@ -32,6 +32,12 @@ rosidl_generate_interfaces(${PROJECT_NAME}
 subgoal_fix_wheel_include_dirs(builtin_interfaces std_msgs geometry_msgs action_msgs
   unique_identifier_msgs service_msgs)
 
+# colcon test: the interface tests with pytest (test/test_interfaces.py; the repository's conftest loads the build)
+if(BUILD_TESTING)
+  find_package(ament_cmake_pytest REQUIRED)
+  ament_add_pytest_test(test_interfaces test/test_interfaces.py TIMEOUT 300)
+endif()
+
 install(FILES cmake/wheel_include_dirs.cmake DESTINATION share/${PROJECT_NAME}/cmake)
 ament_export_dependencies(rosidl_default_runtime)
 ament_package()
