@@ -18,7 +18,7 @@ RTF ?= 4
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 export PATH := $(VENV)/bin:$(PATH)
 
-.PHONY: setup python-version venv build demo test unit experiment clean
+.PHONY: setup python-version venv build demo test unit experiment image test-image clean
 
 setup: python-version venv build
 
@@ -62,6 +62,16 @@ test: setup
 
 unit: setup
 	SUBGOAL_NO_DDS=1 $(PY) -m pytest -m "unit and not slow" -q
+
+# the product's OCI image `subgoal` (docker build where a daemon answers, else buildah on a debootstrap
+# base; docker/image.sh, docs/ros.md); no venv needed
+image:
+	docker/image.sh
+
+# builds the image, runs subgoal-demo on field3 in it and checks SUCCESS in its summary (not in `make
+# test`: a cold build takes ~10 min; docs/testing.md)
+test-image: image
+	docker/test_image.sh
 
 clean:
 	rm -rf ros_ws/build ros_ws/install ros_ws/log

@@ -1,52 +1,67 @@
-# The product on the official ROS 2 Jazzy image (Ubuntu 24.04, Python 3.12), any scenario:
-#   docker build -f docker/Dockerfile -t subgoal .                      (from the repository root)
-#   docker run --rm -it subgoal                                          (subgoal-demo on field3)
-#   docker run --rm -it subgoal subgoal-demo --scenario paper3 --real-time-factor 4
-#   docker run --rm -it -p 127.0.0.1:8765:8765 subgoal subgoal-demo --foxglove 8765 --foxglove-host 0.0.0.0
-#   docker run --rm -it subgoal ros2 launch subgoal_bringup experiment.launch.py scenario:=paper3
-#   docker run --rm -it -v "$PWD/runs:/subgoal/runs" -v subgoal-libraries:/subgoal/libraries subgoal
-# (runs/ and the libraries built on first use kept outside the container; docs/ros.md).
-# Dependencies come from the package.xml files through `rosdep install --from-paths src`; the keys
-# rosdistro does not have are in ros_ws/rosdep.yaml (pip).
-#
-# pybullet: 3.2.7 publishes wheels only up to Python 3.11, and this base is Python 3.12, so pip builds
-# it from its source distribution (C++; build-essential, ~7 min on 2 cores, once per image). It is
-# installed pinned before rosdep runs, so rosdep's python3-pybullet-pip key finds it installed; numpy
-# (apt) comes first, or pybullet builds without numpy support and its camera images come back as lists.
-# numba: Ubuntu 24.04 has no python3-numba, so our key python3-numba-pip (ros_ws/rosdep.yaml) takes it
-# from PyPI (numba accepts noble's numpy 1.26).
-# docker/check_base.sh runs these base steps on an Ubuntu 24.04 root made by debootstrap, without
-# Docker (docs/ros.md says what it showed).
-FROM ros:jazzy-ros-base
+# The product in an OCI image: Python 3.11 on Debian 12 bookworm, the pinned and hashed
+# requirements.txt in a venv (ROS 2 Jazzy from PyPI wheels, as `make setup` does), the colcon build of
+# ros_ws, `subgoal-demo` as the entrypoint. Built by `make image` (docker/image.sh), run by
+# `make test-image` (docker/test_image.sh); docs/ros.md "Container image".
+#   make image                                               (docker build, else buildah bud)
+#   docker run --rm -it -p 127.0.0.1:8765:8765 -v subgoal-runs:/subgoal/runs \
+#       -v subgoal-libraries:/subgoal/libraries subgoal --foxglove --foxglove-host 0.0.0.0
+# BASE: python:3.11-slim-bookworm from a registry; where none is reachable, docker/make_base.sh makes
+# the equivalent (debootstrap bookworm minbase + python3, python3-venv) as localhost/subgoal-base:bookworm.
+# Build stage and final stage: pip's and colcon's build files stay in the first; the final image has the
+# venv, the installed workspace and what subgoal-demo reads from the repository (tools/, config/).
+ARG BASE=python:3.11-slim-bookworm
 
-SHELL ["/bin/bash", "-c"]
-ENV DEBIAN_FRONTEND=noninteractive \
-    ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST \
-    PIP_BREAK_SYSTEM_PACKAGES=1 \
-    PIP_NO_CACHE_DIR=1
-
-RUN apt-get update && apt-get install -y --no-install-recommends build-essential python3-dev python3-pip python3-numpy \
-    && rm -rf /var/lib/apt/lists/*
-
-# pybullet from its sdist (see above), the version requirements.txt pins
-RUN pip3 install pybullet==3.2.7
-
+FROM ${BASE} AS build
+ENV LANG=C.UTF-8 PIP_NO_CACHE_DIR=1 PIP_DISABLE_PIP_VERSION_CHECK=1
+COPY requirements.txt /tmp/requirements.txt
+# the secret ca_bundle (optional, never in the image): the CA bundle of a TLS-inspecting proxy on the way to PyPI
+RUN --mount=type=secret,id=ca_bundle \
+    if [ -s /run/secrets/ca_bundle ]; then export PIP_CERT=/run/secrets/ca_bundle; fi \
+    && python3 -c 'import sys; sys.exit(0 if sys.version_info[:2] == (3, 11) else "Python 3.11 is required, the base has " + sys.version)' \
+    && python3 -m venv /opt/venv \
+    && /opt/venv/bin/pip install -q --require-hashes -r /tmp/requirements.txt
 WORKDIR /subgoal
-# subgoal-demo finds its repository by tools/ros_domain.py next to ros_ws/ (SUBGOAL_REPO says where)
-COPY ros_ws/rosdep.yaml ros_ws/rosdep.yaml
-RUN echo "yaml file:///subgoal/ros_ws/rosdep.yaml" > /etc/ros/rosdep/sources.list.d/50-subgoal.list \
-    && rosdep update --rosdistro jazzy
 COPY ros_ws/src ros_ws/src
-RUN apt-get update \
-    && rosdep install --from-paths ros_ws/src --ignore-src -y --rosdistro jazzy \
-    && rm -rf /var/lib/apt/lists/*
-COPY tools/ros_domain.py tools/with_domain.py tools/
+RUN cd ros_ws && VIRTUAL_ENV=/opt/venv PATH=/opt/venv/bin:$PATH \
+    colcon --log-base /tmp/colcon-log build --build-base /tmp/colcon-build --event-handlers console_cohesion- summary+
+COPY tools/ros_domain.py tools/with_domain.py tools/venv_wrappers.py tools/
 COPY config config
-RUN source /opt/ros/jazzy/setup.bash && cd ros_ws && colcon build --event-handlers console_cohesion+ \
-    && echo 'source /opt/ros/jazzy/setup.bash && source /subgoal/ros_ws/install/setup.bash' >> /root/.bashrc
+# a wrapper in /opt/venv/bin for every executable, as make setup makes them in .venv/bin
+RUN /opt/venv/bin/python tools/venv_wrappers.py --workspace ros_ws --venv /opt/venv
+# out of the final image: what only the build, the tests and the static checks need (colcon, pytest,
+# mypy, ruff, pip-tools and what only they require; docker/prune_venv.py), the ROS wheels' C/C++
+# headers (include/); identical files (the ROS wheels' copies of one library) become hard links
+COPY requirements.in docker/prune_venv.py /tmp/
+RUN /opt/venv/bin/python /tmp/prune_venv.py /tmp/requirements.in >/tmp/build-only.txt \
+    && /opt/venv/bin/pip uninstall -q -y -r /tmp/build-only.txt \
+    && rm -rf /opt/venv/include \
+    && hardlink /opt/venv
 
-ENV SUBGOAL_REPO=/subgoal \
-    FASTRTPS_DEFAULT_PROFILES_FILE=/subgoal/config/fastdds_localhost.xml
-COPY docker/entrypoint.sh /entrypoint.sh
-ENTRYPOINT ["/entrypoint.sh"]
-CMD ["subgoal-demo", "--scenario", "field3"]
+FROM ${BASE}
+ENV LANG=C.UTF-8
+COPY --from=build /opt/venv /opt/venv
+COPY --from=build /subgoal /subgoal
+COPY docker/entrypoint.sh /usr/local/bin/subgoal-entrypoint
+# the non-root user the product runs as; runs/ and libraries/ are its (volumes: a named volume starts
+# with this ownership, a bind-mounted directory must be writable by uid 1000)
+RUN useradd --uid 1000 --user-group --create-home --shell /bin/bash subgoal \
+    && mkdir -p /subgoal/runs /subgoal/libraries \
+    && chown subgoal:subgoal /subgoal/runs /subgoal/libraries
+# DDS on loopback only (the profile allows UDP on 127.0.0.1 and shared memory); numba's cache in the
+# user's home, since the installed packages are root's
+ENV PATH=/opt/venv/bin:$PATH \
+    VIRTUAL_ENV=/opt/venv \
+    SUBGOAL_REPO=/subgoal \
+    ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST \
+    FASTRTPS_DEFAULT_PROFILES_FILE=/subgoal/config/fastdds_localhost.xml \
+    FASTDDS_DEFAULT_PROFILES_FILE=/subgoal/config/fastdds_localhost.xml \
+    NUMBA_CACHE_DIR=/home/subgoal/.cache/numba \
+    PYTHONUNBUFFERED=1
+USER subgoal
+WORKDIR /subgoal
+VOLUME ["/subgoal/runs", "/subgoal/libraries"]
+# subgoal-demo --foxglove (listening on the container's side with --foxglove-host 0.0.0.0; publish it
+# on the host's 127.0.0.1 only: -p 127.0.0.1:8765:8765)
+EXPOSE 8765
+ENTRYPOINT ["/usr/local/bin/subgoal-entrypoint"]
+CMD ["--scenario", "field3"]

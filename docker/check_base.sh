@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
-# Checks, without Docker, the Dockerfile's riskiest step on the image's own OS: debootstraps Ubuntu 24.04
-# (noble, minbase, main+universe) into DIR, and in a chroot runs the Dockerfile's non-ROS steps (apt-get
+# Checks, without Docker, the riskiest step of docker/Dockerfile.ros (the recipe for a ROS base, not
+# built here; the image built here is docker/Dockerfile) on that image's own OS: debootstraps Ubuntu 24.04
+# (noble, minbase, main+universe) into DIR, and in a chroot runs its non-ROS steps (apt-get
 # install build-essential python3-dev python3-pip python3-numpy; pip3 install pybullet==PIN from its
 # sdist with PIP_BREAK_SYSTEM_PACKAGES=1, timed), then imports pybullet (built with numpy support) and
 # drops a box on a plane in DIRECT mode. It also installs the apt packages rosdep maps our package.xml
@@ -30,8 +31,8 @@ pin() {  # the version requirements.txt pins for package $1
 }
 pybullet_pin=$(pin pybullet)
 [[ -n $pybullet_pin ]] || die "requirements.txt pins no pybullet"
-grep -q "pip3 install pybullet==$pybullet_pin\$" "$here/docker/Dockerfile" \
-    || die "docker/Dockerfile does not install pybullet==$pybullet_pin (the requirements.txt pin)"
+grep -q "pip3 install pybullet==$pybullet_pin\$" "$here/docker/Dockerfile.ros" \
+    || die "docker/Dockerfile.ros does not install pybullet==$pybullet_pin (the requirements.txt pin)"
 
 work=$(mktemp -d)
 mounted=()
@@ -85,12 +86,12 @@ for fs in proc sys dev; do
     mounted+=("$root/$fs")
 done
 
-in_root() {  # run $@ in the chroot with the Dockerfile's environment
+in_root() {  # run $@ in the chroot with Dockerfile.ros's environment
     chroot "$root" env -i PATH=/usr/local/sbin:/usr/local/bin:/usr/sbin:/usr/bin:/sbin:/bin HOME=/root \
         LANG=C.UTF-8 DEBIAN_FRONTEND=noninteractive PIP_BREAK_SYSTEM_PACKAGES=1 PIP_NO_CACHE_DIR=1 "$@"
 }
 
-# the Dockerfile's first RUN
+# Dockerfile.ros's first RUN
 in_root bash -c "apt-get update && apt-get install -y --no-install-recommends build-essential python3-dev python3-pip python3-numpy"
 # the host's local CAs, where it reaches PyPI through a TLS-inspecting proxy (not a step of the image)
 shopt -s nullglob

@@ -1,11 +1,9 @@
 #!/bin/bash
-# Source ROS 2 Jazzy and the workspace, put our command-line tools on PATH, then run the command
-# (subgoal-demo ..., subgoal-bag ..., subgoal-foxglove ..., ros2 run / ros2 launch ...).
+# The image's entrypoint: `subgoal-demo` with the arguments given (none: the image's CMD, field3).
+# A first argument that is not an option is a command run instead (subgoal-bag ..., subgoal-library
+# ..., bash): every executable of the workspace is in /opt/venv/bin, which is on PATH.
 set -e
-source /opt/ros/jazzy/setup.bash
-source /subgoal/ros_ws/install/setup.bash
-for pkg in subgoal_bringup subgoal_bag subgoal_planner; do
-    PATH="/subgoal/ros_ws/install/$pkg/lib/$pkg:$PATH"
-done
-export PATH
+if [[ $# -eq 0 || $1 == -* ]]; then
+    exec /opt/venv/bin/subgoal-demo "$@"
+fi
 exec "$@"

@@ -5,6 +5,8 @@ import ast
 import os
 from pathlib import Path
 
+from dockerfile import dockerfile_instructions
+
 ROOT = Path(__file__).resolve().parents[1]
 INSTALL = ROOT / "ros_ws" / "install"
 PACKAGES = tuple(sorted(p.name for p in (ROOT / "ros_ws" / "src").iterdir() if (p / "package.xml").is_file()))
@@ -71,26 +73,14 @@ ROS_PACKAGE_KEYS = {"rclpy", "launch", "launch_ros", "std_msgs", "geometry_msgs"
                     "visualization_msgs", "rosgraph_msgs", "std_srvs", "builtin_interfaces", "rcl_interfaces",
                     "tf2_msgs", "action_msgs", "ament_cmake", "ament_cmake_pytest", "rosidl_default_generators",
                     "rosidl_default_runtime"}
-# what ros:jazzy-ros-base has, and what an earlier step of the Dockerfile installs
+# what ros:jazzy-ros-base has, and what an earlier step of docker/Dockerfile.ros installs
 BASE_COMMANDS = {"apt-get", "rm", "rosdep", "colcon", "echo", "source", "cd", "bash"}
 
 
-def _dockerfile() -> list[str]:
-    """The Dockerfile's instructions, continuation lines joined, comments dropped."""
-    out: list[str] = []
-    pending = ""
-    for line in (ROOT / "docker" / "Dockerfile").read_text().splitlines():
-        if line.startswith("#") or not line.strip():
-            continue
-        pending += line.rstrip("\\").strip() + " "
-        if not line.endswith("\\"):
-            out.append(pending.strip())
-            pending = ""
-    return out
-
-
-def test_dockerfile_copies_what_exists_and_calls_what_it_installs() -> None:
-    instructions = _dockerfile()
+def test_ros_dockerfile_copies_what_exists_and_calls_what_it_installs() -> None:
+    """docker/Dockerfile.ros (for a ROS base; not built here, docs/ros.md) is consistent as far as
+    reading it can tell."""
+    instructions = dockerfile_instructions(ROOT / "docker" / "Dockerfile.ros")
     assert instructions[0] == "FROM ros:jazzy-ros-base"
     available = set(BASE_COMMANDS)
     copied: list[str] = []
@@ -120,13 +110,14 @@ def test_dockerfile_copies_what_exists_and_calls_what_it_installs() -> None:
         elif word == "CMD":
             cmd = ast.literal_eval(rest)
             assert cmd[0] in console_scripts("subgoal_bringup"), cmd
-    text = (ROOT / "docker" / "Dockerfile").read_text()
+    text = (ROOT / "docker" / "Dockerfile.ros").read_text()
+    assert "not built here" in text.split("FROM")[0].lower()
     assert "rosdep install --from-paths ros_ws/src" in text
     # subgoal-demo in the image: its repository layout (processes.repo_root) and the loopback profile
-    for needed in ("ros_ws/src", "tools/ros_domain.py", "config", "docker/entrypoint.sh", "ros_ws/rosdep.yaml"):
+    for needed in ("ros_ws/src", "tools/ros_domain.py", "config", "docker/entrypoint-ros.sh", "ros_ws/rosdep.yaml"):
         assert needed in copied, needed
-    assert os.access(ROOT / "docker" / "entrypoint.sh", os.X_OK)
-    entry = (ROOT / "docker" / "entrypoint.sh").read_text()
+    assert os.access(ROOT / "docker" / "entrypoint-ros.sh", os.X_OK)
+    entry = (ROOT / "docker" / "entrypoint-ros.sh").read_text()
     for pkg in ("subgoal_bringup", "subgoal_bag"):
         assert pkg in entry  # their executables on PATH
     on_path = next(line for line in entry.splitlines() if line.startswith("for pkg in ")).split(" in ")[1]
@@ -136,7 +127,7 @@ def test_dockerfile_copies_what_exists_and_calls_what_it_installs() -> None:
     for line in text.splitlines():
         if line.startswith("#   docker run"):
             words = line.split("(")[0].split()
-            args = words[words.index("subgoal") + 1:] if "subgoal" in words else []
+            args = words[words.index("subgoal-ros") + 1:] if "subgoal-ros" in words else []
             if args[:2] == ["ros2", "launch"]:
                 assert (ROOT / "ros_ws" / "src" / args[2] / "launch" / args[3]).is_file(), line
             elif args:

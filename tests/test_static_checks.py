@@ -9,7 +9,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = sorted(p for p in (ROOT / "ros_ws" / "src").iterdir() if (p / "package.xml").is_file())
-EXTRA = [ROOT / "tests", ROOT / "tools", ROOT / "benchmarks"]
+EXTRA = [ROOT / "tests", ROOT / "tools", ROOT / "benchmarks", ROOT / "docker"]
 
 
 def test_ruff() -> None:
@@ -29,7 +29,7 @@ def mypy_groups() -> list[list[Path]]:
 
 
 def test_mypy() -> None:
-    """mypy --strict (pyproject.toml) over the packages, their tests, tests/, tools/ and benchmarks/."""
+    """mypy --strict (pyproject.toml) over the packages, their tests, tests/, tools/, benchmarks/ and docker/."""
     # a conftest.py checked alone finds the packages it imports on MYPYPATH; the main run has them as targets
     # (on MYPYPATH there, subgoal_bringup's launch/ folder would shadow the launch package)
     alone = {**os.environ, "MYPYPATH": os.pathsep.join(str(p) for p in PACKAGES)}
