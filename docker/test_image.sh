@@ -26,7 +26,8 @@ name=test-image-$(date -u +%Y%m%dT%H%M%SZ)
 mkdir -p "$volumes/runs" "$volumes/libraries"
 chown 1000:1000 "$volumes/runs" "$volumes/libraries" 2>/dev/null \
     || chmod 0777 "$volumes/runs" "$volumes/libraries"
-args=(--scenario field3 --no-bag --no-progress --out "/subgoal/runs/$name" "$@")
+# a generous wall timeout: the check is SUCCESS, not speed (a run on a busy 2-core machine takes minutes)
+args=(--scenario field3 --no-bag --no-progress --timeout-s 900 --out "/subgoal/runs/$name" "$@")
 mounts=(-v "$volumes/runs:/subgoal/runs" -v "$volumes/libraries:/subgoal/libraries")
 echo "make test-image: $tool, image $image, run $volumes/runs/$name"
 start=$(date +%s)
@@ -34,9 +35,12 @@ set +e
 case $tool in
     buildah)
         ctr=$(buildah from --pull-never "$image") || die "no image $image in buildah's storage: run make image first"
+        # buildah run would put a fresh directory of the container's own over each of the image's VOLUMEs,
+        # hiding the bind mounts: the working container drops them (the image keeps them)
+        trap 'buildah rm "$ctr" >/dev/null' EXIT
+        buildah config --volume - "$ctr"
         buildah run --runtime "$(command -v runc)" --network none "${mounts[@]}" "$ctr" -- /usr/local/bin/subgoal-entrypoint "${args[@]}"
         rc=$?
-        buildah rm "$ctr" >/dev/null
         ;;
     podman | docker)
         "$tool" run --rm --network none "${mounts[@]}" "$image" "${args[@]}"
