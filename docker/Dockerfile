@@ -20,10 +20,21 @@ RUN --mount=type=secret,id=ca_bundle \
     && python3 -c 'import sys; sys.exit(0 if sys.version_info[:2] == (3, 11) else "Python 3.11 is required, the base has " + sys.version)' \
     && python3 -m venv /opt/venv \
     && /opt/venv/bin/pip install -q --require-hashes -r /tmp/requirements.txt
+# what building the interface packages (ament_cmake + rosidl: C/C++ typesupports, a Python extension)
+# needs from apt, in this stage only: CMake, a compiler, and Python's headers where the base has none
+RUN dev=; python3 -c 'import os, sys, sysconfig; sys.exit(not os.path.isfile(sysconfig.get_paths()["include"] + "/Python.h"))' \
+        || dev=python3-dev \
+    && apt-get update -q && apt-get install -y -q --no-install-recommends cmake make g++ $dev \
+    && rm -rf /var/lib/apt/lists/*
 WORKDIR /subgoal
 COPY ros_ws/src ros_ws/src
-RUN cd ros_ws && VIRTUAL_ENV=/opt/venv PATH=/opt/venv/bin:$PATH \
-    colcon --log-base /tmp/colcon-log build --build-base /tmp/colcon-build --event-handlers console_cohesion- summary+
+COPY ros_ws/fallback ros_ws/fallback
+# as make build does (the wheels' prefix for CMake and the ament index; the tf2_msgs fallback where
+# tf2_msgs does not import, as with the wheels), without --symlink-install: the install/ tree stands alone
+RUN cd ros_ws && export VIRTUAL_ENV=/opt/venv PATH=/opt/venv/bin:$PATH AMENT_PREFIX_PATH=/opt/venv CMAKE_PREFIX_PATH=/opt/venv \
+    && fallback=$(python -c 'import tf2_msgs' 2>/dev/null || echo "--paths fallback/tf2_msgs") \
+    && colcon --log-base /tmp/colcon-log build --build-base /tmp/colcon-build --base-paths src $fallback \
+        --event-handlers console_cohesion- summary+
 COPY tools/ros_domain.py tools/with_domain.py tools/venv_wrappers.py tools/
 COPY config config
 # a wrapper in /opt/venv/bin for every executable, as make setup makes them in .venv/bin

@@ -2,7 +2,7 @@
 
 The image installs requirements.txt as `make setup` does (every pin, `--require-hashes`), builds the
 workspace with colcon, and then removes, before the venv goes into the final image, the
-distributions that only the build tools (colcon), the tests (pytest, hypothesis) and the static
+distributions that only the build tools (colcon, ament_cmake), the tests (pytest, hypothesis) and the static
 checks (mypy, ruff, pip-tools) need: the dependency closure of those roots in requirements.in
 minus the closure of every other root (what the product runs on), pip and setuptools kept.
 
@@ -23,8 +23,13 @@ from packaging.requirements import Requirement
 from packaging.utils import canonicalize_name
 
 # requirements.in roots that only the build, the tests and the checks use
-BUILD_AND_CHECK_ROOTS = frozenset({"colcon-common-extensions", "pytest", "pytest-timeout", "hypothesis", "mypy",
-                                   "ruff", "types-pyyaml", "wheel", "pip-tools"})
+BUILD_AND_CHECK_ROOTS = frozenset({
+    # building the workspace: colcon, ament_cmake's modules and the test vendor packages
+    "colcon-common-extensions", "ros-jazzy-ament-cmake", "ros-jazzy-ament-cmake-include-directories",
+    "ros-jazzy-ament-cmake-gmock", "ros-jazzy-ament-cmake-gtest", "ros-jazzy-ament-cmake-pytest",
+    "ros-jazzy-ament-cmake-ros", "ros-jazzy-gmock-vendor", "ros-jazzy-gtest-vendor",
+    # the tests, the static checks and the requirements compiler
+    "pytest", "pytest-timeout", "hypothesis", "mypy", "ruff", "types-pyyaml", "wheel", "pip-tools"})
 KEPT = frozenset({"pip", "setuptools"})
 
 

@@ -53,12 +53,16 @@ def test_image_copies_what_exists_and_installs_the_hashed_requirements() -> None
                 assert (ROOT / src).exists(), src
                 copied.append(src)
     # subgoal-demo's repository layout (processes.repo_root, ros_domain.FASTDDS_PROFILE) and the wrappers
-    for needed in ("requirements.txt", "ros_ws/src", "tools/ros_domain.py", "tools/venv_wrappers.py", "config",
-                   "docker/entrypoint.sh"):
+    for needed in ("requirements.txt", "ros_ws/src", "ros_ws/fallback", "tools/ros_domain.py", "tools/venv_wrappers.py",
+                   "config", "docker/entrypoint.sh"):
         assert needed in copied, needed
     runs = " ".join(rest for word, rest in build if word == "RUN")
     assert "pip install -q --require-hashes -r /tmp/requirements.txt" in runs
-    assert "colcon --log-base /tmp/colcon-log build --build-base /tmp/colcon-build" in runs
+    # as make build: the wheels' prefix, the tf2_msgs fallback where tf2_msgs does not import
+    assert "AMENT_PREFIX_PATH=/opt/venv CMAKE_PREFIX_PATH=/opt/venv" in runs
+    assert "colcon --log-base /tmp/colcon-log build --build-base /tmp/colcon-build --base-paths src $fallback" in runs
+    assert "--paths fallback/tf2_msgs" in runs and (ROOT / "ros_ws" / "fallback" / "tf2_msgs" / "package.xml").is_file()
+    assert "apt-get install -y -q --no-install-recommends cmake make g++" in runs
     assert "tools/venv_wrappers.py --workspace ros_ws --venv /opt/venv" in runs
     # the final stage takes only the venv and the installed workspace, nothing of the build's files
     assert [rest for word, rest in final if word == "COPY" and rest.startswith("--from=")] == [
@@ -129,3 +133,19 @@ def test_documented_image_runs_publish_foxglove_on_loopback_only() -> None:
         assert spec.startswith("127.0.0.1:"), spec
     readme = (ROOT / "README.md").read_text()
     assert "make image" in readme and "-p 127.0.0.1:8765:8765" in readme
+
+
+def test_prune_keeps_what_the_product_imports_and_drops_the_tools() -> None:
+    """docker/prune_venv.py on this venv (where requirements.txt is installed, as in the image's build stage)."""
+    import sys
+
+    sys.path.insert(0, str(DOCKER))
+    import prune_venv
+
+    gone = set(prune_venv.removable(ROOT / "requirements.in"))
+    assert {"mypy", "ruff", "pytest", "hypothesis", "colcon-core", "pip-tools", "ros-jazzy-ament-cmake"} <= gone
+    kept_roots = set(prune_venv.roots(ROOT / "requirements.in")) - prune_venv.BUILD_AND_CHECK_ROOTS
+    assert not gone & kept_roots
+    assert not gone & {"pip", "setuptools", "numpy", "ros-rclpy", "pyyaml", "packaging", "typing-extensions"}
+    # every build/check root is one requirements.in pins
+    assert set(prune_venv.roots(ROOT / "requirements.in")) >= prune_venv.BUILD_AND_CHECK_ROOTS
