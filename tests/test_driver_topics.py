@@ -229,7 +229,7 @@ def test_lift_at_a_holding_pose_carry_1_m_and_lower_moves_the_object(launch: Any
 
 
 def test_localised_pose_stays_within_3_cm_over_10_m_while_odometry_drifts(launch: Any, probe: Any) -> None:
-    rig = Rig(launch, probe)
+    rig = Rig(launch, probe, pose_rate=0.0)  # /robot_pose at every odometry stamp, as /sim/robot_pose
     tour = [(2.3, 0.4, 0.0), (2.4, 2.45, math.pi / 2), (0.4, 2.5, math.pi), (0.4, 0.45, -math.pi / 2),
             (2.3, 0.4, 0.0), (2.4, 2.45, math.pi / 2)]
     travelled = 0.0

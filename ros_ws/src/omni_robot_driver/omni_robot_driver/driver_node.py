@@ -6,7 +6,8 @@ Topics and services (docs/interfaces.md):
   `/map` OccupancyGrid (latched), `/objects` MarkerArray (latched, from perception);
 - out: `/cmd_vel` TwistStamped (base_link, reliable, `control_rate` Hz sim time while a goal is
   active, then a few zero commands), `/driver/status` String JSON (latched), `/driver/path` Path
-  (latched), `/robot_pose` PoseStamped (map, reliable, one per odometry message, stamped with it);
+  (latched), `/robot_pose` PoseStamped (map, reliable, on odometry messages at most `pose_rate` Hz
+  sim, stamped with the odometry's stamp);
 - services: `/driver/cancel` Trigger, `/driver/lift` SetBool (passed to the simulator's `/lift`
   without blocking the executor; the answer is the simulator's).
 
@@ -49,6 +50,7 @@ from .lift_relay import LiftRelay
 from .localization import ScanOutcome, ScanUpdate
 from .params import SPECS, DriverParams, parse_params
 from .planning import build_world
+from .rates import StampRate
 from .retune import retune
 
 HOUSEKEEPING_PERIOD = 0.05  # s wall
@@ -84,6 +86,7 @@ class DriverNode(Node):
         self._failed_key: tuple[object, ...] | None = None
         self._report_wall = time.monotonic()
         self._state_wall = time.monotonic()
+        self._pose_rate = StampRate(self.params.pose_rate)
 
         self._pub_cmd = self.create_publisher(TwistStamped, "/cmd_vel", RELIABLE)
         self._pub_status = self.create_publisher(String, "/driver/status", LATCHED)
@@ -184,7 +187,7 @@ class DriverNode(Node):
             self._warn(exc.kind, str(exc))
             return
         pose, update = self.core.on_odom(stamp, odom, twist)
-        if pose is not None:
+        if pose is not None and self._pose_rate.due(stamp):
             self._pub_pose.publish(conv.pose_msg(pose, stamp))
         if update is not None:
             self._check_scan(update)

@@ -57,6 +57,8 @@ _SPECS: tuple[ParamSpec, ...] = (
     ParamSpec('unknown_path_margin', 0.01,
               'm; with unknown_ahead, unexplained returns this close to the footprint somewhere on the rest of the '
               'path are in the way', Range(0.0, 0.5)),
+    ParamSpec('pose_rate', 20.0, 'Hz (sim), /robot_pose at most this often (on odometry stamps); 0: one per '
+              'odometry message', Range(0.0, 1000.0)),
     ParamSpec('status_rate', 2.0, 'Hz (sim), progress updates of an active goal on /driver/status', Range(0.1, 100.0)),
     ParamSpec('lift_timeout', 5.0,
               "s (wall), how long /driver/lift waits for the simulator's /lift", Range(0.1, 120.0)),
@@ -122,6 +124,7 @@ class DriverParams:
     unknown_obstacle_keep: float
     unknown_ahead: bool
     unknown_path_margin: float
+    pose_rate: float
     status_rate: float
     lift_timeout: float
     scan_sigma: float

@@ -30,7 +30,10 @@ class SimConfig:
     # time
     physics_dt: float = 0.01
     real_time_factor: float = 0.0
-    clock_rate: float = 100.0
+    # /clock at the driver's control rate: every node on sim time wakes for each /clock message (at
+    # 100 Hz, 400 wake-ups a wall second per node at 4x, most of an idle node's CPU); the nodes' sim-time
+    # timers (20, 10, 5, 4, 2 Hz) all fall on 50 ms ticks
+    clock_rate: float = 20.0
     scan_rate: float = 10.0
     camera_rate: float = 5.0
     odom_rate: float = 50.0

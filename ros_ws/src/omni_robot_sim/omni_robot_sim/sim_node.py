@@ -1,20 +1,22 @@
 """The simulator node `sim`: steps a SimWorld in simulated time and speaks the docs/interfaces.md topics.
 
-Time: the node is the clock source. It advances the world in fixed physics steps
-(`physics_dt`, default 10 ms) and publishes `/clock` (`clock_rate`, default every step), so the
-rest of the graph runs with use_sim_time. Sensors are published when their period has elapsed
-in sim time, stamped with the sim time of the measurement. `real_time_factor` throttles: 0 runs
-as fast as the machine allows (the default; ~7-12x real time with the camera on this 2-core
-machine), R > 0 keeps sim time at R x wall time when the machine can (it never bursts to catch
-up a backlog). The loop is a steady-clock timer that runs up to `MAX_STEPS_PER_CALL` physics
-steps per call and returns, so commands and service calls are handled at most 50 ms of sim
-time late. A controller on /clock sees its commands arrive late in sim time by its own wall
+Time: the node is the clock source. It advances the world in fixed physics steps (`physics_dt`,
+default 10 ms) and publishes `/clock` (`clock_rate`, default 20 Hz: every node on sim time wakes
+for each one), so the rest of the graph runs with use_sim_time. Sensors are published when their
+period has elapsed in sim time, stamped with the sim time of the measurement. `real_time_factor`
+throttles: 0 runs as fast as the machine allows (the default; ~7-12x real time with the camera on
+this 2-core machine), R > 0 keeps sim time at R x wall time when the machine can (it never bursts
+to catch up a backlog). The loop is a steady-clock timer (`timing.py`: every 1 ms unthrottled,
+every two physics steps' worth of wall time throttled) that runs up to `MAX_STEPS_PER_CALL`
+physics steps per call and returns, so commands and service calls are handled at most 50 ms of
+sim time late. A controller on /clock sees its commands arrive late in sim time by its own wall
 latency times the factor: measured with a 20 Hz sim-time controller, ~45 ms at 5x and ~95 ms
 at ~10x (max 250 ms), never near the 0.5 s watchdog; the status line logged every 10 s wall
 reports these lags and the watchdog stops, so a run can be throttled when a controller lags.
 
 The camera is rendered only while /camera/image_raw has a subscriber (rendering is the largest
-cost), and an unchanged view reuses the previous, identical render.
+cost), and an unchanged view reuses the previous, identical render. `/sim/odometer` (latched) is
+sent only when its value changed.
 
 Parameters: one per field of `config.SimConfig` (same name and default, any numeric type for a
 float); invalid values end the node at start-up with one error line and exit code 2.
@@ -46,6 +48,7 @@ from visualization_msgs.msg import MarkerArray
 
 from . import conversions as conv
 from .config import SPECS, SimConfig
+from .timing import MAX_BACKLOG_WALL, MAX_CALL_WALL, MAX_STEPS_PER_CALL, Every, loop_period
 from .world import SimWorld
 
 # ground truth for evaluation: a deep history so a recorder or evaluator that stalls briefly loses nothing
@@ -55,30 +58,10 @@ GROUND_TRUTH = QoSProfile(
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.VOLATILE,
 )
-LOOP_PERIOD = 0.001  # s wall; the timer is always due when the sim runs unthrottled
-MAX_STEPS_PER_CALL = 5  # physics steps per loop call: bounds the sim-time latency of commands (50 ms)
-MAX_CALL_WALL = 0.004  # s; an unthrottled call returns after this much wall time anyway
-MAX_BACKLOG_WALL = 0.1  # s; a throttled sim further behind than this re-anchors instead of bursting
 OBJECTS_PERIOD_NS = 100_000_000  # ground-truth objects re-published at most at 10 Hz sim while moving
 STATUS_PERIOD_WALL = 10.0  # s between status log lines
 LAG_STAT_LIMIT_NS = 60_000_000_000  # stamps further than this from sim time are not sim-time stamps
 WARN_PERIOD_WALL = 2.0  # s between two warnings about the same kind of bad input
-
-
-class _Every:
-    """A sim-time schedule: due at t0, t0 + period, ... (skipping missed slots, never bursting)."""
-
-    def __init__(self, rate_hz: float) -> None:
-        self.period_ns = max(1, round(1e9 / rate_hz))
-        self.next_ns = 0
-
-    def due(self, now_ns: int) -> bool:
-        if now_ns < self.next_ns:
-            return False
-        self.next_ns += self.period_ns
-        if self.next_ns <= now_ns:
-            self.next_ns = now_ns + self.period_ns
-        return True
 
 
 class SimNode(Node):
@@ -104,7 +87,7 @@ class SimNode(Node):
         self._lag_max_ns = self._lag_sum_ns = self._lag_count = 0
         self._make_interfaces()
         self._sched = {
-            name: _Every(getattr(self.cfg, f"{name}_rate"))
+            name: Every(getattr(self.cfg, f"{name}_rate"))
             for name in ("clock", "scan", "camera", "odom", "ground_truth")
         }
         self._objects_dirty = False
@@ -116,7 +99,8 @@ class SimNode(Node):
         self._renders = 0
         self._publish_static()
         self._tick_publish()
-        self._timer = self.create_timer(LOOP_PERIOD, self._loop, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._timer = self.create_timer(loop_period(self.cfg), self._loop, clock=steady)
         self.get_logger().info(
             f"scenario {scenario.name} ({scenario.source}), {len(scenario.objects)} objects, physics_dt "
             f"{self.cfg.physics_dt:g} s, real_time_factor {self.cfg.real_time_factor:g} (0 = unthrottled), "
@@ -159,6 +143,7 @@ class SimNode(Node):
         # a run from the last message alone, whatever samples of /sim/robot_pose a subscriber missed
         self._pub_odometer = self.create_publisher(Float64, "/sim/odometer", LATCHED)
         self._odometer_msg = Float64()
+        self._odometer_sent = False
         self.create_subscription(TwistStamped, "/cmd_vel", self._on_cmd, RELIABLE)
         self.create_service(SetBool, "/lift", self._on_lift)
 
@@ -246,8 +231,11 @@ class SimNode(Node):
         if self._sched["ground_truth"].due(now):
             conv.fill_pose_stamped(self._robot_msg, w.robot_pose, now)
             self._pub_robot.publish(self._robot_msg)
-            self._odometer_msg.data = float(w.travelled)
-            self._pub_odometer.publish(self._odometer_msg)
+            if float(w.travelled) != self._odometer_msg.data or not self._odometer_sent:
+                # latched: while the base stands still the last value stays true, nothing to send
+                self._odometer_msg.data = float(w.travelled)
+                self._pub_odometer.publish(self._odometer_msg)
+                self._odometer_sent = True
         if self._sched["scan"].due(now):
             scan = w.scan()
             self._pub_scan.publish(

@@ -31,6 +31,7 @@ def test_defaults_are_valid_and_match_the_shared_constants() -> None:
     assert (cfg.image_width, cfg.image_height) == (640, 480)
     assert math.degrees(cfg.camera_hfov) == pytest.approx(60.0)
     assert (cfg.scan_rate, cfg.camera_rate, cfg.odom_rate, cfg.cmd_timeout) == (10.0, 5.0, 50.0, 0.5)
+    assert (cfg.clock_rate, cfg.ground_truth_rate) == (20.0, 50.0)
     assert list(config_defaults()) == [f.name for f in fields(SimConfig)]
 
 
@@ -147,3 +148,12 @@ def test_ground_truth_markers() -> None:
     assert 2 * math.atan2(a.pose.orientation.z, a.pose.orientation.w) == pytest.approx(0.5)
     assert (a.scale.x, a.scale.y, a.scale.z) == pytest.approx((0.4, 0.3, 0.25))
     assert len({m.id for m in msg.markers}) == 2
+
+
+def test_the_loop_timer_wakes_for_about_two_physics_steps_when_throttled() -> None:
+    from omni_robot_sim.timing import LOOP_PERIOD, loop_period
+
+    assert loop_period(SimConfig(real_time_factor=0.0)) == LOOP_PERIOD  # unthrottled: always due
+    assert loop_period(SimConfig(real_time_factor=4.0)) == pytest.approx(0.005)  # 2 x 10 ms / 4
+    assert loop_period(SimConfig(real_time_factor=1.0)) == pytest.approx(0.02)
+    assert loop_period(SimConfig(real_time_factor=100.0)) == LOOP_PERIOD
