@@ -13,7 +13,7 @@ message classes and runs in the recorder's writer thread (``writer.ThreadedBagWr
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from enum import StrEnum
 from typing import Any
 
@@ -24,6 +24,9 @@ from rosbags.typesys import Stores, get_typestore
 IMAGE_TYPE = "sensor_msgs/msg/Image"
 COMPRESSED_TYPE = "sensor_msgs/msg/CompressedImage"
 MAX_SIDE = 16384
+# `header.stamp` (int32 sec, uint32 nanosec) in a serialized Image or CompressedImage: after the
+# 4-byte CDR encapsulation header, first field of both
+STAMP_START, STAMP_END = 4, 12
 
 # encoding -> (channels, bytes per channel)
 _ENCODINGS = {"rgb8": (3, 1), "bgr8": (3, 1), "rgba8": (4, 1), "bgra8": (4, 1), "mono8": (1, 1),
@@ -90,6 +93,12 @@ class ImageCompressor:
     against 17 ms and 26.1 KB on the loaded 2-core machine), and the recorder shares the cores
     with the simulator."""
 
+    _last: list[bytes] = field(default_factory=list, compare=False, repr=False)
+    """[input, output] of the last frame encoded: a frame whose bytes after the stamp are the same
+    (a robot standing still sees the same picture; the simulator sends it again) is not decoded
+    nor encoded again: its output is the last one with the new stamp, byte for byte what encoding
+    it would give."""
+
     def __post_init__(self) -> None:
         if self.fmt is ImageFormat.NONE:
             raise ValueError("ImageCompressor needs png or jpeg")
@@ -99,10 +108,16 @@ class ImageCompressor:
             raise ValueError(f"png level {self.png_level} not in 0..9")
 
     def __call__(self, data: bytes) -> bytes:
+        data = bytes(data)
+        if self._last and _same_but_stamp(data, self._last[0]):
+            out = self._last[1]
+            return out[:STAMP_START] + data[STAMP_START:STAMP_END] + out[STAMP_END:]
         try:
-            return self._compress(data)
+            out = self._compress(data)
         except cv2.error as exc:  # OpenCV's own exception type: a frame it cannot convert
             raise ValueError(f"OpenCV: {' '.join(str(exc).split())[:200]}") from None
+        self._last[:] = [data, out]
+        return out
 
     def _compress(self, data: bytes) -> bytes:
         store = _store()
@@ -131,6 +146,15 @@ class ImageCompressor:
             data=np.asarray(buf, dtype=np.uint8).reshape(-1),
         )
         return bytes(store.serialize_cdr(out, COMPRESSED_TYPE))
+
+
+def _same_but_stamp(a: bytes, b: bytes) -> bool:
+    """Two serialized messages that differ at most in their header stamp (CDR: the 4-byte
+    encapsulation, then `header.stamp`, then everything else)."""
+    if len(a) != len(b) or len(a) < STAMP_END:
+        return False
+    va, vb = memoryview(a), memoryview(b)
+    return va[:STAMP_START] == vb[:STAMP_START] and va[STAMP_END:] == vb[STAMP_END:]
 
 
 def decode_compressed(fmt: str, data: bytes | np.ndarray[Any, Any]) -> np.ndarray[Any, Any]:

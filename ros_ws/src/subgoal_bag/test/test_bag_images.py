@@ -41,6 +41,23 @@ def test_png_is_lossless_and_keeps_the_header(encoding: str) -> None:
     assert back.dtype == pixels.dtype and np.array_equal(back, pixels)
 
 
+def test_a_frame_seen_again_is_not_encoded_again_and_comes_out_as_encoding_would_give_it() -> None:
+    compress = ImageCompressor(ImageFormat.PNG)
+    first, _ = frame("rgb8")
+    other, _ = frame("rgb8", seed=1)
+    out1 = compress(serialize_message(first))
+    first.header.stamp.sec, first.header.stamp.nanosec = 13, 999  # the same picture, a later stamp
+    again = serialize_message(first)
+    cached = compress(again)
+    assert cached == ImageCompressor(ImageFormat.PNG)(again)  # byte for byte a fresh encoding
+    assert cached != out1
+    out = deserialize_message(cached, CompressedImage)
+    assert (out.header.stamp.sec, out.header.stamp.nanosec) == (13, 999)
+    assert compress(serialize_message(other)) == ImageCompressor(ImageFormat.PNG)(serialize_message(other))
+    first.header.frame_id = "other_camera"  # anything but the stamp differs: encoded again
+    assert deserialize_message(compress(serialize_message(first)), CompressedImage).header.frame_id == "other_camera"
+
+
 def test_jpeg_is_close_and_smaller_than_png_on_a_smooth_frame() -> None:
     msg, _ = frame("rgb8", 320, 240)
     yy, xx = np.mgrid[0:240, 0:320]
