@@ -9,7 +9,9 @@ Topics and services (docs/interfaces.md):
   (latched), `/robot_pose` PoseStamped (map, reliable, on odometry messages at most `pose_rate` Hz
   sim, stamped with the odometry's stamp);
 - services: `/driver/cancel` Trigger, `/driver/lift` SetBool (passed to the simulator's `/lift`
-  without blocking the executor; the answer is the simulator's).
+  without blocking the executor; the answer is the simulator's);
+- restart state: `/driver/map_odom` TransformStamped and `/driver/goal` Path (latched, kept by the
+  executive), read back by a restarted driver with the simulator's `scenario` (`restart`).
 
 The behaviour lives in `omni_robot_driver.core.DriverCore` (no ROS); this node converts messages
 (`driver_conversions`) and runs timers: the control tick on the node clock (sim time by default:
@@ -24,9 +26,8 @@ from __future__ import annotations
 import time
 from concurrent.futures import Future as ThreadFuture
 from concurrent.futures import ThreadPoolExecutor
-from typing import Any
 
-from geometry_msgs.msg import PoseStamped, TwistStamped
+from geometry_msgs.msg import PoseStamped, TransformStamped, TwistStamped
 from nav_msgs.msg import OccupancyGrid, Odometry, Path
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -35,7 +36,7 @@ from sensor_msgs.msg import LaserScan
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 from subgoal_common.scenario import ScenarioError, load_scenario
-from subgoal_common.statefile import StateError, read_state, write_state
+from subgoal_common.statefile import StateError
 from subgoal_common.world import World
 from subgoal_ros.errors import InputError
 from subgoal_ros.node import run_node
@@ -44,6 +45,7 @@ from subgoal_ros.qos import LATCHED, RELIABLE, SENSOR
 from visualization_msgs.msg import MarkerArray
 
 from . import conversions as conv
+from . import restart as restart_state
 from .core import CoreConfig, DriverCore, Output, WorldRequest
 from .goals import GoalState, stamp_text
 from .lift_relay import LiftRelay
@@ -67,18 +69,21 @@ class DriverNode(Node):
         if "use_sim_time" not in self._parameter_overrides:
             self.set_parameters([Parameter("use_sim_time", Parameter.Type.BOOL, True)])
         self.params = self._read_params()
+        # a restart: the state file, else the graph; the scenario from the simulator unless given
+        scenario_name, restart, origin = restart_state.initial_state(
+            self.params, "scenario" in self._parameter_overrides, self.get_logger())
         try:
-            scenario = load_scenario(self.params.scenario)
+            scenario = load_scenario(scenario_name)
         except ScenarioError as exc:
             raise InputError(f"parameter scenario: {exc}", "parameter") from None
         radius = self.params.robot_radius or scenario.robot_radius
         start = self.params.initial_pose or scenario.robot_start
-        restart = self._read_state()
         if restart is not None:
-            start = DriverCore.restarted_pose(restart)  # validated by _read_state
+            start = DriverCore.restarted_pose(restart)  # validated by read_file_state / state_from_graph
+            self.get_logger().info(f"restarting {origin}: map->odom ({start[0]:.3f}, {start[1]:.3f}, "
+                                   f"{start[2]:.3f})")
         self.core = DriverCore(CoreConfig.from_params(self.params, radius, start))
         self._runtime = RuntimeParams(self, SPECS, self._declared, parse_params, self._retune)
-        self._saved: str | None = None
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._warned: dict[str, float] = {}
         self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="driver_world")
@@ -92,6 +97,9 @@ class DriverNode(Node):
         self._pub_status = self.create_publisher(String, "/driver/status", LATCHED)
         self._pub_path = self.create_publisher(Path, "/driver/path", LATCHED)
         self._pub_pose = self.create_publisher(PoseStamped, "/robot_pose", RELIABLE)
+        self._state = restart_state.StateOutputs(
+            self.params.state_file, self.create_publisher(TransformStamped, restart_state.MAP_ODOM_TOPIC, LATCHED),
+            self.create_publisher(Path, restart_state.GOAL_TOPIC, LATCHED))
         self.create_subscription(Odometry, "/odom", self._on_odom, SENSOR)
         self.create_subscription(LaserScan, "/scan", self._on_scan, SENSOR)
         self.create_subscription(OccupancyGrid, "/map", self._on_map, LATCHED)
@@ -122,31 +130,9 @@ class DriverNode(Node):
         self.params = params
         retune(self.core, params)
 
-    def _read_state(self) -> dict[str, Any] | None:
-        """The state a killed driver left in `state_file` (None: a first start, or an unusable file)."""
-        if not self.params.state_file:
-            return None
-        try:
-            state = read_state(self.params.state_file, "driver")
-            if state is not None:
-                DriverCore.restarted_pose(state)
-        except StateError as exc:
-            self.get_logger().warning(f"starting afresh: {exc}")
-            return None
-        if state is not None:
-            self.get_logger().info(f"restarting from {self.params.state_file}")
-        return state
-
     def _save_state(self) -> None:
-        """Write the core's snapshot to `state_file` when it changed (map->odom to 1 mm / 1 mrad)."""
-        if not self.params.state_file:
-            return
-        snap = self.core.snapshot()
-        snap["map_odom"] = [round(v, 3) for v in snap["map_odom"]]
-        text = repr(snap)
-        if text != self._saved:
-            write_state(self.params.state_file, "driver", snap)
-            self._saved = text
+        """The restart state out (state file, /driver/map_odom, /driver/goal) where it changed."""
+        self._state.update(self.core, self._now_ns())
 
     def _now_ns(self) -> int:
         return int(self.get_clock().now().nanoseconds)

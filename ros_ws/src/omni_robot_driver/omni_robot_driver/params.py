@@ -19,7 +19,8 @@ from subgoal_common.params import Kind, ParamSpec, Range, settable
 from subgoal_common.params import validate as check_all
 
 _SPECS: tuple[ParamSpec, ...] = (
-    ParamSpec('scenario', 'field3', 'scenario name or YAML path: robot radius and start pose (nothing else is read)'),
+    ParamSpec('scenario', 'field3', "scenario name or YAML path: robot radius and start pose (nothing else is read); "
+              "not given: the simulator's"),
     ParamSpec("initial_pose", (), "[x, y, theta] of the robot in map at odom (0, 0, 0); empty: the scenario's start",
               kind=Kind.FLOATS, length=(0, 3)),
     ParamSpec('robot_radius', 0.0, "m; 0: the scenario's robot radius", Range(0.0, 5.0)),
@@ -76,7 +77,8 @@ _SPECS: tuple[ParamSpec, ...] = (
     ParamSpec('init_search_yaw', 0.15, 'rad, half-width of the start-up search in heading', Range(0.0, math.pi)),
     ParamSpec('warn_throttle', 2.0, 's (wall), one warning per kind of bad input per this period', Range(0.0, 3600.0)),
     # restart
-    ParamSpec("state_file", "", "JSON file keeping what a restarted driver needs (docs/restart.md); empty: none",
+    ParamSpec("state_file", "", "JSON file keeping what a restarted driver needs (docs/restart.md); "
+              "empty: none (a restart then takes it from the graph)",
               allow_empty=True),
 )
 # settable at run time (`ros2 param set /driver max_speed 0.3`): the core takes the new value at its next control

@@ -66,7 +66,7 @@ SPECS: tuple[ParamSpec, ...] = (
     ParamSpec('warn_throttle_s', 5.0, 's, one warning per reason per this period', Range(0.0, 3600.0)),
     ParamSpec('map_frame', 'map', 'frame of /robot_pose, /map and the outputs'),
     ParamSpec("state_file", "", "JSON file keeping the recognized objects for a restart (docs/restart.md); "
-              "empty: none", allow_empty=True),
+              "empty: none (a restart then takes them from the graph)", allow_empty=True),
 )
 
 

@@ -26,12 +26,14 @@ from std_msgs.msg import String
 from subgoal_common.payload import FieldBounds, Payload, PayloadError, parse_payload
 from subgoal_common.statefile import StateError, read_state, write_state
 from subgoal_ros.errors import InputError
+from subgoal_ros.graph import learn
 from subgoal_ros.node import run_node
 from subgoal_ros.params import declare_params
 from subgoal_ros.qos import LATCHED, RELIABLE, SENSOR
 from visualization_msgs.msg import MarkerArray
 
 from . import conversions as conv
+from . import restart
 from .geometry import Pose2D, face_width, object_from_face
 from .params import SPECS, Config, validate
 from .qr import QrReader, code_regions, estimate_face_pose, fuse_with_scan
@@ -87,7 +89,7 @@ class PerceptionNode(Node):
         self.stamp_order.clock_jumped(self._now())
         self._published = (-1, -1)
         self._saved_version = self.objects.version
-        self._restore()
+        self._restore(kwargs.get("context"))
 
         self.pub_candidates = self.create_publisher(PoseArray, "/perception/candidates", RELIABLE)
         self.pub_objects = self.create_publisher(MarkerArray, "/objects", LATCHED)
@@ -116,20 +118,25 @@ class PerceptionNode(Node):
     def _load_parameters(self) -> Config:
         return validate(declare_params(self, SPECS))
 
-    def _restore(self) -> None:
-        """A restart: the recognized objects back from `state_file` (docs/restart.md)."""
-        if not self.cfg.state_file:
-            return
+    def _restore(self, context: Any = None) -> None:
+        """A restart: the recognized objects back from `state_file` if one is given, else from the graph
+        (the copy of /objects the executive keeps; docs/restart.md)."""
+        origin, state = self.cfg.state_file, None
         try:
-            state = read_state(self.cfg.state_file, "perception")
+            if self.cfg.state_file:
+                state = read_state(self.cfg.state_file, "perception")
+            else:
+                kept = learn("perception", {}, restart.GRAPH_TOPICS, restart.KEEPER, context).messages.get(
+                    restart.KEPT_OBJECTS)
+                origin, state = restart.KEPT_OBJECTS, (None if kept is None else
+                                                       restart.state_from_objects(kept, self.cfg.max_weight))
             ids = [] if state is None else self.objects.restore(state)
         except StateError as exc:
             self.get_logger().warning(f"starting with no objects: {exc}")
             return
         self._saved_version = self.objects.version
         if ids:
-            self.get_logger().info(f"restarted: {len(ids)} recognized object(s) back from {self.cfg.state_file}: "
-                                   f"{', '.join(ids)}")
+            self.get_logger().info(f"restarted: {len(ids)} recognized object(s) back from {origin}: {', '.join(ids)}")
 
     def _save(self) -> None:
         """Keep the recognized objects in `state_file` after a change (before it is published)."""

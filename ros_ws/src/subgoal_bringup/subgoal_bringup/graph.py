@@ -217,3 +217,21 @@ def library_dir() -> Path:
         return repo_root() / "libraries"
     except SetupError:
         return Path.home() / ".cache" / "subgoal" / "libraries"
+
+
+def operator_commands(name: str, domain: int, root: Path, sim_params: Mapping[str, Any] | None = None) -> list[str]:
+    """What an operator types to start node `name` by hand on a running graph of `domain` (docs/restart.md):
+    the plain `ros2 run` line (a ROS install with `ros_ws/install` sourced) and the venv wrapper's (it
+    sets the loopback settings itself). Every node but the simulator takes nothing but `use_sim_time`:
+    the rest it learns from the graph. The simulator is the world: it needs its scenario (`sim_params`)."""
+    node = next(n for n in NODES if n.name == name)
+    args = ["--ros-args"]
+    if name == "sim":
+        args += [f"-p {k}:={v}" for k, v in (sim_params or {}).items()]
+    else:
+        args.append("-p use_sim_time:=true")
+    profile = root / "config" / "fastdds_localhost.xml"
+    ros_args = " ".join(args)
+    return [f"ROS_DOMAIN_ID={domain} ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST FASTRTPS_DEFAULT_PROFILES_FILE={profile} "
+            f"ros2 run {node.pkg} {node.exe} {ros_args}",
+            f"ROS_DOMAIN_ID={domain} {root / '.venv' / 'bin' / node.exe} {ros_args}"]

@@ -52,7 +52,7 @@ from subgoal_evaluation.summary import executive_finished
 from subgoal_planner.core.library import LibraryError
 
 from .graph import NODE_NAMES as GRAPH_NODES
-from .graph import NODES, GraphParams, ParamsFileError, load_params_file, node_parameters
+from .graph import NODES, GraphParams, ParamsFileError, load_params_file, node_parameters, operator_commands
 from .processes import ManagedProcess, NodeSpec, SetupError, repo_root, ros_domain_module, sourced_env, stop_processes
 
 PROG = "subgoal-demo"
@@ -368,9 +368,11 @@ def run_demo(opts: RunOptions) -> int:
             print(f"[{PROG}] Foxglove: open a Foxglove WebSocket connection to ws://{opts.foxglove_host}:"
                   f"{opts.foxglove_port} (layout: subgoal_bringup/config/foxglove_layout.json)", file=sys.stderr,
                   flush=True)
-        if opts.external:
-            print(f"[{PROG}] not starting {', '.join(opts.external)}: start them yourself with "
-                  f"ROS_DOMAIN_ID={domain} ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST", file=sys.stderr, flush=True)
+        for name in opts.external:  # the exact command an operator types (docs/restart.md)
+            sim = {"scenario": opts.scenario_param, "seed": opts.seed, "real_time_factor": opts.real_time_factor}
+            lines = operator_commands(name, domain, opts.root, sim)
+            print(f"[{PROG}] not starting {name}: start it yourself (the same after a kill) with\n    {lines[0]}\n"
+                  f"  or, with this repository's venv,\n    {lines[1]}", file=sys.stderr, flush=True)
         return _supervise(opts, specs, install, env, domain, info, Watcher, build_summary, plot_trajectory)
     finally:
         lock.close()

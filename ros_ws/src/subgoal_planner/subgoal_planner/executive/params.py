@@ -39,10 +39,12 @@ class ExecutiveParams:
 DEFAULTS: dict[str, Any] = {f.name: f.default for f in fields(ExecutiveParams)}
 # What each parameter means (docs/parameters.md is generated from this and DEFAULTS).
 PARAM_DOCS: dict[str, str] = {
-    "scenario": "scenario name or YAML path: the robot radius; the library must have been built for it (checked)",
-    "library": "subgoal library file (.npz); empty: every object straight to its goal, no intermediate goals",
+    "scenario": "scenario name or YAML path: the robot radius; the library must have been built for it "
+                "(checked); not given: the simulator's",
+    "library": "subgoal library file (.npz); empty: every object straight to its goal, no intermediate goals; "
+               "not given: the one the explorer keeps (a restart)",
     "robot_radius": "m; 0: the scenario's",
-    "seed": "seed of the executive's random choices (numpy Generator)",
+    "seed": "seed of the executive's random choices (numpy Generator); not given: the simulator's",
     "interrupt_while_carrying": "a new object interrupts a transfer: the load is set down at the next free place",
     "decision_period_s": "s (ROS time: sim time under use_sim_time), period of the decision loop",
     "goal_timeout_s": "s (ROS time) the driver has a goal (after its first status) before it is given up",

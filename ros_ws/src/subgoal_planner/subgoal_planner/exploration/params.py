@@ -21,7 +21,8 @@ SPECS: tuple[ParamSpec, ...] = (
     ParamSpec('sensing_radius', 0.8,
               'm, radius within which the laser finds reflectors', Range(0.0, 10.0, lo_open=True)),
     ParamSpec('plan_margin', 0.05, 'm, tour points are planned for sensing_radius - plan_margin', Range(0.0, 1.0)),
-    ParamSpec('robot_radius', 0.2, 'm, the disk robot (as the driver plans it)', Range(0.0, 2.0, lo_open=True)),
+    ParamSpec('robot_radius', 0.2, "m, the disk robot (as the driver plans it); not given: the simulator's scenario's",
+              Range(0.0, 2.0, lo_open=True)),
     ParamSpec('candidate_spacing', 0.1,
               'm, spacing of the standing positions tried as tour points', Range(0.0, 1.0, lo_open=True)),
     ParamSpec('cover_method', 'lattice',
@@ -58,9 +59,12 @@ SPECS: tuple[ParamSpec, ...] = (
     ParamSpec('coverage_period_s', 1.0,
               's (ROS time), at most one /exploration/coverage per period', Range(0.0, 600.0, lo_open=True)),
     ParamSpec('map_frame', 'map', 'frame of /map, /robot_pose, the candidates and the goals'),
-    ParamSpec("state_file", "", "JSON file keeping the tour's progress for a restart (docs/restart.md); empty: none",
+    ParamSpec("state_file", "", "JSON file keeping the tour's progress for a restart (docs/restart.md); "
+              "empty: none (a restart then takes it from the graph)",
               allow_empty=True),
-    ParamSpec('start_pose', None, '[x, y, theta] in map; unset: the first /robot_pose', kind=Kind.FLOATS,
+    ParamSpec('start_pose', None, '[x, y, theta] in map; unset: the one the executive keeps, else the first '
+              '/robot_pose',
+              kind=Kind.FLOATS,
               length=(2, 3)),
 )
 _START = SPECS[-1]

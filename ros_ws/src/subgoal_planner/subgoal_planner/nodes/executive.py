@@ -7,18 +7,23 @@ into /goal_pose goals, /driver/lift and /driver/cancel calls, /executive/events,
 and /executive/markers. The explorer drives only while the state is "idle".
 
 Restart: a new node rebuilds everything from the transient-local `/objects` and `/map` and the
-current `/robot_pose`; if the robot may be carrying an object it first lowers it in place.
+current `/robot_pose`; if the robot may be carrying an object it first lowers it in place. Started
+by hand, it takes the scenario and seed from the simulator and its library from the explorer's
+copy of `/executive/library`. It keeps, in turn, copies of the others' restart state
+(`/executive/keep/...`, docs/restart.md).
 """
 from __future__ import annotations
 
 import json
 import math
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from geometry_msgs.msg import Point, PoseArray, PoseStamped
+from geometry_msgs.msg import Point, PoseArray, PoseStamped, TransformStamped
 from nav_msgs.msg import OccupancyGrid
+from nav_msgs.msg import Path as PathMsg
 from rclpy.context import Context
 from rclpy.node import Node
 from std_msgs.msg import String
@@ -40,6 +45,7 @@ from subgoal_ros.conversions import (
     pose_stamped,
     stamp_sec,
 )
+from subgoal_ros.graph import SIM_NODE, Keeper, keep_topic, learn
 from subgoal_ros.node import run_node
 from subgoal_ros.params import declare_params
 from subgoal_ros.qos import EVENTS, LATCHED
@@ -52,6 +58,7 @@ from ..executive import (
     DriverLinks,
     Event,
     Executive,
+    ExecutiveParams,
     Log,
     LogLevel,
     Markers,
@@ -65,6 +72,11 @@ from ..executive import (
 )
 
 WARN_PERIOD_S = 5.0
+KEPT_LIBRARY = keep_topic("explorer", "/executive/library")
+# the others' restart state the executive keeps (subgoal_ros.graph.Keeper; docs/restart.md)
+KEPT_FOR_OTHERS: dict[str, type] = {"/objects": MarkerArray, "/driver/map_odom": TransformStamped,
+                                    "/driver/goal": PathMsg, "/exploration/start_pose": PoseStamped,
+                                    "/exploration/coverage": OccupancyGrid}
 CURRENT: Rgba = (1.0, 0.6, 0.0, 1.0)  # the current intermediate goal
 REST: Rgba = (0.5, 0.5, 1.0, 0.5)  # the rest of the series
 TEXT: Rgba = (1.0, 1.0, 1.0, 1.0)
@@ -89,7 +101,7 @@ class ExecutiveNode(Node):
         super().__init__("executive", context=context)
         if not self.has_parameter("use_sim_time"):
             self.declare_parameter("use_sim_time", False)
-        params = params_from(declare_params(self, SPECS))
+        params = self._from_graph(params_from(declare_params(self, SPECS)), context)
         try:
             scen = load_scenario(params.scenario)
             library = load_library(Path(params.library), scen) if params.library else None
@@ -111,9 +123,27 @@ class ExecutiveNode(Node):
         self.lift_client = self.create_client(SetBool, "/driver/lift")
         self.cancel_client = self.create_client(Trigger, "/driver/cancel")
         self.create_timer(params.decision_period_s, self._tick)
+        # what a node started by hand cannot keep across its own restart: copies of the others' state
+        self._keeper = Keeper(self, KEPT_FOR_OTHERS)
+        self.create_publisher(String, "/executive/library", LATCHED).publish(String(data=params.library))
         self._apply([PublishState(self.core.state_doc())])
         self.get_logger().info(
             f"executive: scenario {scen.name}, library {params.library or '(none: straight to the goals)'}")
+
+    def _from_graph(self, params: ExecutiveParams, context: Context | None) -> ExecutiveParams:
+        """Started by hand (docs/restart.md): the scenario and seed not given are the simulator's, the
+        library not given is the one the explorer keeps for the executive (its last library)."""
+        given = self._parameter_overrides
+        wanted = [n for n in ("scenario", "seed") if n not in given]
+        facts = learn("executive", {SIM_NODE: wanted} if wanted else {},
+                      {} if "library" in given else {KEPT_LIBRARY: String}, "explorer", context)
+        changes: dict[str, Any] = {n: facts.param(SIM_NODE, n) for n in wanted if facts.param(SIM_NODE, n)}
+        kept = facts.messages.get(KEPT_LIBRARY)
+        if kept is not None and kept.data:
+            changes["library"] = str(kept.data)
+        if changes:
+            self.get_logger().info("from the graph: " + ", ".join(f"{k} {v}" for k, v in sorted(changes.items())))
+        return replace(params, **changes)
 
     def now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9

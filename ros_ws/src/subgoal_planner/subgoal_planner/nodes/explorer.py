@@ -15,10 +15,10 @@ Topics (docs/interfaces.md):
        0 sensed, 100 free and not yet sensed, -1 occupied), /exploration/path (Path, latched:
        the tour's waypoints, start first and last)
 
-Start pose: the parameter `start_pose` [x, y, theta] (map frame) if set, else the first
-/robot_pose received. The tour is planned from it and the robot returns to it at the end; a
-restarted explorer should be given `start_pose` explicitly (otherwise it takes the robot's
-pose at its restart as the start) and re-covers the field from its current position.
+Start pose: the parameter `start_pose` [x, y, theta] (map frame) if set, else the state file's,
+else the one the executive keeps (`/exploration/start_pose`, latched, published once known), else
+the first /robot_pose received. The tour is planned from it and the robot returns to it at the end.
+A restarted explorer takes the sensed cells back the same way (`explorer_restart`, docs/restart.md).
 """
 from __future__ import annotations
 
@@ -26,6 +26,7 @@ import json
 import math
 import time
 from collections.abc import Callable
+from dataclasses import replace
 from typing import Any
 
 from geometry_msgs.msg import PoseArray, PoseStamped
@@ -33,9 +34,11 @@ from nav_msgs.msg import OccupancyGrid, Path
 from rclpy.node import Node
 from std_msgs.msg import String
 from subgoal_common.protocol import MilestoneTracker, parse_executive_state
+from subgoal_common.scenario import ScenarioError, load_scenario
 from subgoal_common.statefile import StateError, read_state, write_state
 from subgoal_ros import conversions as conv
 from subgoal_ros.errors import InputError
+from subgoal_ros.graph import SIM_NODE, Keeper, learn
 from subgoal_ros.node import run_node
 from subgoal_ros.params import declare_params
 from subgoal_ros.qos import EVENTS, LATCHED, RELIABLE
@@ -45,6 +48,7 @@ from ..exploration.approach import Candidate
 from ..exploration.grid import KnownObject
 from ..exploration.mission import Explorer, GoalCommand
 from ..exploration.params import SPECS, NodeConfig, validate
+from . import explorer_restart
 
 WARN_PERIOD_NS = 5_000_000_000  # one warning per kind per 5 s (ROS time)
 STATE_PERIOD_WALL_S = 1.0  # the restart state (state_file) is written at most this often, when it changed
@@ -62,16 +66,25 @@ class ExplorerNode(Node):
     def __init__(self) -> None:
         super().__init__("explorer")
         self.cfg: NodeConfig = self._load_parameters()
+        state = self._file_state()
+        # started by hand (docs/restart.md): the robot radius with the simulator's scenario, the start
+        # pose and the coverage from the copies the executive keeps
+        facts = learn("explorer", {} if "robot_radius" in self._parameter_overrides else {SIM_NODE: ["scenario"]},
+                      {} if self.cfg.state_file else explorer_restart.GRAPH_TOPICS, explorer_restart.KEEPER)
+        self._radius_from(facts.param(SIM_NODE, "scenario"))
         self.mission = Explorer(self.cfg.mission, self.cfg.start_pose, log=self.get_logger().info)
         self._saved_state = ""
         self._saved_wall = -math.inf
-        if self.cfg.state_file:
-            try:
-                state = read_state(self.cfg.state_file, "explorer")
-                if state is not None:
-                    self.mission.restore(state)
-            except StateError as exc:
-                self.get_logger().warning(f"starting the tour afresh: {exc}")
+        try:
+            if not self.cfg.state_file:
+                state = explorer_restart.state_from_graph(facts, self.cfg.map_frame, self.cfg.start_pose is None)
+            if state is not None:
+                self.mission.restore(state)
+        except StateError as exc:
+            self.get_logger().warning(f"starting the tour afresh: {exc}")
+        self._start_sent: tuple[float, float, float] | None = None
+        self.start_pub = self.create_publisher(PoseStamped, explorer_restart.START_TOPIC, LATCHED)
+        self._keeper = Keeper(self, explorer_restart.KEPT_FOR_EXECUTIVE)
         self._warned: dict[str, int] = {}
         self._published_state = ""
         self._coverage_version = -1
@@ -93,12 +106,33 @@ class ExplorerNode(Node):
         self.create_subscription(String, "/executive/state", self._guard("executive", self.on_executive), LATCHED)
         self.create_timer(1.0 / self.cfg.tick_rate_hz, self._guard("timer", self.on_timer))
         self._publish_state()
+        self._publish_start()
         start = "first /robot_pose" if self.cfg.start_pose is None else str(list(self.cfg.start_pose))
         self.get_logger().info(f"explorer up: sensing radius {self.cfg.mission.sensing_radius} m, start {start}")
 
     # ------------------------------------------------------------------ set-up
     def _load_parameters(self) -> NodeConfig:
         return validate(declare_params(self, SPECS))
+
+    def _file_state(self) -> dict[str, Any] | None:
+        """The tour a killed explorer left in `state_file` (None: none given, none there, unusable)."""
+        try:
+            return read_state(self.cfg.state_file, "explorer") if self.cfg.state_file else None
+        except StateError as exc:
+            self.get_logger().warning(f"state file not used: {exc}")
+            return None
+
+    def _radius_from(self, scenario: object) -> None:
+        """The robot radius of the simulator's scenario (when the parameter was not given)."""
+        if not scenario:
+            return
+        try:
+            radius = load_scenario(str(scenario)).robot_radius
+        except ScenarioError as exc:
+            self.get_logger().warning(f"the simulator's scenario is not usable here, robot radius stays: {exc}")
+            return
+        self.cfg = replace(self.cfg, mission=replace(self.cfg.mission, robot_radius=float(radius)))
+        self.get_logger().info(f"robot radius {radius:g} m (the simulator's scenario {scenario})")
 
     def _now(self) -> int:
         return int(self.get_clock().now().nanoseconds)
@@ -170,6 +204,7 @@ class ExplorerNode(Node):
         if cmd is not None:
             self._publish_goal(cmd)
         self._publish_state()
+        self._publish_start()
         self._publish_coverage(now)
         self._publish_path()
         self._save_state()
@@ -203,6 +238,13 @@ class ExplorerNode(Node):
             for milestone in self._milestones.update(str(state["state"])):
                 event = {"t": t, "type": milestone.value, "coverage": state["coverage"]}
                 self.events_pub.publish(String(data=json.dumps(event)))
+
+    def _publish_start(self) -> None:
+        """The mission's start pose, latched, once known (the executive keeps it for a restart)."""
+        start = self.mission.start
+        if start is not None and start != self._start_sent:
+            self._start_sent = start
+            self.start_pub.publish(explorer_restart.start_msg(start, self.cfg.map_frame, self._now()))
 
     def _publish_coverage(self, now: int) -> None:
         cov = self.mission.coverage
