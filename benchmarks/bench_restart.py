@@ -164,6 +164,7 @@ def run_once(node: str, phase: str, scenario: str, library: str | None, rtf: flo
                               moving_distance_m=s.get("moving_distance_m"))
             else:
                 result["reason"] = f"no summary (exit {demo.returncode})"
+        result["operator_command"] = [ln.strip() for ln in err if "ros2 run" in ln or "/.venv/bin/" in ln][:2]
         if second is not None:
             log = second.log()
             result["restart_log"] = [ln.split("]: ", 1)[-1] for ln in log.splitlines()
@@ -200,6 +201,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--scenario", default="field3")
     p.add_argument("--nodes", nargs="+", choices=list(PACKAGES), default=list(PACKAGES))
     p.add_argument("--phases", nargs="+", choices=PHASES, default=list(PHASES))
+    p.add_argument("--runs", nargs="+", metavar="NODE:PHASE",
+                   help="these runs instead of --nodes x --phases (e.g. driver:carrying explorer:returning)")
     p.add_argument("--library", help="library file (default: subgoal-demo's, built on first use)")
     p.add_argument("--real-time-factor", type=float, default=4.0)
     p.add_argument("--seed", type=int, default=1)
@@ -211,17 +214,29 @@ def main(argv: list[str] | None = None) -> int:
         results = [r for f in ns.report for r in json.loads(f.read_text())]
         print(report(results))
         return 0
+    runs = [(n, ph) for n in ns.nodes for ph in ns.phases]
+    if ns.runs:
+        bad = [r for r in ns.runs if r.count(":") != 1 or r.split(":")[0] not in PACKAGES
+               or r.split(":")[1] not in PHASES]
+        if bad:
+            p.error(f"--runs {bad[0]}: not NODE:PHASE with NODE in {list(PACKAGES)}, PHASE in {list(PHASES)}")
+        runs = [(r.split(":")[0], r.split(":")[1]) for r in ns.runs]
+    if not ns.library:  # subgoal-demo's library for the scenario (built on first use): the first executive's too
+        from subgoal_bringup.library import default_library_path, ensure_library, needs_library
+        from subgoal_common.scenario import load_scenario
+
+        scen = load_scenario(ns.scenario)
+        if needs_library(scen):
+            ns.library = str(ensure_library(default_library_path(ROOT, scen), scen, progress=False))
     results = []
     with tempfile.TemporaryDirectory(prefix="bench_restart_") as tmp:
-        for node in ns.nodes:
-            for phase in ns.phases:
-                r = run_once(node, phase, ns.scenario, ns.library, ns.real_time_factor, ns.seed, ns.timeout_s,
-                             Path(tmp))
-                results.append(r)
-                print(f"{node:10s} {phase:9s} {'SUCCESS' if r['success'] else 'FAILED '} {r.get('reason', '')} "
-                      f"(wall {r['bench_wall_s']} s) {r.get('restart_log', '')}", flush=True)
-                if ns.json:
-                    ns.json.write_text(json.dumps(results, indent=2) + "\n")
+        for node, phase in runs:
+            r = run_once(node, phase, ns.scenario, ns.library, ns.real_time_factor, ns.seed, ns.timeout_s, Path(tmp))
+            results.append(r)
+            print(f"{node:10s} {phase:9s} {'SUCCESS' if r['success'] else 'FAILED '} {r.get('reason', '')} "
+                  f"(wall {r['bench_wall_s']} s) {r.get('restart_log', '')}", flush=True)
+            if ns.json:
+                ns.json.write_text(json.dumps(results, indent=2) + "\n")
     print(report(results))
     return 0
 
