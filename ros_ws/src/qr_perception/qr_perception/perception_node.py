@@ -13,7 +13,6 @@ import math
 import time
 from collections import deque
 from collections.abc import Callable
-from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -23,10 +22,9 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import CameraInfo, CompressedImage, Image, LaserScan
 from std_msgs.msg import String
-from subgoal_common.payload import FieldBounds, Payload, PayloadError, parse_payload
-from subgoal_common.statefile import StateError, read_state, write_state
+from subgoal_common.payload import FieldBounds
+from subgoal_common.statefile import write_state
 from subgoal_ros.errors import InputError
-from subgoal_ros.graph import learn
 from subgoal_ros.node import run_node
 from subgoal_ros.params import declare_params
 from subgoal_ros.qos import LATCHED, RELIABLE, SENSOR
@@ -34,13 +32,11 @@ from visualization_msgs.msg import MarkerArray
 
 from . import conversions as conv
 from . import restart
-from .geometry import Pose2D, face_width, object_from_face
+from .frames import FrameWork
 from .params import SPECS, Config, validate
-from .qr import QrReader, code_regions, estimate_face_pose, fuse_with_scan
-from .reflectors import ReflectorParams, Scan, find_reflectors, scan_points, validate_scan
+from .reflectors import Scan, validate_scan
 from .stats import Stats, frame_ms_summary
 from .timeline import RESTART_AFTER, PoseHistory, ScanRecord, Stamp, StampOrder
-from .tracker import CandidateParams, CandidateTracker, ObjectTracker, TrackerParams
 
 # depth 1: the middleware keeps only the newest frame, so a slow frame never builds a queue
 LATEST_IMAGE = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.VOLATILE,
@@ -54,29 +50,8 @@ class PerceptionNode(Node):
         self.cfg: Config = self._load_parameters()
         c = self.cfg
         self.stats = Stats(c.warn_throttle_s)
-        self.reader = QrReader(c.qr_backend, c.qr_upscale)
-        self.reflector_params = ReflectorParams(
-            sensing_radius=c.sensing_radius,
-            intensity_threshold=c.intensity_threshold,
-            cluster_gap=c.cluster_gap,
-            min_points=c.min_cluster_points,
-            max_width=2.0 * c.reflector_width,
-            max_nan_fraction=c.max_nan_fraction,
-        )
-        # clusters for fusing with a code are looked for as far as codes are used; candidates only
-        # inside the sensing radius
-        self.fusion_params = replace(self.reflector_params, sensing_radius=max(c.sensing_radius, c.max_code_distance))
-        self.objects = ObjectTracker(
-            TrackerParams(moved_dist=c.moved_dist, moved_angle=math.radians(c.moved_angle_deg), max_weight=c.max_weight)
-        )
-        self.candidates = CandidateTracker(
-            CandidateParams(
-                merge_dist=c.candidate_merge_dist,
-                min_hits=c.candidate_min_hits,
-                miss_limit=c.candidate_miss_limit,
-                associate_dist=c.associate_dist,
-            )
-        )
+        self.frames = FrameWork.from_config(c, self.stats, self._warn, self.get_logger().info)
+        self.reader, self.objects, self.candidates = self.frames.reader, self.frames.objects, self.frames.candidates
         self.poses = PoseHistory(c.pose_history_s, c.pose_max_dt)
         self.scans: deque[ScanRecord] = deque(maxlen=50)
         self.pending_scans: deque[tuple[float, float, Scan]] = deque()
@@ -89,7 +64,8 @@ class PerceptionNode(Node):
         self.stamp_order.clock_jumped(self._now())
         self._published = (-1, -1)
         self._saved_version = self.objects.version
-        self._restore(kwargs.get("context"))
+        if restart.restore(self.objects, self.cfg, kwargs.get("context"), self.get_logger()):
+            self._saved_version = self.objects.version
 
         self.pub_candidates = self.create_publisher(PoseArray, "/perception/candidates", RELIABLE)
         self.pub_objects = self.create_publisher(MarkerArray, "/objects", LATCHED)
@@ -117,26 +93,6 @@ class PerceptionNode(Node):
 
     def _load_parameters(self) -> Config:
         return validate(declare_params(self, SPECS))
-
-    def _restore(self, context: Any = None) -> None:
-        """A restart: the recognized objects back from `state_file` if one is given, else from the graph
-        (the copy of /objects the executive keeps; docs/restart.md)."""
-        origin, state = self.cfg.state_file, None
-        try:
-            if self.cfg.state_file:
-                state = read_state(self.cfg.state_file, "perception")
-            else:
-                kept = learn("perception", {}, restart.GRAPH_TOPICS, restart.KEEPER, context).messages.get(
-                    restart.KEPT_OBJECTS)
-                origin, state = restart.KEPT_OBJECTS, (None if kept is None else
-                                                       restart.state_from_objects(kept, self.cfg.max_weight))
-            ids = [] if state is None else self.objects.restore(state)
-        except StateError as exc:
-            self.get_logger().warning(f"starting with no objects: {exc}")
-            return
-        self._saved_version = self.objects.version
-        if ids:
-            self.get_logger().info(f"restarted: {len(ids)} recognized object(s) back from {origin}: {', '.join(ids)}")
 
     def _save(self) -> None:
         """Keep the recognized objects in `state_file` after a change (before it is published)."""
@@ -283,7 +239,7 @@ class PerceptionNode(Node):
                 return
             if scan_t <= frame_t:
                 _a, t, scan = self.pending_scans.popleft()
-                self._process_scan(scan, t)
+                self.frames.scan(scan, t, self.poses.at(t), self.scans)
             else:
                 assert self.pending_frame is not None
                 _a, t, gray, convert_s = self.pending_frame
@@ -293,92 +249,11 @@ class PerceptionNode(Node):
                 self.frame_ms.append(1000.0 * (time.perf_counter() - t0 + convert_s))
                 self.stats.bump("frames")
 
-    def _process_scan(self, scan: Scan, t: float) -> None:
-        robot = self.poses.at(t)
-        if robot is None:
-            self._warn("dropped", "scan_no_pose", f"no robot pose within {self.cfg.pose_max_dt} s of scan {t:.3f}")
-            return
-        pts = scan_points(scan)
-        clusters = [c.transformed(robot) for c in find_reflectors(scan, self.fusion_params, pts)]
-        self.scans.append(ScanRecord(t, robot, robot.transform_array(pts[0]), clusters))
-        radius = self.cfg.sensing_radius
-        near = [c for c in clusters if math.hypot(c.x - robot.x, c.y - robot.y) <= radius]
-        fov = (min(scan.angle_min, scan.angle_max), max(scan.angle_min, scan.angle_max))
-        self.candidates.update(near, self.objects, robot, radius, fov, t)
-        self.stats.bump("scans")
-
-    # ------------------------------------------------------------ the work
+    # ------------------------------------------------------------ the work (qr_perception.frames)
 
     def process_frame(self, gray: np.ndarray, t: float) -> None:
-        c = self.cfg
         assert self.camera is not None
-        robot = self.poses.at(t)
-        if robot is None:
-            self._warn("dropped", "image_no_pose", f"no robot pose within {c.pose_max_dt} s of frame {t:.3f}")
-            return
-        scan = min(self.scans, key=lambda s: abs(s.stamp - t), default=None)
-        if scan is not None and abs(scan.stamp - t) > c.scan_image_max_dt:
-            scan = None
-        regions = None  # without a scan: search the whole frame
-        if scan is not None:  # with one: look closely only where a strip is (+ around codes found)
-            base = [robot.inverse_transform(cl.x, cl.y) for cl in scan.clusters_map]
-            size = (self.camera.width, self.camera.height)
-            regions = code_regions(
-                base, self.camera.k, size, c.code_size, c.code_height, c.camera_height, c.max_code_distance
-            )
-        detections = self.reader.read(gray, regions)
-        for _ in range(detections.errors):  # seen at an edge or blurred, usually: counted, not warned
-            self.stats.count("dropped", "unreadable_code")
-        if not detections.codes:
-            return
-        if self.bounds is None:
-            self._warn("dropped", "no_map", "no valid /map yet: cannot check payload targets")
-            return
-        for det in detections.codes:
-            try:
-                payload = parse_payload(det.data, self.bounds)
-            except PayloadError as exc:
-                self._warn("rejected", exc.reason, f"{exc} in {det.data[:48]!r}")
-                continue
-            self.stats.bump("decoded")
-            self._observe(payload, det.corners, robot, t, scan)
-
-    def _observe(self, payload: Payload, corners: np.ndarray, robot: Pose2D, t: float, scan: ScanRecord | None) -> None:
-        c = self.cfg
-        assert self.camera is not None
-        est = estimate_face_pose(corners, self.camera.k, self.camera.dist, c.code_size, c.code_height, c.camera_height)
-        if est is None or est.distance > c.max_code_distance or est.reproj_px > c.max_reproj_px:
-            why = "no solution" if est is None else f"{est.distance:.2f} m, {est.reproj_px:.1f} px"
-            self._warn("dropped", "code_pose", f"unusable pose for {payload.id} face {payload.face}: {why}")
-            return
-        face_map = robot.compose(est.pose)
-        fused_laser = False
-        if scan is not None:
-            fused = fuse_with_scan(
-                face_map,
-                face_width(payload.face, payload.size),
-                scan.points_map,
-                [(cl.x, cl.y) for cl in scan.clusters_map],
-                (scan.robot.x, scan.robot.y),
-                c.fuse_max_dist,
-                math.radians(c.fuse_max_angle_deg),
-            )
-            face_map, fused_laser = fused.pose, fused.laser
-        pose = object_from_face(face_map, payload.face, payload.size)
-        status = self.objects.observe(payload, pose, 1.0 if fused_laser else c.camera_weight, t)
-        self.stats.bump("sightings_laser" if fused_laser else "sightings_camera")
-        if status in ("conflict", "invalid"):
-            self._warn("rejected", status, f"code for {payload.id} face {payload.face} contradicts the known object")
-            return
-        if status == "pending":
-            self.stats.bump("sightings_held")
-        if status in ("new", "moved"):
-            obj = self.objects.objects[payload.id]
-            verb = "recognized" if status == "new" else "moved"
-            where = f"({obj.pose.x:.3f}, {obj.pose.y:.3f}, {math.degrees(obj.pose.yaw):.1f} deg)"
-            how = "" if fused_laser else " [camera only]"
-            self.get_logger().info(f"{verb} object {payload.id} (face {payload.face}) at {where}{how}")
-        self.candidates.drop_known(self.objects)
+        self.frames.process(gray, t, self.camera, self.poses.at(t), self.scans, self.bounds)
 
     # ------------------------------------------------------------ outputs
 

@@ -13,10 +13,13 @@ from __future__ import annotations
 from typing import Any
 
 from subgoal_common.payload import Payload, encode_payload
-from subgoal_common.statefile import StateError
+from subgoal_common.statefile import StateError, read_state
 from subgoal_ros.conversions import objects_from_msg
-from subgoal_ros.graph import keep_topic
+from subgoal_ros.graph import keep_topic, learn
 from visualization_msgs.msg import MarkerArray
+
+from .params import Config
+from .tracker import ObjectTracker
 
 KEEPER = "executive"
 KEPT_OBJECTS = keep_topic(KEEPER, "/objects")
@@ -52,3 +55,23 @@ def state_from_objects(msg: MarkerArray, max_weight: float) -> dict[str, Any]:
         out.append({"payload": encode_payload(payload), "pose": list(o.pose), "weight": float(min(seen, max_weight)),
                     "index": o.index, "faces": faces, "seen": seen, "last_stamp": stamp, "pose_stamp": stamp})
     return {"objects": out}
+
+
+def restore(objects: ObjectTracker, cfg: Config, context: Any, log: Any) -> bool:
+    """A restart: the recognized objects back into `objects` from `state_file` if one is given, else
+    from the graph (the executive's copy of /objects). True when something was restored; a state
+    that cannot be used is one warning line (`log`), and the node starts with no objects."""
+    origin, state = cfg.state_file, None
+    try:
+        if cfg.state_file:
+            state = read_state(cfg.state_file, "perception")
+        else:
+            kept = learn("perception", {}, GRAPH_TOPICS, KEEPER, context).messages.get(KEPT_OBJECTS)
+            origin, state = KEPT_OBJECTS, None if kept is None else state_from_objects(kept, cfg.max_weight)
+        ids = [] if state is None else objects.restore(state)
+    except StateError as exc:
+        log.warning(f"starting with no objects: {exc}")
+        return False
+    if ids:
+        log.info(f"restarted: {len(ids)} recognized object(s) back from {origin}: {', '.join(ids)}")
+    return state is not None
