@@ -54,8 +54,9 @@ OPTIONAL = {"compression", "backports", "lz4"}
 ROS_FREE_PACKAGES = ("subgoal_common", "subgoal_evaluation")
 ROS_BOUND = {
     "omni_robot_sim": {"sim_node", "conversions"},
-    "omni_robot_driver": {"driver_node", "conversions", "lift_relay"},
-    "qr_perception": {"perception_node", "conversions", "scenes"},
+    # restart: the restart state read from the graph's messages (docs/restart.md)
+    "omni_robot_driver": {"driver_node", "conversions", "lift_relay", "restart"},
+    "qr_perception": {"perception_node", "conversions", "scenes", "restart"},
     "subgoal_planner": {"nodes"},
 }
 

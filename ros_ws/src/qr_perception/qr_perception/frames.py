@@ -14,11 +14,11 @@ import math
 from collections import deque
 from collections.abc import Callable, Iterable
 from dataclasses import replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 from subgoal_common.payload import FieldBounds, Payload, PayloadError, parse_payload
 
-from .conversions import CameraModel
 from .geometry import Pose2D, face_width, object_from_face
 from .params import Config
 from .qr import QrReader, code_regions, estimate_face_pose, fuse_with_scan
@@ -26,6 +26,9 @@ from .reflectors import ReflectorParams, Scan, find_reflectors, scan_points
 from .stats import Stats
 from .timeline import ScanRecord
 from .tracker import CandidateParams, CandidateTracker, ObjectTracker, TrackerParams
+
+if TYPE_CHECKING:  # the camera's intrinsics as the node reads them (conversions is the ROS side)
+    from .conversions import CameraModel
 
 
 class FrameWork:

@@ -84,4 +84,3 @@ def _teardown(node: Node | None) -> None:
         rclpy.try_shutdown()
     finally:
         faulthandler.cancel_dump_traceback_later()
-
