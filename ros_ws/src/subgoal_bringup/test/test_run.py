@@ -172,3 +172,19 @@ def test_foxglove_bridge_and_live_tf_in_the_node_table(tmp_path: Path, capsys: p
         assert "tf2_msgs is not installed here" in capsys.readouterr().err
     assert run.main(["--foxglove", "70000"]) == 2
     assert capsys.readouterr().err.strip() == "subgoal-demo: error: --foxglove 70000: not a TCP port"
+
+
+def test_the_operators_command_for_an_external_node_is_the_plain_one() -> None:
+    """`subgoal-demo --external NODE` prints what an operator types (docs/restart.md): nothing but
+    use_sim_time for a node of the graph, the world's parameters for the simulator."""
+    from subgoal_bringup.graph import operator_commands
+
+    plain, wrapper = operator_commands("explorer", 42, Path("/repo"))
+    assert plain == ("ROS_DOMAIN_ID=42 ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST "
+                     "FASTRTPS_DEFAULT_PROFILES_FILE=/repo/config/fastdds_localhost.xml "
+                     "ros2 run subgoal_planner explorer --ros-args -p use_sim_time:=true")
+    assert wrapper == "ROS_DOMAIN_ID=42 /repo/.venv/bin/explorer --ros-args -p use_sim_time:=true"
+    assert operator_commands("driver", 7, Path("/repo"))[0].endswith(
+        "ros2 run omni_robot_driver driver --ros-args -p use_sim_time:=true")
+    sim = operator_commands("sim", 7, Path("/repo"), {"scenario": "field3", "seed": 2})[1]
+    assert sim == "ROS_DOMAIN_ID=7 /repo/.venv/bin/sim --ros-args -p scenario:=field3 -p seed:=2"
