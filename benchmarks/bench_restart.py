@@ -114,7 +114,7 @@ def run_once(node: str, phase: str, scenario: str, library: str | None, rtf: flo
     from rosnodes import NodeProcess, TopicProbe
     from std_msgs.msg import String
 
-    out = work / f"{node}-{phase}"
+    out = work / f"{node}-{phase}-{time.strftime('%H%M%S')}"
     args = ["--scenario", scenario, "--out", str(out), "--seed", str(seed), "--no-bag", "--no-progress",
             "--timeout-s", str(timeout_s), "--real-time-factor", str(rtf), "--external", node]
     if library:
@@ -141,6 +141,7 @@ def run_once(node: str, phase: str, scenario: str, library: str | None, rtf: flo
         while not _phase_reached(phase, probe, since):
             if demo.poll() is not None or time.monotonic() > end:
                 result["reason"] = f"phase {phase} not reached (the run ended or {PHASE_TIMEOUT_S:.0f} s passed)"
+                result["demo_stderr"] = err[-8:]
                 break
             time.sleep(0.05)
         else:
@@ -208,6 +209,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--timeout-s", type=float, default=900.0)
     p.add_argument("--json", type=Path, help="write the results here")
+    p.add_argument("--keep", type=Path, help="keep each run's directory (logs, summary) under this one")
     p.add_argument("--report", type=Path, nargs="+", help="print the table of these result files and exit")
     ns = p.parse_args(argv)
     if ns.report:
@@ -230,8 +232,9 @@ def main(argv: list[str] | None = None) -> int:
             ns.library = str(ensure_library(default_library_path(ROOT, scen), scen, progress=False))
     results = []
     with tempfile.TemporaryDirectory(prefix="bench_restart_") as tmp:
+        work = ns.keep or Path(tmp)
         for node, phase in runs:
-            r = run_once(node, phase, ns.scenario, ns.library, ns.real_time_factor, ns.seed, ns.timeout_s, Path(tmp))
+            r = run_once(node, phase, ns.scenario, ns.library, ns.real_time_factor, ns.seed, ns.timeout_s, work)
             results.append(r)
             print(f"{node:10s} {phase:9s} {'SUCCESS' if r['success'] else 'FAILED '} {r.get('reason', '')} "
                   f"(wall {r['bench_wall_s']} s) {r.get('restart_log', '')}", flush=True)
