@@ -58,7 +58,8 @@ class GeneratorSettings:
     robot_radius: float = 0.2  # m
     interlock: float = 0.6  # share of starts drawn next to another object's goal
     attempts: int = 300  # draws before giving up
-    verify_evaluations: int = 5_000  # path queries of the planner check per draw (bounds a failing draw)
+    # path queries of the planner check per draw (bounds a failing draw); 0: 300 per object
+    verify_evaluations: int = 0
 
     def problems(self) -> list[str]:
         """What is wrong with these settings (empty when usable), one phrase each."""
@@ -280,7 +281,7 @@ def random_scenario(s: GeneratorSettings) -> Scenario:
         if quick_no_plan(world, scen.start_state(), scen.goal_state()) is not None:
             why["certified infeasible"] = why.get("certified infeasible", 0) + 1
             continue
-        if first_plan_found(world, scen, s.verify_evaluations) is None:
+        if first_plan_found(world, scen, s.verify_evaluations or 300 * s.objects) is None:
             why["no first plan"] = why.get("no first plan", 0) + 1
             continue
         return scen
