@@ -103,13 +103,13 @@ class LocalSearch:
         return out
 
     def buffer_options(self, plan: Sequence[Step], s1: int, limit: int) -> list[int]:
-        """The `limit` temporaries of step s1's object cheapest on static geodesics: from where it
-        stands to the buffer, from the buffer to its goal, and from the buffer to the next pick."""
+        """The `limit` candidates of step s1's object (its goal among them: the temporary move then goes
+        straight there) cheapest on static geodesics: from where it stands to the buffer, from the
+        buffer to its goal, and from the buffer to the next pick."""
         k, to1, _ = plan[s1]
         holds = self.cands.holds[k]
         before = self.config_before(plan, s1, k)
-        gi = self.cands.goal_index[k]
-        ts = np.array([t for t in range(len(holds)) if t not in (to1, before, gi)], dtype=np.int64)
+        ts = np.array([t for t in range(len(holds)) if t not in (to1, before)], dtype=np.int64)
         if not len(ts):
             return []
         score = (self.fields.dists(holds[before], holds[ts]) + self.fields.dists(self.goal_hold[k], holds[ts]))
@@ -126,18 +126,32 @@ class LocalSearch:
         return self.recost(cand)
 
     def improve(self, steps: list[Step], max_trials: int) -> list[Step]:
-        """The structural and buffer moves until none helps or `max_trials` plans were costed."""
+        """Descend with the narrow neighbourhood first (structural moves and the 3 best buffers per
+        temporary move, first improvement: cheap steps while much is to gain), then with the wide one
+        (every move's `buffers` best buffers costed, the best kept), until neither helps or
+        `max_trials` plans were costed."""
         best = list(steps)
         self.trials = 0
+        for wide in (False, True):
+            best = self._descend(best, max_trials, wide)
+        return best
+
+    def _descend(self, best: list[Step], max_trials: int, wide: bool) -> list[Step]:
         improved = True
         while improved and self.trials < max_trials and not self.out_of_budget():
             improved = False
-            for cand in self._structural(best):
+            cands = list(self._structural(best))
+            if not wide:
+                for s1 in range(len(best)):
+                    k, to1, _ = best[s1]
+                    if to1 != self.cands.goal_index[k]:
+                        cands += [[*best[:s1], (k, t, 0.0), *best[s1 + 1:]] for t in self.buffer_options(best, s1, 3)]
+            for cand in cands:
                 got = self._try(cand, max_trials)
                 if got is not None and plan_cost(got) < plan_cost(best) - 1e-9:
                     best, improved = got, True
                     break
-            if improved:
+            if improved or not wide:
                 continue
             for s1 in range(len(best)):
                 k, to1, _ = best[s1]
