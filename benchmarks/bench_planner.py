@@ -5,6 +5,8 @@
     .venv/bin/python benchmarks/bench_planner.py scale --scenario bay10 # planning time, one core
     .venv/bin/python benchmarks/bench_planner.py first --budgets 2,20   # every suite scenario: first plan
     .venv/bin/python benchmarks/bench_planner.py generated --objects 8,12,16 --count 20 --budget 10
+    .venv/bin/python benchmarks/bench_planner.py evals --suite bay10,bay12 --evaluations 2500
+                                                  # the local search bounded by path queries, not time
                                                   # subgoal-scenario suites: planned, cost / bound, time
 
 Run under the heavy lock (`flock /tmp/heavy.lock ...`). `--json` writes the numbers, `--png` a picture.
@@ -197,9 +199,30 @@ def bench_generated(objects: list[int], count: int, budget: float, field: tuple[
     return out
 
 
+def bench_evals(scenarios: list[str], evaluations: int) -> dict[str, Any]:
+    """Per scenario, from its start: the first plan and its local search bounded by `evaluations`
+    path queries (no time budget, no A* passes): costs that do not depend on the machine."""
+    out: dict[str, Any] = {}
+    for name in scenarios:
+        scen = load_scenario(name)
+        world = World.from_scenario(scen)
+        t0 = time.perf_counter()
+        p = plan_rearrangement(world, scen.start_state(), np.array(scen.robot_start), scen.goal_state(),
+                               PlannerSettings(mode=Mode.ANYTIME, time_budget=1e9, max_evaluations=evaluations,
+                                               passes=(), improve_trials=100_000))
+        out[name] = {"objects": world.n_objects, "evaluations": p.evaluations, "status": p.status.value,
+                     "first_m": round(p.passes[0][1], 2) if p.passes else None,
+                     "cost_m": round(p.cost, 2) if p.ok else None, "lower_bound_m": round(p.lower_bound, 2),
+                     "forced_moves": p.forced_moves, "transfers": len(p), "first_s": round(p.first_s, 2),
+                     "plan_s": round(time.perf_counter() - t0, 2)}
+        print(f"{name}: {out[name]}", file=sys.stderr, flush=True)
+    return out
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("what", choices=["ratio", "table2", "scale", "first", "generated"])
+    ap.add_argument("what", choices=["ratio", "table2", "scale", "first", "generated", "evals"])
+    ap.add_argument("--evaluations", type=int, default=2500, help="evals: path queries per scenario")
     ap.add_argument("--objects", default="8,12,16", help="generated: N per suite (comma-separated)")
     ap.add_argument("--count", type=int, default=20, help="generated: scenarios per N (seeds 1..count)")
     ap.add_argument("--field", type=float, nargs=2, default=(5.0, 4.0), help="generated: field W H (m)")
@@ -226,6 +249,8 @@ def main() -> int:
     elif ns.what == "first":
         names = builtin_names() if ns.suite == "all" else ns.suite.split(",")
         doc = show = bench_first(names, [float(b) for b in ns.budgets.split(",")])
+    elif ns.what == "evals":
+        doc = show = bench_evals(ns.suite.split(","), ns.evaluations)
     elif ns.what == "generated":
         doc = bench_generated([int(x) for x in ns.objects.split(",")], ns.count, ns.budget, tuple(ns.field),
                               ns.obstacles)
