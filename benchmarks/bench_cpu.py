@@ -131,8 +131,10 @@ def watch(cmd: list[str], sample_s: float, timeout_s: float) -> tuple[Run, int]:
             if c is None:
                 continue
             cpu[pid] = c
-            if pid not in run.names or run.names[pid] in ("bash", "?"):
-                run.names[pid] = _name(pid)
+            # read every time: a child sampled between fork and exec still shows its parent's command
+            name = _name(pid)
+            if name != "?" or pid not in run.names:
+                run.names[pid] = name
         run.samples.append(Sample(now, cpu))
         time.sleep(sample_s)
     out, _ = proc.communicate()
