@@ -11,6 +11,7 @@ from subgoal_common.geometry import point_rect_distance, rect_corners, rects_ove
 from subgoal_common.scenario import load_scenario, parse_scenario
 from subgoal_common.world import TransferStatus, World
 from subgoal_planner.cli import scenario as cli
+from subgoal_planner.core.candidates import candidate_set
 from subgoal_planner.core.certificates import find_cycle, hold_blocked_by, quick_no_plan
 from subgoal_planner.core.plan_types import NoPlanReason
 from subgoal_planner.core.scenario_gen import (
@@ -130,7 +131,6 @@ def test_a_generated_scenario_is_valid_and_solvable(n: int, w: float, h: float, 
     steps = first_plan_found(world, again, 5_000)
     assert steps is not None
     # the plan replays with World.transfer, transfer by transfer, and ends at the goal
-    from subgoal_planner.core.candidates import candidate_set
     cands = candidate_set(world, again.start_state(), again.goal_state(), 0.5)
     state, robot = again.start_state(), np.array(again.robot_start)
     for i, to, cost in steps:
