@@ -4,7 +4,8 @@
 - `swapring4`, an object not recognized yet on a goal: D stands on A's goal, far from the robot's
   default start; a carry of A started before D is recognized ends blocked. Once a 20-minute
   livelock (38 failed tasks in 10 minutes, the explorer waiting on the busy executive). Asserted:
-  SUCCESS, and no move failed more than twice (a blocked carry is not retried unchanged).
+  SUCCESS, and no move failed more than twice with the same objects known (a blocked carry is
+  not retried unchanged).
 - `corridor4`, a dead end: only the object at the corridor's mouth can be seen; exploration ends
   with the rest not sensed from any reachable position. Once "no feasible move" about 1,000 times
   until the timeout. Asserted: SUCCESS, with the watchdog's `move_aside` decision in the timeline.
@@ -60,8 +61,10 @@ def run(name: str, tmp_path: Path) -> dict[str, object]:
           f"{summary['wall_time_s']} s; decisions: {[(d.get('decision', d['type']), d.get('id')) for d in decisions]}")
     assert rc == 0, f"{summary['reason']}\n" + "\n".join(runner.err[-15:])
     assert runner.out[-1].startswith("subgoal-demo: SUCCESS"), runner.out
-    failed = Counter((e["id"], tuple(round(v, 3) for v in e["to"])) for e in timeline
-                     if e["type"] == "task_done" and not e["ok"])
+    # a move fails at most twice with the same objects known (a new object changes what blocked it)
+    discovered = sorted(e["t"] for e in timeline if e["type"] == "discovered")
+    failed = Counter((e["id"], tuple(round(v, 3) for v in e["to"]), sum(1 for t in discovered if t <= e["t"]))
+                     for e in timeline if e["type"] == "task_done" and not e["ok"])
     assert all(n <= 2 for n in failed.values()), failed
     return summary
 
