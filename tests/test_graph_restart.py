@@ -210,3 +210,59 @@ def test_a_node_killed_mid_run_and_started_again_loses_nothing(tmp_path: Path, n
     start, final = summary["robot_start"], summary["robot_final"]
     assert math.hypot(final[0] - start[0], final[1] - start[1]) <= 0.15, (start, final)
 
+
+@pytest.mark.timeout(TEST_TIMEOUT_S)
+def test_an_explorer_killed_while_carrying_and_started_with_the_plain_command_takes_its_place(
+        tmp_path: Path) -> None:
+    """The operator's restart (docs/restart.md): `ros2 run subgoal_planner explorer --ros-args -p
+    use_sim_time:=true` and nothing else. The first explorer runs with the demo's parameters but no
+    state file; killed while an object is on the lift, the new one takes the start pose and the sensed
+    cells from the executive's copies and the robot radius from the simulator's scenario, and the run
+    ends with the robot at its start."""
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import LaserScan
+    from std_msgs.msg import String
+    from subgoal_ros.qos import SENSOR
+
+    lib = tmp_path / "field2.npz"
+    build_library(load_scenario(str(SCENARIO)), initial_states=500, seed=1).save(lib)
+    out = tmp_path / "run"
+    runner = Runner("--scenario", str(SCENARIO), "--out", str(out), "--library", str(lib), "--timeout-s",
+                    str(RUN_TIMEOUT_S), "--no-progress", "--no-bag", "--external", "explorer",
+                    "--real-time-factor", str(REAL_TIME_FACTOR))
+    domain = runner.domain()
+    params = {k: v for k, v in _node_params("explorer", out).items() if k != "state_file"}
+    latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    probe = TopicProbe(domain)
+    first = second = None
+    watch = _SimWatch(probe, domain, tmp_path / "sim_stacks.txt")
+    try:
+        probe.subscribe("/scan", LaserScan, SENSOR)
+        probe.subscribe("/sim/lifted", String, latched)
+        (tmp_path / "first").mkdir()
+        first = NodeProcess("subgoal_planner", "explorer", domain, tmp_path / "first", params)
+        watch.wait_for(lambda: getattr(probe.latest("/sim/lifted"), "data", "") != "", PHASE_TIMEOUT_S,
+                       "an object on the lift")
+        first.kill()  # SIGKILL while carrying
+        (tmp_path / "second").mkdir()
+        second = NodeProcess("subgoal_planner", "explorer", domain, tmp_path / "second", {"use_sim_time": True})
+        rc = watch.wait_runner(runner, RUN_TIMEOUT_S + 120)
+        summary = json.loads((out / "summary.json").read_text())
+        log = second.log()
+        assert rc == 0, f"{summary['reason']}\n" + log[-3000:]
+    finally:
+        _stop(runner)
+        for proc in (first, second):
+            if proc is not None:
+                proc.stop()
+        probe.close()
+    assert "Traceback" not in log
+    first_log = (tmp_path / "first" / "explorer.log").read_text()
+    start_line = next(x for x in first_log.splitlines() if "start pose = first /robot_pose" in x)
+    restarted = next(x for x in log.splitlines() if "restarted: start" in x)
+    # the start it went home to is the first explorer's, not the robot's pose at the restart
+    assert start_line.split("(")[1].split(")")[0].split(", ")[:2] == [
+        f"{float(v):.3f}" for v in restarted.split("(")[1].split(")")[0].split(", ")[:2]], (start_line, restarted)
+    assert "the simulator's scenario" in log and "start pose = first /robot_pose" not in log
+    start, final = summary["robot_start"], summary["robot_final"]
+    assert math.hypot(final[0] - start[0], final[1] - start[1]) <= 0.15, (start, final)
