@@ -110,7 +110,7 @@ def test_the_watchdog_names_a_loop_of_failures_repeated_states_or_endless_transf
     verdict = dog.verdict(12.0)
     assert verdict is not None and "failed transfers" in verdict.reason
     dog.progress(13.0)
-    for k in range(2 * 2 + 5):  # new states every time (random temporary places), none at its goal
+    for k in range(3 * 2 + 7):  # new states every time (random temporary places), none at its goal
         dog.transfer_done(state_key(np.array([[0.5 + 0.2 * k, 1.0, 0.0], [2.0, 2.0, 0.0]]), ("A", "B")), 1, 2, 14.0)
     verdict = dog.verdict(15.0)
     assert verdict is not None and "without an object more at its goal" in verdict.reason

@@ -122,7 +122,9 @@ class Stuck(Carrying):
             return
         self.watchdog.failures = self.watchdog.repeats = 0
         self.watchdog.last_progress = self._now
-        self._wait_for_knowledge(f"watchdog: {verdict.reason}")
+        # exploration first, then the selection again (a long plan may be one): the count of decisions
+        # without a new object bounds it
+        self._wait_for_knowledge(f"watchdog: {verdict.reason}", select_after=True)
 
     def _give_up(self, reason: str) -> None:
         self.gave_up = reason

@@ -3,7 +3,7 @@
 Progress is what a looping mission does not make: more objects at their goals than ever before, a
 new object recognized, a reflector candidate read or given up, more of the field sensed. Failed
 transfers, transfers back to states already visited, and more transfers than a plan for the set
-needs (2 N + 4 for N objects: each aside and back, and some) are not progress. When too many of
+needs (3 N + 6 for N objects: each aside and back, and some) are not progress. When too many of
 them come without progress, or none comes for `stall_s`, the watchdog says why;
 the executive then stops trying (it waits for exploration, moves an object aside so that exploration
 can look, or ends the mission with that reason: `stuck.py`)."""
@@ -51,7 +51,7 @@ class Watchdog:
         self.failures = 0
         self.repeats = 0
         self.transfers = 0  # transfers since the last progress
-        self.allowed = 0  # ... allowed before that is a loop (2 N + 4 for the set's N objects)
+        self.allowed = 0  # ... allowed before that is a loop (3 N + 6 for the set's N objects)
         self.decisions = 0  # decisions taken so far (events name them)
 
     def progress(self, now: float) -> None:
@@ -64,7 +64,7 @@ class Watchdog:
         them at their goals."""
         new = key not in self.visited
         self.visited.add(key)
-        self.allowed = 2 * n_objects + 4
+        self.allowed = 3 * n_objects + 6
         if at_goal > self.best_at_goal:
             self.best_at_goal = at_goal
             self.progress(now)
