@@ -33,14 +33,17 @@ pytestmark = [pytest.mark.graph, pytest.mark.topic, pytest.mark.slow]
 RUN_TIMEOUT_S = 900
 TEST_TIMEOUT_S = 1200
 REAL_TIME_FACTOR = 4.0
-PLAN_BUDGET_S = 15.0  # s the planner has for the full set's series (anytime: the best plan by then)
+# the full set's series: the anytime planner bounded by transfer evaluations, so the library is the same at
+# any load (a 15 s wall budget found no plan for swapring4 on a busy machine); the wall time only caps it
+PLAN_EVALUATIONS = 12_000
+PLAN_CAP_S = 300.0
 
 
 def planned_library(name: str, path: Path) -> Path:
     scen = load_scenario(name)
     goal = np.array([o.goal for o in scen.objects], dtype=np.float64)
     online = plan_series(World.from_scenario(scen), scen.start_state(), np.asarray(scen.robot_start), goal,
-                         PLAN_BUDGET_S, 1)
+                         PLAN_CAP_S, 1, max_evaluations=PLAN_EVALUATIONS)
     assert online.record is not None, online.plan.summary()
     lib = empty_library(scen, note="full set planned from the start (test)")
     lib.add_series(tuple(scen.object_ids), online.record)

@@ -7,7 +7,7 @@ state within `plan_budget_s`; its time series goes through eqs. 1-6 (`acquire`) 
 series is added to the library, which the executive then uses as the paper does."""
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from subgoal_common.geometry import FloatArray
@@ -44,11 +44,14 @@ class OnlineSeries:
 
 
 def plan_series(world: World, state: FloatArray, robot: FloatArray, goals: FloatArray, budget_s: float,
-                seed: int) -> OnlineSeries:
+                seed: int, max_evaluations: int | None = None) -> OnlineSeries:
     """Plan from `state` to `goals` within `budget_s` (anytime: the best plan found by then) and turn the
-    plan's time series into a series of intermediate goals."""
+    plan's time series into a series of intermediate goals. `max_evaluations` bounds the planner by
+    transfer evaluations too (the same plan on any machine and at any load, where it ends first)."""
     # anytime whatever the set's size: the exact search ignores the budget (minutes for field3)
     settings = PlannerSettings(mode=Mode.ANYTIME, time_budget=budget_s, seed=seed)
+    if max_evaluations is not None:
+        settings = replace(settings, max_evaluations=max_evaluations)
     plan = plan_rearrangement(world, state, robot, goals, settings)
     if not plan.ok:
         return OnlineSeries(plan, None)
