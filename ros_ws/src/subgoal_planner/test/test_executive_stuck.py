@@ -119,6 +119,27 @@ def test_the_watchdog_names_a_loop_of_failures_repeated_states_or_endless_transf
     assert state_key(np.array([[1.0, 1.0, 0.0]]), ("A",)) == state_key(np.array([[1.01, 0.99, 2 * math.pi]]), ("A",))
 
 
+def test_a_decision_clears_the_endless_transfers_count_and_small_coverage_steps_add_up() -> None:
+    dog = Watchdog(stall_s=100.0)
+    for k in range(3 * 2 + 7):  # new states, none at its goal: "without an object more at its goal"
+        dog.transfer_done(state_key(np.array([[0.5 + 0.2 * k, 1.0, 0.0], [2.0, 2.0, 0.0]]), ("A", "B")), 0, 2, 1.0)
+    assert dog.verdict(2.0) is not None
+    dog.decided(2.0)  # the executive waited for exploration: the selection gets its transfers again
+    assert dog.verdict(3.0) is None
+    # the explorer reports coverage in small steps (every change, 10 Hz): 0.4 % each; every 1 % of the
+    # field more than at the last progress is progress, however small the steps
+    dog.decided(10.0)
+    for k in range(1, 11):
+        dog.coverage(0.2 + 0.004 * k, 10.0 + k)
+    # 0.204 (the first: progress), then 0.216, 0.228, 0.240: each 1 % or more above the last mark
+    assert dog.last_progress == 20.0
+    assert abs(dog.coverage_mark - 0.240) < 1e-9
+    dog.coverage(0.2496, 50.0)  # 0.96 % more: not yet
+    assert dog.last_progress == 20.0
+    dog.coverage(0.251, 60.0)
+    assert dog.last_progress == 60.0 and dog.verdict(159.0) is None and dog.verdict(161.0) is not None
+
+
 def test_the_watchdog_stops_a_livelock_between_states_and_yields_to_exploration() -> None:
     # the core fed a loop: every transfer succeeds but returns to a state visited before
     fake = FakeRobot("swapring4", ["A", "B", "C"], None)

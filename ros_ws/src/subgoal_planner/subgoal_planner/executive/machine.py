@@ -97,8 +97,8 @@ class Executive(Stuck):
         progress, and the watchdog's waits end when exploration has ended."""
         self._now = now
         _, before = self.exploration
-        if coverage is not None and (before is None or coverage >= before + 0.01):
-            self.watchdog.progress(now)
+        if coverage is not None:
+            self.watchdog.coverage(coverage, now)
         best = coverage if before is None or (coverage is not None and coverage > before) else before
         self.exploration = (state, best)
         return self._drain()

@@ -120,8 +120,7 @@ class Stuck(Carrying):
         if self.watchdog.decisions >= MAX_DECISIONS:
             self._give_up(f"{verdict.reason}, after {self.watchdog.decisions} decisions without a new object")
             return
-        self.watchdog.failures = self.watchdog.repeats = 0
-        self.watchdog.last_progress = self._now
+        self.watchdog.decided(self._now)
         # exploration first, then the selection again (a long plan may be one): the count of decisions
         # without a new object bounds it
         self._wait_for_knowledge(f"watchdog: {verdict.reason}", select_after=True)

@@ -19,6 +19,7 @@ STATE_CELL_M, STATE_CELL_RAD = 0.05, 0.1  # a state is "visited" within this rou
 MAX_FAILURES = 3  # failed transfers without progress before the watchdog decides
 MAX_REPEATS = 6  # transfers to states visited already without progress before it decides
 STALL_S = 600.0  # s (ROS time) of work without any progress before it decides
+COVERAGE_STEP = 0.01  # more of the field sensed (fraction) that counts as progress
 
 
 @dataclass(frozen=True)
@@ -53,9 +54,24 @@ class Watchdog:
         self.transfers = 0  # transfers since the last progress
         self.allowed = 0  # ... allowed before that is a loop (3 N + 6 for the set's N objects)
         self.decisions = 0  # decisions taken so far (events name them)
+        self.coverage_mark = -1.0  # the coverage at its last progress (none yet)
 
     def progress(self, now: float) -> None:
         """Something new happened (an object recognized, a candidate read, more of the field sensed)."""
+        self._restart(now)
+
+    def decided(self, now: float) -> None:
+        """A decision was taken on a verdict: its counts start afresh (else the same verdict would come
+        again before anything was tried)."""
+        self._restart(now)
+
+    def coverage(self, coverage: float, now: float) -> None:
+        """The explorer's coverage: COVERAGE_STEP more than at the last such progress is progress."""
+        if coverage >= self.coverage_mark + COVERAGE_STEP:
+            self.coverage_mark = coverage
+            self.progress(now)
+
+    def _restart(self, now: float) -> None:
         self.last_progress = now
         self.failures = self.repeats = self.transfers = 0
 

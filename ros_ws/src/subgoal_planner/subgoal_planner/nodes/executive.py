@@ -137,7 +137,9 @@ class ExecutiveNode(Node):
         wanted = [n for n in ("scenario", "seed") if n not in given]
         facts = learn("executive", {SIM_NODE: wanted} if wanted else {},
                       {} if "library" in given else {KEPT_LIBRARY: String}, "explorer", context)
-        changes: dict[str, Any] = {n: facts.param(SIM_NODE, n) for n in wanted if facts.param(SIM_NODE, n)}
+        # a seed of 0 is a seed (the simulator's default); an empty scenario is none
+        changes: dict[str, Any] = {n: facts.param(SIM_NODE, n) for n in wanted
+                                   if facts.param(SIM_NODE, n) not in (None, "")}
         kept = facts.messages.get(KEPT_LIBRARY)
         if kept is not None and kept.data:
             changes["library"] = str(kept.data)
