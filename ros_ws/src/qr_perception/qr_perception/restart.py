@@ -27,7 +27,7 @@ GRAPH_TOPICS: dict[str, type] = {KEPT_OBJECTS: MarkerArray}
 
 
 def _floats(v: Any, n: int, what: str) -> tuple[float, ...]:
-    if not isinstance(v, list) or len(v) != n:
+    if not isinstance(v, list) or len(v) != n or not all(isinstance(x, int | float) for x in v):
         raise StateError(f"{KEPT_OBJECTS}: {what} is not {n} numbers")
     return tuple(float(x) for x in v)
 

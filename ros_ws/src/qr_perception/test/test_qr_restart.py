@@ -1,6 +1,8 @@
 """Perception's recognized set back from the executive's copy of /objects (`qr_perception.restart`)."""
 from __future__ import annotations
 
+import json
+
 import pytest
 from builtin_interfaces.msg import Time
 from qr_perception.conversions import objects_to_markers
@@ -37,4 +39,15 @@ def test_a_copy_without_its_objects_info_is_refused() -> None:
     msg = objects_to_markers(_objects(), "map", Time(), 0.25)
     msg.markers = [m for m in msg.markers if m.ns != "objects_info"]
     with pytest.raises(StateError, match="objects_info"):
+        state_from_objects(msg, 10.0)
+
+
+def test_a_copy_with_a_size_that_is_not_numbers_is_refused_not_a_traceback() -> None:
+    msg = objects_to_markers(_objects(), "map", Time(), 0.25)
+    info = next(m for m in msg.markers if m.ns == "objects_info")  # one marker per object: A's
+    doc = json.loads(info.text)
+    assert doc["id"] == "A"
+    doc["size"] = ["wide", 0.3]
+    info.text = json.dumps(doc)
+    with pytest.raises(StateError, match="size is not 2 numbers"):
         state_from_objects(msg, 10.0)
