@@ -21,6 +21,7 @@ from typing import Any
 
 import pytest
 from demo_support import Runner, analyse, assert_same_timeline, pids_gone, wait_for
+from subgoal_bringup.tf_broadcaster import tf2_available
 from subgoal_common.protocol import MilestoneTracker
 
 pytestmark = [pytest.mark.subgraph, pytest.mark.topic]
@@ -224,7 +225,10 @@ def test_successful_run_summary_and_round_trip_through_the_bag(tmp_path: Path) -
     assert live["moving_distance_m"] == pytest.approx(2.8, rel=0.05)
     assert math.dist(live["robot_final"][:2], START) < 0.05
     assert live["coverage"] == 1.0 and live["wall_time_s"] > 0 and live["sim_time_s"] > 5
-    assert {k: v["end"] for k, v in live["processes"].items()} == {"sim": "exit 0", "recorder": "exit 0"}
+    # the runner's own processes (the nodes are the fake's): the live /tf broadcaster too where tf2_msgs
+    # imports (the built workspace's fallback here, a ROS install elsewhere)
+    own = {"sim": "exit 0", "recorder": "exit 0"} | ({"tf": "exit 0"} if tf2_available() else {})
+    assert {k: v["end"] for k, v in live["processes"].items()} == own
     assert pids_gone(live)
     kinds = [e["type"] for e in live["timeline"]]
     assert kinds == ["exploration_started", "discovered", "selected", "task_started", "task_done", "finished",
