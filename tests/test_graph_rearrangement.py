@@ -24,6 +24,7 @@ from pathlib import Path
 import pytest
 from demo_support import Runner, analyse, assert_same_timeline, pids_gone
 from rosnodes import ROOT, NodeProcess, TopicProbe
+from subgoal_bringup.tf_broadcaster import tf2_available
 from subgoal_common.scenario import load_scenario
 from subgoal_planner.core.library import build_library
 from subgoal_ros.node import TEARDOWN_HUNG
@@ -76,7 +77,8 @@ def test_the_whole_graph_rearranges_every_object(tmp_path: Path, name: str) -> N
     assert rc == 0, f"{summary['reason']}\n" + "\n".join(runner.err[-15:])
     assert runner.out[-1].startswith("subgoal-demo: SUCCESS"), runner.out
     assert pids_gone(summary)
-    expected = {"sim", "driver", "perception", "explorer", "executive"} | ({"recorder"} if record else set())
+    expected = ({"sim", "driver", "perception", "explorer", "executive"} | ({"recorder"} if record else set())
+                | ({"tf"} if tf2_available() else set()))  # the live /tf broadcaster where tf2_msgs imports
     assert set(summary["processes"]) == expected
     # every node stopped on SIGINT within the grace period with exit 0 (none needed SIGKILL); the one
     # exception is rclpy's rare teardown hang, which run_node bounds (exit 1, faulthandler's stacks)
